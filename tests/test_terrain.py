@@ -1,0 +1,211 @@
+"""Terrain: DEM loading, reprojection, nodata mask, h(x, y) and coordinate transforms."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rasterio
+from rasterio.transform import from_origin
+
+from gcs_planner.errors import DemError
+from gcs_planner.terrain import Terrain, load_terrain, utm_crs
+
+
+def write_tif(path: Path, data: np.ndarray, *, transform, crs="EPSG:4326", nodata=None) -> Path:
+    """A one-band GeoTIFF (crs=None writes a CRS-less file)."""
+    profile = dict(driver="GTiff", width=data.shape[1], height=data.shape[0], count=1,
+                   dtype=data.dtype, transform=transform, nodata=nodata)
+    if crs is not None:
+        profile["crs"] = crs
+    with rasterio.open(path, "w", **profile) as ds:
+        ds.write(data, 1)
+    return path
+
+
+@pytest.fixture(scope="module")
+def jacksboro(repo_root) -> Terrain:
+    return load_terrain(repo_root / "dem" / "jacksboro.tif")
+
+
+# -- h(x, y) on a synthetic grid ------------------------------------------------------------
+
+def test_height_exact_at_centres_and_bilinear_between() -> None:
+    z = np.array([[100.0, 110.0, 130.0], [200.0, 220.0, 250.0]])
+    t = Terrain.from_array(z, x0_m=1000.0, y0_m=5000.0, cell_m=10.0)
+    rows, cols = np.indices(z.shape)
+    x, y = t.xy(rows, cols)
+    np.testing.assert_array_equal(t.height(x, y), z)
+    # Midway between the four upper-left centres, a quarter of the way, and along an edge.
+    assert t.height(1010.0, 4990.0) == pytest.approx((100 + 110 + 200 + 220) / 4)
+    assert t.height(1007.5, 4992.5) == pytest.approx(
+        0.75 * 0.75 * 100 + 0.25 * 0.75 * 110 + 0.75 * 0.25 * 200 + 0.25 * 0.25 * 220)
+    assert t.height(1020.0, 4995.0) == pytest.approx(120.0)
+    # The outer half cell takes the border values; outside the grid is NaN.
+    assert t.height(1001.0, 4999.0) == pytest.approx(100.0)
+    assert np.isnan(t.height([999.0, 1031.0, 1015.0], [4990.0, 4990.0, 5001.0])).all()
+    assert t.rowcol(1029.9, 4980.1) == (1, 2)
+    assert t.bounds == (1000.0, 4980.0, 1030.0, 5000.0)
+
+
+def test_height_is_nan_where_a_weighted_corner_is_nodata() -> None:
+    z = np.full((3, 3), 50.0)
+    z[1, 1] = np.nan
+    t = Terrain.from_array(z, x0_m=0.0, y0_m=30.0, cell_m=10.0)
+    assert not t.valid[1, 1] and t.valid.sum() == 8
+    # A valid neighbour's own centre still has a height; anything pulling on the hole has not.
+    assert t.height(5.0, 15.0) == 50.0
+    assert np.isnan(t.height(5.1, 15.0))
+    assert np.isnan(t.height(15.0, 15.0))
+    assert t.height(2.0, 28.0) == 50.0  # corner half-cell, away from the hole
+
+
+def test_from_array_rejects_non_positive_cells() -> None:
+    with pytest.raises(ValueError):
+        Terrain.from_array(np.zeros((2, 2)), x0_m=0, y0_m=0, cell_m=0)
+
+
+# -- loading real files ---------------------------------------------------------------------
+
+def test_projected_square_dem_is_used_cell_for_cell(tmp_path) -> None:
+    crs = utm_crs(36.6, -84.3)
+    z = (np.arange(20, dtype=np.float32).reshape(4, 5) * 7.0 + 300.0)
+    path = write_tif(tmp_path / "utm.tif", z, transform=from_origin(745000, 4060000, 30, 30), crs=crs)
+    t = load_terrain(path)
+    assert t.shape == (4, 5) and t.cell_m == 30 and t.crs == crs
+    x, y = t.xy(2, 3)
+    assert (x, y) == (745000 + 3.5 * 30, 4060000 - 2.5 * 30)
+    assert t.height(x, y) == z[2, 3]
+    assert t.height(x + 15, y) == pytest.approx((z[2, 3] + z[2, 4]) / 2)
+
+
+def test_geographic_dem_reprojects_without_flip_or_shift(tmp_path) -> None:
+    # A plane tilted north-east: any flip, transposition or half-cell shift shows up.
+    rows, cols, d = 120, 140, 1 / 1200
+    lat = 36.70 - (np.arange(rows) + 0.5) * d
+    lon = -84.40 + (np.arange(cols) + 0.5) * d
+    plane = lambda la, lo: 500.0 + 4000.0 * (la - 36.6) + 3000.0 * (lo + 84.35)  # noqa: E731
+    z = plane(lat[:, None], lon[None, :]).astype(np.float32)
+    t = load_terrain(write_tif(tmp_path / "plane.tif", z, transform=from_origin(-84.40, 36.70, d, d)))
+    assert t.crs == rasterio.crs.CRS.from_epsg(32616)
+    qlat = np.array([36.65, 36.62, 36.67, 36.61])
+    qlon = np.array([-84.37, -84.33, -84.31, -84.36])
+    h = t.height(*t.to_xy(qlat, qlon))
+    np.testing.assert_allclose(h, plane(qlat, qlon), atol=0.1)  # a half-cell shift: 1.8 m
+
+
+def test_jacksboro_grid_keeps_native_resolution(jacksboro) -> None:
+    rows, cols = jacksboro.shape
+    # Native: 344 x 403 cells of 3 arc-seconds (about 74 m x 93 m); square cells of the same
+    # ground area, plus the nodata margin of the rotated UTM bounding box.
+    assert 80 < jacksboro.cell_m < 86
+    assert abs(jacksboro.valid.sum() - 344 * 403) < 0.03 * 344 * 403
+    assert jacksboro.crs == rasterio.crs.CRS.from_epsg(32616)
+    assert 236 <= np.nanmin(jacksboro.elevation_m) and np.nanmax(jacksboro.elevation_m) <= 1076
+
+
+def test_jacksboro_heights_match_the_source_cells(repo_root, jacksboro) -> None:
+    with rasterio.open(repo_root / "dem" / "jacksboro.tif") as ds:
+        src = ds.read(1).astype(float)
+        r, c = np.unravel_index(np.argmax(src), src.shape)
+        rr, cc = np.mgrid[5:339:7, 5:398:7]
+        lon, lat = rasterio.transform.xy(ds.transform, rr.ravel(), cc.ravel())
+    h = jacksboro.height(*jacksboro.to_xy(np.array(lat), np.array(lon)))
+    err = np.abs(h - src[rr.ravel(), cc.ravel()])
+    # Resampled from 74 x 93 m to 83 m cells on rugged ground: close, never wild.
+    assert np.median(err) < 3.0 and np.percentile(err, 99) < 40.0
+
+
+def test_round_trip_latlon_metres_latlon_under_a_centimetre(jacksboro) -> None:
+    rng = np.random.default_rng(1)
+    lat = rng.uniform(36.45, 36.73, 500)
+    lon = rng.uniform(-84.41, -84.08, 500)
+    x, y = jacksboro.to_xy(lat, lon)
+    lat2, lon2 = jacksboro.to_latlon(x, y)
+    err_m = np.hypot((lat2 - lat) * 111_000, (lon2 - lon) * 111_000 * np.cos(np.radians(lat)))
+    assert err_m.max() < 0.01
+    x2, y2 = jacksboro.to_xy(lat2, lon2)
+    assert np.hypot(x2 - x, y2 - y).max() < 0.01
+    assert np.ndim(jacksboro.to_xy(36.6, -84.3)[0]) == 0
+
+
+def test_shared_fort_worth_dem_loads(shared_dir) -> None:
+    path = shared_dir / "dem" / "fort_worth_hydrosheds.tif"
+    with rasterio.open(path) as ds:
+        assert ds.crs.is_geographic
+    t = load_terrain(path)
+    assert t.crs == rasterio.crs.CRS.from_epsg(32614)
+    assert 147 - 1 <= np.nanmin(t.elevation_m) and np.nanmax(t.elevation_m) <= 298 + 1
+    assert "lat 32.5" in t.describe_extent()
+
+
+def test_punched_nodata_holes_give_mask_and_nan_heights(shared_dir, tmp_path) -> None:
+    src = shared_dir / "dem" / "fort_worth_hydrosheds.tif"
+    holed = tmp_path / "holed.tif"
+    shutil.copy(src, holed)
+    with rasterio.open(holed, "r+") as ds:
+        a = ds.read(1)
+        a[100:110, 200:215] = ds.nodata
+        a[300, 50] = ds.nodata
+        ds.write(a, 1)
+        hole_lonlat = [ds.xy(105, 207), ds.xy(300, 50)]
+        near_lonlat = ds.xy(105, 230)
+    t0, t = load_terrain(src), load_terrain(holed)
+    lost = t0.valid & ~t.valid
+    assert 100 < lost.sum() < 200 and not (t.valid & ~t0.valid).any()
+    for lon, lat in hole_lonlat:
+        x, y = t.to_xy(lat, lon)
+        assert np.isnan(t.height(x, y)) and np.isfinite(t0.height(x, y))
+    # The nodata value never leaks into valid cells, and heights away from the holes are kept.
+    both = t.valid & t0.valid
+    assert np.abs(t.elevation_m - t0.elevation_m)[both].max() < 10.0
+    x, y = t.to_xy(near_lonlat[1], near_lonlat[0])
+    assert t.height(x, y) == t0.height(x, y)
+
+
+def test_longitudes_0_to_360_are_normalised(tmp_path) -> None:
+    z = np.full((50, 60), 120.0, dtype=np.float32)
+    t = load_terrain(write_tif(tmp_path / "pacific.tif", z, transform=from_origin(234.0, 50.0, 1 / 60, 1 / 60)))
+    assert t.crs == rasterio.crs.CRS.from_epsg(32610)
+    lat, lon = t.to_latlon(*t.xy(*np.array(t.shape) // 2))
+    assert lon == pytest.approx(-125.5, abs=0.05) and lat == pytest.approx(49.58, abs=0.05)
+    assert t.height(*t.to_xy(49.6, -125.5)) == pytest.approx(120.0)
+
+
+def test_resolution_sets_square_cells(repo_root) -> None:
+    t = load_terrain(repo_root / "dem" / "jacksboro.tif", resolution_m=200)
+    assert t.cell_m == 200 and t.transform.e == -200
+    assert 150 < t.shape[0] < 170
+
+
+@pytest.mark.parametrize("case, message", [
+    ("missing", "DEM file not found"),
+    ("garbage", "cannot read the DEM"),
+    ("nocrs", "no coordinate reference system"),
+    ("allnodata", "every cell of the DEM is nodata"),
+    ("badres", "resolution_m must be a positive"),
+])
+def test_bad_dem_gives_dem_error_naming_the_file(tmp_path, case, message) -> None:
+    path = tmp_path / f"{case}.tif"
+    z = np.full((8, 8), 100, dtype=np.int16)
+    resolution = None
+    if case == "garbage":
+        path.write_bytes(b"II*\x00 this is not a GeoTIFF " * 20)
+    elif case == "nocrs":
+        write_tif(path, z, transform=from_origin(0, 8, 1, 1), crs=None)
+    elif case == "allnodata":
+        write_tif(path, z, transform=from_origin(-84, 36, 0.001, 0.001), nodata=100)
+    elif case == "badres":
+        write_tif(path, z, transform=from_origin(-84, 36, 0.001, 0.001))
+        resolution = -5.0
+    with pytest.raises(DemError, match=message) as info:
+        load_terrain(path, resolution)
+    assert str(path) in str(info.value) and "\n" not in str(info.value)
+
+
+def test_fingerprint_changes_with_the_grid(repo_root, jacksboro) -> None:
+    again = load_terrain(repo_root / "dem" / "jacksboro.tif")
+    coarse = load_terrain(repo_root / "dem" / "jacksboro.tif", resolution_m=150)
+    assert again.fingerprint() == jacksboro.fingerprint() != coarse.fingerprint()
