@@ -78,6 +78,14 @@ _REGISTRY: dict[str, Planner] = {}
 # this package stays cheap (numba kernels compile on first use, not at import).
 _PLANNER_MODULES = (
     ".exchange",
+    ".baselines.hungarian_insertion",
+    ".baselines.prioritized_mapf",
+    ".baselines.christofides_clustering",
+    ".baselines.grasp_2opt",
+    ".baselines.genetic_mtsp",
+    ".baselines.mst_cut_nn",
+    ".baselines.nearest_insertion",
+    ".baselines.round_robin",
 )
 
 
