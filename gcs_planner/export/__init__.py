@@ -1,0 +1,66 @@
+"""Mission files: QGroundControl ``.waypoints`` (QGC WPL 110) and ``.plan``, ``routes.geojson``.
+
+Writers take the :class:`~gcs_planner.items.MissionItem` list made by :func:`route_items`
+(home first); readers return the same list, so a file written here reads back identically,
+and files made by QGroundControl or Mission Planner go through the same strict checks.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from ..errors import MissionFileError
+from ..items import MissionItem
+from .geojson import routes_geojson, write_routes_geojson
+from .items import (
+    ENDS,
+    FRAMES,
+    SUPPORTED_COMMANDS,
+    SUPPORTED_FRAMES,
+    home_problem,
+    item_problem,
+    route_items,
+)
+from .plan import FIRMWARE_TYPES, plan_dict, read_plan, write_plan
+from .waypoints import format_waypoints, read_waypoints, write_waypoints
+
+__all__ = [
+    "ENDS", "FIRMWARE_TYPES", "FRAMES", "SUPPORTED_COMMANDS", "SUPPORTED_FRAMES",
+    "format_waypoints", "home_problem", "item_problem", "plan_dict", "read_mission_file",
+    "read_plan", "read_waypoints", "route_items", "routes_geojson", "write_plan",
+    "write_routes_geojson", "write_waypoints",
+]
+
+
+def read_mission_file(path: str | os.PathLike[str]) -> list[MissionItem]:
+    """Read a ``.waypoints`` or ``.plan`` file, whichever it is.
+
+    The suffix decides (``.plan`` -> :func:`read_plan`, ``.waypoints`` ->
+    :func:`read_waypoints`); any other name is recognised by its first bytes (``{`` for a
+    plan, ``QGC WPL`` for a waypoints file).
+
+    Raises
+    ------
+    MissionFileError
+        Whatever the reader raises, or an unrecognised file.
+    """
+    p = Path(path)
+    suffix = p.suffix.lower()
+    if suffix == ".plan":
+        return read_plan(p)
+    if suffix == ".waypoints":
+        return read_waypoints(p)
+    try:
+        with p.open("rb") as fh:
+            head = fh.read(64).lstrip(b"\xef\xbb\xbf \t\r\n")
+    except FileNotFoundError:
+        raise MissionFileError(f"{p}: no such file; give a .waypoints or .plan file") from None
+    except OSError as exc:
+        raise MissionFileError(f"{p}: cannot read: {exc.strerror}") from None
+    if head.startswith(b"{"):
+        return read_plan(p)
+    if head.startswith(b"QGC WPL"):
+        return read_waypoints(p)
+    raise MissionFileError(f"{p}: neither a QGC WPL 110 .waypoints nor a QGroundControl "
+                           ".plan file (name it .waypoints or .plan)")

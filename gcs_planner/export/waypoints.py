@@ -1,0 +1,229 @@
+"""The ``QGC WPL 110`` text format of ArduPilot, MAVProxy, Mission Planner and QGroundControl.
+
+A header line ``QGC WPL 110`` then one item per line, 12 tab-separated columns::
+
+    seq  current  frame  command  param1  param2  param3  param4  lat  lon  alt  autocontinue
+
+Item 0 is home.  QGroundControl splits each line on tabs and refuses any line that does not
+give exactly 12 fields ("The mission file is corrupted"); pymavlink's ``mavwp`` loader
+splits on whitespace.  The writer therefore emits tabs only, no comments, no blank lines
+(reference: QGroundControl ``MissionItem::load(QTextStream&)`` and
+``MissionController::_loadTextMissionFile``; pymavlink ``mavwp.MAVWPLoader``; ArduPilot
+"File Formats" developer page).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+from ..atomic import write_text_atomic
+from ..errors import MissionFileError
+from ..items import CMD_NAV_WAYPOINT, MissionItem
+from .items import LATLON_DECIMALS, home_problem, item_problem
+
+HEADER = "QGC WPL 110"
+
+# Column index of each MissionItem field, and the name a message shows for it.
+_COLUMNS: tuple[tuple[str, str], ...] = (
+    ("seq", "seq"), ("current", "current"), ("frame", "frame"), ("command", "command"),
+    ("param1", "param1"), ("param2", "param2"), ("param3", "param3"), ("param4", "param4"),
+    ("lat_deg", "latitude"), ("lon_deg", "longitude"), ("alt_m", "altitude"),
+    ("autocontinue", "autocontinue"),
+)
+_INT_FIELDS = frozenset({"seq", "current", "frame", "command", "autocontinue"})
+_COLUMN_OF = {field: i for i, (field, _) in enumerate(_COLUMNS)}
+
+
+def _column(field: str) -> str:
+    i = _COLUMN_OF[field]
+    return f"column {i + 1} ({_COLUMNS[i][1]})"
+
+
+def _param(value: float) -> str:
+    # NaN is MAVLink's "use the default" for param1..4; MAVProxy writes it as "nan" too.
+    return "nan" if math.isnan(value) else f"{value:.6f}"
+
+
+def format_waypoints(items: Sequence[MissionItem]) -> str:
+    """The text of a ``QGC WPL 110`` file holding ``items`` (validated, home first).
+
+    Raises
+    ------
+    MissionFileError
+        If an item breaks :func:`~gcs_planner.export.items.item_problem`, the sequence
+        numbers are not 0..n-1 or there is no home item.
+    """
+    _check_items(items, "mission")
+    lines = [HEADER]
+    for it in items:
+        lines.append("\t".join((
+            str(it.seq), str(it.current), str(it.frame), str(it.command),
+            _param(it.param1), _param(it.param2), _param(it.param3), _param(it.param4),
+            f"{it.lat_deg:.{LATLON_DECIMALS}f}", f"{it.lon_deg:.{LATLON_DECIMALS}f}",
+            f"{it.alt_m:.6f}", str(it.autocontinue))))
+    return "\n".join(lines) + "\n"
+
+
+def write_waypoints(path: str | os.PathLike[str], items: Sequence[MissionItem]) -> Path:
+    """Write ``items`` as a ``QGC WPL 110`` file, atomically.
+
+    Parameters
+    ----------
+    path : path-like
+        Destination (conventionally ``<vehicle>.waypoints``); its directory must exist.
+    items : sequence of MissionItem
+        Home (seq 0) first, as :func:`~gcs_planner.export.items.route_items` makes them.
+
+    Returns
+    -------
+    Path
+        The written file.
+    """
+    return write_text_atomic(path, format_waypoints(items))
+
+
+def _check_items(items: Sequence[MissionItem], where: str) -> None:
+    """Writer-side validation: refuse to write what :func:`read_waypoints` would reject."""
+    for i, it in enumerate(items):
+        if it.seq != i:
+            raise MissionFileError(f"{where}: item {i} has seq {it.seq}; items must be "
+                                   "numbered 0..n-1 in order")
+        problem = item_problem(it)
+        if problem is not None:
+            raise MissionFileError(f"{where}: item {i} {problem[0]}: {problem[1]}")
+    problem = home_problem(items)
+    if problem is not None:
+        raise MissionFileError(f"{where}: {problem}")
+
+
+def read_text_file(path: str | os.PathLike[str], kind: str) -> tuple[Path, str]:
+    """Read a mission file as UTF-8 text, refusing missing, empty and binary files.
+
+    Shared by both readers so that both give the same messages for the same problem.
+
+    Parameters
+    ----------
+    path : path-like
+        The file.
+    kind : str
+        What it should be (``"QGC WPL 110 .waypoints"``), for the messages.
+
+    Returns
+    -------
+    (Path, str)
+        The path and its text (a UTF-8 byte-order mark removed).
+
+    Raises
+    ------
+    MissionFileError
+        Missing or unreadable, empty, containing NUL bytes or not valid UTF-8.
+    """
+    p = Path(path)
+    try:
+        data = p.read_bytes()
+    except FileNotFoundError:
+        raise MissionFileError(f"{p}: no such file; give the path of a {kind} file") from None
+    except IsADirectoryError:
+        raise MissionFileError(f"{p}: is a directory, not a {kind} file") from None
+    except OSError as exc:
+        raise MissionFileError(f"{p}: cannot read: {exc.strerror}") from None
+    if not data.strip():
+        raise MissionFileError(f"{p}: the file is empty; expected a {kind} file")
+    nul = data.find(b"\x00")
+    if nul >= 0:
+        line = data.count(b"\n", 0, nul) + 1
+        raise MissionFileError(f"{p}:{line}: binary data (NUL byte at offset {nul}); "
+                               f"this is not a {kind} file")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data.count(b"\n", 0, exc.start) + 1
+        raise MissionFileError(f"{p}:{line}: not UTF-8 text (byte 0x{data[exc.start]:02x} at "
+                               f"offset {exc.start}); this is not a {kind} file") from None
+    return p, text.removeprefix("\ufeff")
+
+
+def _parse_field(field: str, raw: str) -> int | float:
+    if field in _INT_FIELDS:
+        return int(raw)  # ValueError on "1.5", "x", ""
+    return float(raw)
+
+
+def read_waypoints(path: str | os.PathLike[str]) -> list[MissionItem]:
+    """Parse a ``QGC WPL 110`` file strictly.
+
+    Blank lines are skipped (MAVProxy does the same); everything else must be an item
+    QGroundControl would load and the planner's checker can fly.
+
+    Parameters
+    ----------
+    path : path-like
+        The ``.waypoints`` file.
+
+    Returns
+    -------
+    list of MissionItem
+        Home (seq 0) first.  Mission Planner's home with command 0 is read as
+        NAV_WAYPOINT, as pymavlink does.
+
+    Raises
+    ------
+    MissionFileError
+        One line, ``file:line: what is wrong``, for a missing, empty or binary file, a wrong
+        header, a line without 12 tab-separated fields, a non-numeric, NaN or infinite
+        value, latitude/longitude out of range, an unknown frame, an unsupported command,
+        sequence numbers other than 0..n-1, or no home item.
+    """
+    p, text = read_text_file(path, "QGC WPL 110 .waypoints")
+    lines = text.splitlines()
+    header = lines[0].strip()
+    if header != HEADER:
+        shown = header if len(header) <= 40 else header[:40] + "..."
+        raise MissionFileError(f"{p}:1: wrong header {shown!r}; a .waypoints file starts "
+                               f"with {HEADER!r} (convert other formats in QGroundControl "
+                               "or Mission Planner)")
+    items: list[MissionItem] = []
+    home_line = 0
+    for lineno, line in enumerate(lines[1:], start=2):
+        line = line.rstrip("\r\n")
+        if not line.strip():
+            continue
+        where = f"{p}:{lineno}"
+        if line.lstrip().startswith("#"):
+            raise MissionFileError(f"{where}: comment line; QGroundControl rejects comments "
+                                   "in QGC WPL 110 files, remove it")
+        fields = line.strip().split("\t")
+        if len(fields) != len(_COLUMNS):
+            if len(line.split()) == len(_COLUMNS):
+                raise MissionFileError(f"{where}: fields are separated by spaces; QGC WPL 110 "
+                                       "needs tabs (QGroundControl rejects the line)")
+            raise MissionFileError(f"{where}: {len(fields)} tab-separated fields, expected "
+                                   f"{len(_COLUMNS)} (seq current frame command param1-4 lat "
+                                   "lon alt autocontinue); the line is truncated or malformed")
+        values: dict[str, int | float] = {}
+        for (field, _), raw in zip(_COLUMNS, fields):
+            raw = raw.strip()
+            try:
+                values[field] = _parse_field(field, raw)
+            except ValueError:
+                kind = "an integer" if field in _INT_FIELDS else "a number"
+                raise MissionFileError(f"{where}: {_column(field)} is {raw!r}, expected "
+                                       f"{kind}") from None
+        if values["seq"] != len(items):
+            raise MissionFileError(f"{where}: sequence number {values['seq']}, expected "
+                                   f"{len(items)}; items must be numbered 0..n-1 in order")
+        if values["seq"] == 0 and values["command"] == 0:
+            values["command"] = CMD_NAV_WAYPOINT  # Mission Planner's home
+        item = MissionItem(**values)  # type: ignore[arg-type]
+        problem = item_problem(item)
+        if problem is not None:
+            raise MissionFileError(f"{where}: {_column(problem[0])}: {problem[1]}")
+        items.append(item)
+        home_line = home_line or lineno
+    problem = home_problem(items)
+    if problem is not None:
+        raise MissionFileError(f"{p}:{home_line}: {problem}" if items else f"{p}: {problem}")
+    return items
