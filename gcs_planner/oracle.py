@@ -1,0 +1,375 @@
+"""The distance oracle D: exact shortest 3D paths between all vehicle starts and tasks.
+
+The paper (Section III) computes ``D(., .)`` with A* over the terrain-aware configuration
+space.  A*'s heuristic only pays off for one pair at a time; here every point needs its
+distance to every other one, so each point runs one Dijkstra search (Dijkstra 1959) over the
+whole move graph that stops as soon as all of its targets are settled.  Because the graph
+is symmetric, the search from point ``i`` only targets the points ``j > i`` and the path
+``j -> i`` is the path ``i -> j`` reversed, which halves the work.  The searches are compiled
+with numba, release the GIL and run on a thread per core.
+
+Each exact point snaps to the cell that contains it; ``D[i, j]`` is the 3D leg from point
+``i`` to its cell centre, plus the grid path between the centres, plus the leg from the last
+centre to point ``j``.  It is exactly the length of the polyline :meth:`DistanceOracle.path`
+returns, so what the stitcher flies is what the planner optimised.
+
+Results are cached on disk (``$GCS_PLANNER_CACHE``, default ``~/.cache/gcs-planner``) under a
+digest of the configuration space and the points, so re-planning the same mission is a load.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import os
+import sys
+from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from numba import njit
+
+from .atomic import write_bytes_atomic
+from .errors import PlanningError
+from .progress import Progress
+from .space import ConfigSpace
+
+_CACHE_VERSION = "oracle-v1"
+
+
+@njit(cache=True, nogil=True)
+def _search(indptr: np.ndarray, indices: np.ndarray, weights: np.ndarray, source: int,
+            targets: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # pragma: no cover
+    """Dijkstra from ``source`` until every node of ``targets`` is settled.
+
+    Indexed binary min-heap with decrease-key (so the heap never holds more than one entry
+    per node).  Returns the distance to each target (inf if unreachable), the node
+    sequences ``source .. target`` concatenated, and their offsets (empty if unreachable).
+    """
+    n = indptr.size - 1
+    dist = np.full(n, np.inf)
+    pred = np.empty(n, dtype=np.int32)
+    state = np.zeros(n, dtype=np.int8)  # 0 unseen, 1 in the heap, 2 settled
+    pos = np.empty(n, dtype=np.int32)
+    heap_node = np.empty(n, dtype=np.int32)
+    heap_key = np.empty(n, dtype=np.float64)
+    wanted = np.zeros(n, dtype=np.int32)
+    for t in targets:
+        wanted[t] += 1
+    remaining = targets.size
+
+    dist[source] = 0.0
+    pred[source] = -1
+    heap_node[0] = source
+    heap_key[0] = 0.0
+    pos[source] = 0
+    state[source] = 1
+    size = 1
+    while size > 0 and remaining > 0:
+        u = heap_node[0]
+        du = heap_key[0]
+        state[u] = 2
+        size -= 1
+        if size > 0:  # move the last entry to the root and sift it down
+            node = heap_node[size]
+            key = heap_key[size]
+            i = 0
+            while True:
+                c = 2 * i + 1
+                if c >= size:
+                    break
+                if c + 1 < size and heap_key[c + 1] < heap_key[c]:
+                    c += 1
+                if heap_key[c] >= key:
+                    break
+                heap_node[i] = heap_node[c]
+                heap_key[i] = heap_key[c]
+                pos[heap_node[i]] = i
+                i = c
+            heap_node[i] = node
+            heap_key[i] = key
+            pos[node] = i
+        remaining -= wanted[u]
+        if remaining == 0:
+            break
+        for e in range(indptr[u], indptr[u + 1]):
+            v = indices[e]
+            if state[v] == 2:
+                continue
+            nd = du + weights[e]
+            if nd < dist[v]:
+                dist[v] = nd
+                pred[v] = u
+                if state[v] == 0:
+                    state[v] = 1
+                    i = size
+                    size += 1
+                else:
+                    i = pos[v]
+                while i > 0:  # sift up
+                    p = (i - 1) >> 1
+                    if heap_key[p] <= nd:
+                        break
+                    heap_node[i] = heap_node[p]
+                    heap_key[i] = heap_key[p]
+                    pos[heap_node[i]] = i
+                    i = p
+                heap_node[i] = v
+                heap_key[i] = nd
+                pos[v] = i
+
+    out_dist = np.full(targets.size, np.inf)
+    offsets = np.zeros(targets.size + 1, dtype=np.int64)
+    for k in range(targets.size):
+        t = targets[k]
+        length = 0
+        if state[t] == 2:
+            out_dist[k] = dist[t]
+            v = t
+            while v != -1:
+                length += 1
+                v = pred[v]
+        offsets[k + 1] = offsets[k] + length
+    nodes = np.empty(offsets[-1], dtype=np.int32)
+    for k in range(targets.size):
+        v = targets[k]
+        for i in range(offsets[k + 1] - 1, offsets[k] - 1, -1):
+            nodes[i] = v
+            v = pred[v]
+    return out_dist, nodes, offsets
+
+
+def pair_index(i: int, j: int, m: int) -> int:
+    """Position of the unordered pair ``i < j`` in row-major upper-triangle order."""
+    return i * m - i * (i + 1) // 2 + (j - i - 1)
+
+
+@dataclass(eq=False)
+class DistanceOracle:
+    """All-pairs shortest 3D paths between the vehicle starts and the tasks.
+
+    Attributes
+    ----------
+    names : list of str
+        One per point: the K starts, then the N tasks (used in error messages).
+    points_xy : ndarray (M, 2)
+        Exact positions, metres in the terrain's CRS.
+    dist : ndarray (M, M)
+        ``dist[i, j]`` = length in metres of :meth:`path` ``(i, j)``; symmetric, 0 on the
+        diagonal, the exact shortest path on the move graph of the configuration space.
+    space : ConfigSpace
+    cells : ndarray (M,) of int64
+        Graph node (cell) each point snaps to.
+    from_cache : bool
+        Whether ``dist`` and the paths were loaded from the disk cache.
+    """
+
+    names: list[str]
+    points_xy: np.ndarray
+    dist: np.ndarray
+    space: ConfigSpace
+    cells: np.ndarray
+    pair_nodes: np.ndarray = field(repr=False)    # concatenated node paths of pairs i < j
+    pair_offsets: np.ndarray = field(repr=False)  # (M (M - 1) / 2 + 1,) into pair_nodes
+    from_cache: bool = False
+
+    def cell_path(self, i: int, j: int) -> np.ndarray:
+        """Graph nodes from point ``i``'s cell to point ``j``'s cell, both included."""
+        if i == j:
+            return self.cells[i:i + 1].astype(np.int32)
+        k = pair_index(min(i, j), max(i, j), len(self.names))
+        nodes = self.pair_nodes[self.pair_offsets[k]:self.pair_offsets[k + 1]]
+        return nodes if i < j else nodes[::-1]
+
+    def path(self, i: int, j: int) -> np.ndarray:
+        """The flown 3D polyline from point ``i`` to point ``j``.
+
+        Returns
+        -------
+        ndarray (P, 3)
+            x, y (metres) and z (flight altitude AMSL).  The first and last rows are the
+            exact points at ``h(point) + H_safety``, the rows between them the centres of the
+            cells of the grid path at their flight altitude.  Its 3D length is ``dist[i, j]``.
+            For ``i == j`` a single row.
+        """
+        ends = np.array([i, j])
+        exact = np.column_stack([self.points_xy[ends],
+                                 self.space.point_altitude_m(*self.points_xy[ends].T)])
+        if i == j:
+            return exact[:1]
+        row, col = self.space.cell_of(self.cell_path(i, j))
+        x, y = self.space.terrain.xy(row, col)
+        centres = np.column_stack([x, y, self.space.altitude_m[row, col]])
+        return np.vstack([exact[:1], centres, exact[1:]])
+
+
+def cache_dir() -> Path:
+    """Where oracles are cached: ``$GCS_PLANNER_CACHE`` or ``~/.cache/gcs-planner``."""
+    env = os.environ.get("GCS_PLANNER_CACHE")
+    return Path(env) if env else Path.home() / ".cache" / "gcs-planner"
+
+
+def _cache_key(space: ConfigSpace, points_xy: np.ndarray) -> str:
+    h = hashlib.blake2b(digest_size=20)
+    h.update(_CACHE_VERSION.encode())
+    h.update(space.fingerprint.encode())
+    h.update(np.ascontiguousarray(points_xy, dtype=np.float64).tobytes())
+    return h.hexdigest()
+
+
+def _snap(space: ConfigSpace, points_xy: np.ndarray, names: Sequence[str]) -> np.ndarray:
+    """Cell of each point; PlanningError naming every point that sits on a blocked cell."""
+    problems = []
+    for (x, y), name in zip(points_xy, names):
+        why = space.why_blocked(float(x), float(y))
+        if why is not None:
+            problems.append(f"{name} at x={x:.0f} m, y={y:.0f} m is {why}")
+    if problems:
+        more = f"; and {len(problems) - 5} more" if len(problems) > 5 else ""
+        raise PlanningError("; ".join(problems[:5]) + more
+                            + ": move it onto flyable ground or relax the constraints")
+    row, col = space.terrain.rowcol(points_xy[:, 0], points_xy[:, 1])
+    return space.node(row, col)
+
+
+def _check_connected(space: ConfigSpace, cells: np.ndarray, names: Sequence[str]) -> None:
+    """PlanningError naming the points cut off from the others (or from the first start)."""
+    from scipy.sparse.csgraph import connected_components
+
+    _, labels = connected_components(space.graph, directed=False)
+    point_labels = labels[cells]
+    if (point_labels == point_labels[0]).all():
+        return
+    values, counts = np.unique(point_labels, return_counts=True)
+    # The main group is the biggest one, ties going to the first point's.
+    best = counts.max()
+    main = point_labels[0] if counts[values == point_labels[0]][0] == best else \
+        values[counts == best][0]
+    anchor = names[int(np.flatnonzero(point_labels == main)[0])]
+    cut = [names[k] for k in np.flatnonzero(point_labels != main)]
+    listed = ", ".join(cut[:5]) + (f" and {len(cut) - 5} more" if len(cut) > 5 else "")
+    raise PlanningError(f"{listed} unreachable from {anchor}: enclosed by no-fly zones / "
+                        "ceiling / nodata; move it or relax the constraints")
+
+
+def _load(path: Path, points_xy: np.ndarray) -> dict[str, np.ndarray] | None:
+    try:
+        with np.load(path) as data:
+            arrays = {k: data[k] for k in ("dist", "cells", "pair_nodes", "pair_offsets",
+                                           "points_xy")}
+    except (OSError, ValueError, KeyError):
+        return None  # missing or damaged: recompute and overwrite
+    if arrays["points_xy"].shape != points_xy.shape or \
+            not np.array_equal(arrays["points_xy"], points_xy):
+        return None
+    return arrays
+
+
+def _store(path: Path, **arrays: np.ndarray) -> None:
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_bytes_atomic(path, buf.getvalue())
+    except OSError as exc:  # a read-only cache must not stop a plan
+        print(f"gcs-planner: could not write oracle cache {path}: {exc}", file=sys.stderr)
+
+
+def _workers() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def compute_oracle(space: ConfigSpace, points_xy: np.ndarray, names: Sequence[str], *,
+                   cache: bool = True, progress: bool | None = None,
+                   workers: int | None = None) -> DistanceOracle:
+    """Exact shortest paths between every pair of points (vehicle starts, then tasks).
+
+    Parameters
+    ----------
+    space : ConfigSpace
+        The configuration space to fly in.
+    points_xy : ndarray (M, 2)
+        x, y metres of the K starts then the N tasks.
+    names : sequence of str
+        One per point, as it should read in an error: ``'vehicle uav1 start'``,
+        ``'task t07'``.
+    cache : bool
+        Load from / store to the disk cache (:func:`cache_dir`).
+    progress : bool, optional
+        Force the stderr progress bar on or off; default: on when stderr is a terminal.
+    workers : int, optional
+        Search threads; default one per available core.
+
+    Returns
+    -------
+    DistanceOracle
+
+    Raises
+    ------
+    PlanningError
+        A point outside the DEM, on nodata, in a no-fly zone or above the ceiling, or a
+        point no path connects to the others; the message names it and says why.
+
+    Notes
+    -----
+    M - 1 single-source Dijkstra searches (point ``i`` targets ``j > i``), each stopped once
+    its targets are settled; O(M E log V) in the worst case, usually much less.
+    """
+    points_xy = np.ascontiguousarray(points_xy, dtype=np.float64).reshape(-1, 2)
+    names = list(names)
+    if len(names) != len(points_xy):
+        raise ValueError(f"{len(names)} names for {len(points_xy)} points")
+    m = len(points_xy)
+    cells = _snap(space, points_xy, names)
+    legs = _legs(space, points_xy, cells)
+
+    cache_path = cache_dir() / f"oracle-{_cache_key(space, points_xy)}.npz" if cache else None
+    if cache_path is not None:
+        hit = _load(cache_path, points_xy)
+        if hit is not None:
+            return DistanceOracle(names=names, points_xy=points_xy, dist=hit["dist"], space=space,
+                                  cells=hit["cells"], pair_nodes=hit["pair_nodes"],
+                                  pair_offsets=hit["pair_offsets"], from_cache=True)
+
+    _check_connected(space, cells, names)
+    graph = space.graph
+    grid_dist = np.zeros((m, m))
+    pieces: list[np.ndarray] = [np.empty(0, dtype=np.int32)] * m
+    lengths: list[np.ndarray] = [np.empty(0, dtype=np.int64)] * m
+    sources = range(m - 1)
+    with Progress(len(sources), "oracle", enabled=progress) as bar, \
+            ThreadPoolExecutor(max_workers=workers or _workers()) as pool:
+        futures = {pool.submit(_search, graph.indptr, graph.indices, graph.data, int(cells[i]),
+                               cells[i + 1:]): i for i in sources}
+        for fut in as_completed(futures):
+            i = futures[fut]
+            d, nodes, offsets = fut.result()
+            grid_dist[i, i + 1:] = d
+            pieces[i] = nodes
+            lengths[i] = np.diff(offsets)
+            bar.update(1)
+    # _check_connected guarantees every target was reached.
+    assert np.isfinite(grid_dist).all()
+    dist = np.triu(grid_dist + legs[:, None] + legs[None, :], 1)
+    dist += dist.T  # exactly symmetric, 0 on the diagonal
+    pair_nodes = np.concatenate(pieces)
+    pair_offsets = np.zeros(m * (m - 1) // 2 + 1, dtype=np.int64)
+    np.cumsum(np.concatenate(lengths), out=pair_offsets[1:])
+    if cache_path is not None:
+        _store(cache_path, dist=dist, cells=cells, pair_nodes=pair_nodes,
+               pair_offsets=pair_offsets, points_xy=points_xy)
+    return DistanceOracle(names=names, points_xy=points_xy, dist=dist, space=space, cells=cells,
+                          pair_nodes=pair_nodes, pair_offsets=pair_offsets)
+
+
+def _legs(space: ConfigSpace, points_xy: np.ndarray, cells: np.ndarray) -> np.ndarray:
+    """3D length from each exact point to the centre of its cell."""
+    row, col = space.cell_of(cells)
+    cx, cy = space.terrain.xy(row, col)
+    dz = space.point_altitude_m(points_xy[:, 0], points_xy[:, 1]) - space.altitude_m[row, col]
+    return np.sqrt((points_xy[:, 0] - cx) ** 2 + (points_xy[:, 1] - cy) ** 2 + dz ** 2)

@@ -1,0 +1,284 @@
+"""Distance oracle: exact shortest 3D paths, their reconstruction, errors and the cache."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.sparse.csgraph import dijkstra
+
+from gcs_planner import oracle as oracle_mod
+from gcs_planner.errors import PlanningError
+from gcs_planner.oracle import compute_oracle
+from gcs_planner.space import build_space, crossed_cells, moves
+from gcs_planner.terrain import Terrain, load_terrain
+
+CELL = 50.0
+X0, Y0 = 500_000.0, 4_000_000.0
+SQ2, SQ5 = math.sqrt(2), math.sqrt(5)
+
+
+@pytest.fixture(autouse=True)
+def private_cache(tmp_path, monkeypatch) -> Path:
+    """Each test gets its own empty oracle cache."""
+    monkeypatch.setenv("GCS_PLANNER_CACHE", str(tmp_path / "cache"))
+    return tmp_path / "cache"
+
+
+def terrain(elev: np.ndarray) -> Terrain:
+    return Terrain.from_array(elev, x0_m=X0, y0_m=Y0, cell_m=CELL)
+
+
+def at(row: float, col: float) -> tuple[float, float]:
+    """x, y of a cell centre (fractional offsets move within or across cells)."""
+    return X0 + (col + 0.5) * CELL, Y0 - (row + 0.5) * CELL
+
+
+def points(*cells: tuple[float, float]) -> np.ndarray:
+    return np.array([at(r, c) for r, c in cells])
+
+
+def names(m: int) -> list[str]:
+    return [f"task t{k:02d}" for k in range(m)]
+
+
+def box(r0: float, c0: float, r1: float, c1: float) -> np.ndarray:
+    """Polygon spanning fractional cell rows r0..r1 and cols c0..c1."""
+    return np.array([[X0 + c0 * CELL, Y0 - r0 * CELL], [X0 + c1 * CELL, Y0 - r0 * CELL],
+                     [X0 + c1 * CELL, Y0 - r1 * CELL], [X0 + c0 * CELL, Y0 - r1 * CELL]])
+
+
+def octile(dr: int, dc: int) -> float:
+    a, b = sorted((abs(dr), abs(dc)))
+    return CELL * (b - a + SQ2 * a)
+
+
+def metric16(dr: int, dc: int) -> float:
+    """Shortest 16-connected distance: the two generators bracketing the direction."""
+    b, a = sorted((abs(dr), abs(dc)))  # a >= b
+    if 2 * b <= a:
+        return CELL * (b * SQ5 + (a - 2 * b))
+    return CELL * ((a - b) * SQ5 + (2 * b - a) * SQ2)
+
+
+def assert_flyable_path(orc, i: int, j: int) -> None:
+    """Rows are the exact ends and free cell centres joined by legal moves; length = D."""
+    space = orc.space
+    p = orc.path(i, j)
+    assert np.allclose(p[0, :2], orc.points_xy[i]) and np.allclose(p[-1, :2], orc.points_xy[j])
+    assert p[0, 2] == pytest.approx(space.point_altitude_m(*orc.points_xy[i])[0])
+    assert p[-1, 2] == pytest.approx(space.point_altitude_m(*orc.points_xy[j])[0])
+    row, col = space.terrain.rowcol(p[1:-1, 0], p[1:-1, 1])
+    assert space.inside(row, col).all() and not space.blocked[row, col].any()
+    assert np.allclose(np.column_stack(space.terrain.xy(row, col)), p[1:-1, :2])
+    assert np.allclose(space.altitude_m[row, col], p[1:-1, 2])
+    legal = set(moves(space.connectivity))
+    for r, c, dr, dc in zip(row[:-1], col[:-1], np.diff(row), np.diff(col)):
+        assert (dr, dc) in legal
+        for a, b in crossed_cells(dr, dc):
+            assert not space.blocked[r + a, c + b], "path cuts a blocked corner"
+    length = np.linalg.norm(np.diff(p, axis=0), axis=1).sum()
+    assert length == pytest.approx(orc.dist[i, j], rel=1e-9)
+
+
+def test_flat_terrain_gives_the_octile_distance() -> None:
+    space = build_space(terrain(np.full((30, 40), 250.0)), safety_height_m=40)
+    cells = [(3, 4), (3, 30), (25, 7), (20, 38), (10, 10), (0, 0)]
+    orc = compute_oracle(space, points(*cells), names(len(cells)))
+    want = np.array([[octile(r1 - r2, c1 - c2) for r2, c2 in cells] for r1, c1 in cells])
+    assert np.allclose(orc.dist, want, rtol=1e-12)
+
+
+def test_flat_terrain_16_connected_metric() -> None:
+    space = build_space(terrain(np.full((30, 40), 250.0)), safety_height_m=40, connectivity=16)
+    cells = [(3, 4), (3, 30), (25, 7), (20, 38), (10, 10), (4, 5)]
+    orc = compute_oracle(space, points(*cells), names(len(cells)))
+    want = np.array([[metric16(r1 - r2, c1 - c2) for r2, c2 in cells] for r1, c1 in cells])
+    assert np.allclose(orc.dist, want, rtol=1e-12)
+    assert orc.dist[0, 1] < octile(0, 26) + 1e-9 and orc.dist[0, 2] < octile(22, 3)
+
+
+def test_exact_points_add_their_legs_to_the_cell_centres() -> None:
+    space = build_space(terrain(np.full((10, 10), 250.0)), safety_height_m=40)
+    pts = points((1.2, 1.3), (7.6, 4.9), (7.9, 4.6))  # the last two share cell (8, 5)
+    orc = compute_oracle(space, pts, names(3))
+    c = points((1, 1), (8, 5), (8, 5))
+    legs = np.linalg.norm(pts - c, axis=1)
+    assert orc.dist[0, 1] == pytest.approx(legs[0] + octile(7, 4) + legs[1])
+    assert orc.dist[1, 2] == pytest.approx(legs[1] + legs[2])  # through their common centre
+    assert np.all(np.diag(orc.dist) == 0)
+    assert orc.path(1, 1).shape == (1, 3)
+    for i in range(3):
+        for j in range(3):
+            if i != j:
+                assert_flyable_path(orc, i, j)
+
+
+def test_wall_of_no_fly_cells_forces_the_detour() -> None:
+    # Column 10 is blocked on rows 0..14 (the zone sits inside the cells, touching no
+    # neighbour).  From (5, 5) to (5, 15) the path must turn round the wall's end through
+    # (15, 10), entering it straight from (15, 9) because the diagonal from (14, 9) would cut
+    # the wall's corner: 2 x (4 diagonals + 7 straight).
+    space = build_space(terrain(np.full((20, 20), 300.0)), safety_height_m=40,
+                        no_fly=[("wall", box(-1, 10.2, 14.8, 10.8))])
+    assert np.argwhere(space.nofly).tolist() == [[r, 10] for r in range(15)]
+    orc = compute_oracle(space, points((5, 5), (5, 15)), names(2))
+    assert orc.dist[0, 1] == pytest.approx(CELL * (8 * SQ2 + 14))
+    assert_flyable_path(orc, 0, 1)
+    assert_flyable_path(orc, 1, 0)
+    assert at(15, 10) in {tuple(xy) for xy in orc.path(0, 1)[:, :2]}
+
+
+def test_a_diagonal_line_of_blocked_cells_is_a_wall() -> None:
+    # Cells (k, k) blocked: only corner-cutting diagonals could pass between them.
+    elev = np.full((12, 12), 200.0)
+    np.fill_diagonal(elev, np.nan)
+    space = build_space(terrain(elev), safety_height_m=40)
+    with pytest.raises(PlanningError, match=r"task t01 unreachable from task t00: enclosed"):
+        compute_oracle(space, points((2, 8), (8, 2)), names(2))
+    elev[11, 11] = 200.0  # open the far corner: the detour goes round it
+    space = build_space(terrain(elev), safety_height_m=40)
+    orc = compute_oracle(space, points((10, 11), (11, 10)), names(2))
+    assert orc.dist[0, 1] == pytest.approx(2 * CELL)  # via (11, 11), not the 1.41 diagonal
+    assert_flyable_path(orc, 0, 1)
+
+
+def rugged_space(connectivity: int = 8):
+    rng = np.random.default_rng(7)
+    elev = 400 + np.cumsum(np.cumsum(rng.normal(0, 6, size=(40, 50)), 0), 1)
+    elev[rng.random(elev.shape) < 0.03] = np.nan
+    zones = [("quarry", box(10.3, 10.3, 18.6, 12.4)), ("school", box(25, 30, 27.5, 42))]
+    return build_space(terrain(elev), safety_height_m=35, no_fly=zones,
+                       ceiling_amsl_m=float(np.nanpercentile(elev, 95)) + 35,
+                       connectivity=connectivity)
+
+
+def free_points(space, m: int, seed: int) -> np.ndarray:
+    """Random exact points on flyable cells of the largest connected area."""
+    from scipy.sparse.csgraph import connected_components
+
+    rng = np.random.default_rng(seed)
+    _, labels = connected_components(space.graph, directed=False)
+    ok = ~space.blocked.ravel() & (labels == np.bincount(labels[~space.blocked.ravel()]).argmax())
+    rows, cols = space.cell_of(rng.choice(np.flatnonzero(ok), 2 * m, replace=False))
+    x, y = space.terrain.xy(rows, cols)
+    pts = np.column_stack([x, y]) + rng.uniform(-0.45, 0.45, (2 * m, 2)) * CELL
+    # The exact point may still be above the ceiling where its cell is not.
+    keep = [k for k in range(2 * m) if space.why_blocked(*pts[k]) is None]
+    return pts[keep[:m]]
+
+
+@pytest.mark.parametrize("connectivity", [8, 16])
+def test_rugged_terrain_matches_scipy_and_paths_are_flyable(connectivity: int) -> None:
+    space = rugged_space(connectivity)
+    pts = free_points(space, 12, seed=connectivity)
+    orc = compute_oracle(space, pts, names(len(pts)), workers=2)
+    assert np.array_equal(orc.dist, orc.dist.T)
+    grid = dijkstra(space.graph, indices=orc.cells)[:, orc.cells]
+    leg = oracle_mod._legs(space, pts, orc.cells)
+    off = ~np.eye(len(pts), dtype=bool)
+    assert np.allclose((orc.dist - leg[:, None] - leg[None, :])[off], grid[off], rtol=1e-12)
+    for i in range(len(pts)):
+        for j in range(len(pts)):
+            if i != j:
+                assert_flyable_path(orc, i, j)
+        assert np.array_equal(orc.path(i, 0), orc.path(0, i)[::-1])
+
+
+def test_single_worker_gives_the_same_result() -> None:
+    space = rugged_space()
+    pts = free_points(space, 8, seed=1)
+    a = compute_oracle(space, pts, names(len(pts)), cache=False, workers=1)
+    b = compute_oracle(space, pts, names(len(pts)), cache=False, workers=2)
+    assert np.array_equal(a.dist, b.dist) and np.array_equal(a.pair_nodes, b.pair_nodes)
+
+
+@pytest.mark.parametrize(("where", "why"), [
+    ((12, 11), "in no-fly zone 'quarry'"),
+    ((-3, 4), "outside the DEM"),
+])
+def test_blocked_point_is_an_error_naming_it(where, why) -> None:
+    space = rugged_space()
+    pts = np.vstack([free_points(space, 3, seed=2), points(where)])
+    nm = ["vehicle uav1 start", "task t01", "task t02", "task t07"]
+    with pytest.raises(PlanningError, match=f"task t07 at x=.* is {why}"):
+        compute_oracle(space, pts, nm)
+
+
+def test_ceiling_nodata_and_enclosed_points_are_errors_naming_them() -> None:
+    elev = np.full((12, 12), 300.0)
+    elev[2, 2] = 990.0          # above a 1000 m ceiling at H_safety = 40
+    elev[9, 2] = np.nan         # nodata hole
+    ring = [("north", box(6, 6, 7, 9)), ("south", box(8, 6, 9, 9)),
+            ("west", box(7, 6, 8, 7)), ("east", box(7, 8, 8, 9))]
+    space = build_space(terrain(elev), safety_height_m=40, ceiling_amsl_m=1000, no_fly=ring)
+    assert space.nofly.sum() == 8 and not space.blocked[7, 7]  # a free cell nothing reaches
+    ok = at(0, 11)
+    with pytest.raises(PlanningError, match=r"vehicle uav1 start at .* above the ceiling: "
+                                            r"flight altitude 1030 m > ceiling 1000 m"):
+        compute_oracle(space, np.array([at(2, 2), ok]), ["vehicle uav1 start", "task t01"])
+    with pytest.raises(PlanningError, match="task t03 at .* is on a DEM nodata hole"):
+        compute_oracle(space, np.array([ok, at(9, 2)]), ["vehicle uav1 start", "task t03"])
+    with pytest.raises(PlanningError, match="task t07 unreachable from vehicle uav1 start: "
+                                            "enclosed by no-fly zones / ceiling / nodata"):
+        compute_oracle(space, np.array([ok, at(0, 0), at(7, 7)]),
+                       ["vehicle uav1 start", "task t01", "task t07"])
+
+
+def test_cache_hit_returns_the_same_oracle_without_searching(monkeypatch, private_cache) -> None:
+    space = rugged_space()
+    pts = free_points(space, 6, seed=4)
+    first = compute_oracle(space, pts, names(len(pts)))
+    assert not first.from_cache and len(list(private_cache.glob("oracle-*.npz"))) == 1
+
+    def no_search(*args, **kwargs):
+        raise AssertionError("the cache hit searched again")
+
+    monkeypatch.setattr(oracle_mod, "_search", no_search)
+    again = compute_oracle(space, pts, ["vehicle a start"] + names(len(pts) - 1))
+    assert again.from_cache
+    assert np.array_equal(again.dist, first.dist)
+    assert again.names[0] == "vehicle a start"
+    for i, j in [(0, 1), (3, 2), (5, 0)]:
+        assert np.array_equal(again.path(i, j), first.path(i, j))
+    # Anything that changes the distances misses the cache.
+    with pytest.raises(AssertionError, match="searched again"):
+        compute_oracle(space, pts[::-1], names(len(pts)))
+    with pytest.raises(AssertionError, match="searched again"):
+        compute_oracle(rugged_space(16), pts, names(len(pts)))
+
+
+def test_damaged_cache_file_is_recomputed(private_cache) -> None:
+    space = rugged_space()
+    pts = free_points(space, 4, seed=5)
+    first = compute_oracle(space, pts, names(len(pts)))
+    (cached,) = private_cache.glob("oracle-*.npz")
+    cached.write_bytes(b"not a zip file")
+    again = compute_oracle(space, pts, names(len(pts)))
+    assert not again.from_cache and np.array_equal(again.dist, first.dist)
+    assert compute_oracle(space, pts, names(len(pts))).from_cache
+
+
+def test_progress_bar_on_stderr(capsys) -> None:
+    space = rugged_space()
+    compute_oracle(space, free_points(space, 4, seed=6), names(4), cache=False, progress=True)
+    err = capsys.readouterr().err
+    assert "oracle" in err and "3/3" in err
+
+
+def test_shipped_dem_end_to_end(repo_root: Path) -> None:
+    t = load_terrain(repo_root / "dem" / "jacksboro.tif")
+    lat, lon = np.array([36.70, 36.66, 36.69, 36.64]), np.array([-84.38, -84.30, -84.22, -84.12])
+    x, y = t.to_xy(lat, lon)
+    zx, zy = t.to_xy(np.array([36.69, 36.69, 36.66, 36.66]), np.array([-84.27, -84.24, -84.24, -84.27]))
+    space = build_space(t, safety_height_m=40, ceiling_amsl_m=1000,
+                        no_fly=[("quarry", np.column_stack([zx, zy]))])
+    nm = ["vehicle uav1 start", "task t01", "task t02", "task t03"]
+    orc = compute_oracle(space, np.column_stack([x, y]), nm)
+    crow = np.hypot(x[:, None] - x[None, :], y[:, None] - y[None, :])
+    assert (orc.dist >= crow - 1e-6).all() and np.array_equal(orc.dist, orc.dist.T)
+    for i, j in [(0, 3), (3, 0), (1, 2)]:
+        assert_flyable_path(orc, i, j)
+        assert (orc.path(i, j)[:, 2] <= 1000 + 1e-9).all()
