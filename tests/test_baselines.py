@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from gcs_planner.planners import check_routes, methods, solve
-from gcs_planner.planners.baselines._common import Insertion, mst_edges, two_opt
+from gcs_planner.planners.baselines._common import Insertion, mst_edges, randomized_two_opt
 from gcs_planner.planners.baselines.christofides_clustering import (
     christofides_cycle,
     min_weight_perfect_matching,
@@ -148,10 +148,11 @@ def test_christofides_within_three_halves_of_optimum() -> None:
 def test_two_opt_untangles_and_respects_asymmetry() -> None:
     xy = np.array([[0, 0], [1, 0], [3, 0], [2, 0], [4, 0]], float)
     dist = np.linalg.norm(xy[:, None] - xy[None], axis=2)
-    assert two_opt(dist, 0, [1, 2, 3, 4], closed=False) == [1, 3, 2, 4]
+    rng = np.random.default_rng(0)
+    assert randomized_two_opt(dist, 0, [1, 2, 3, 4], False, rng) == [1, 3, 2, 4]
     # going "backwards" along the line costs 10x: the reversal must not look free
     asym = np.where(xy[:, None, 0] > xy[None, :, 0], 10.0, 1.0) * dist
-    out = two_opt(asym, 0, [4, 3, 2, 1], closed=False)
+    out = randomized_two_opt(asym, 0, [4, 3, 2, 1], False, rng)
     assert route_length(asym, 0, out) == pytest.approx(4.0)
 
 
@@ -170,3 +171,17 @@ def test_insertion_cache_matches_recomputation() -> None:
                 for p in range(len(state.routes[k]) + 1)
             ) - route_length(dist, k, state.routes[k], closed)
             assert state.cost[6, k] == pytest.approx(best_direct)
+
+
+def test_insertion_cache_agrees_with_single_cheapest_insertion() -> None:
+    from gcs_planner.planners.moves import cheapest_insertion
+
+    dist = euclidean(15, seed=10, asymmetric=True)
+    for closed in (False, True):
+        state = Insertion(dist, 3, closed)
+        for t in (4, 9, 12, 6, 8):
+            state.insert(t, t % 3)
+        for t in np.flatnonzero(state.unassigned):
+            for k in range(3):
+                _, added = cheapest_insertion(dist, k, state.routes[k], int(t), closed)
+                assert state.cost[t, k] == pytest.approx(added)

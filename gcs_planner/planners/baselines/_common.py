@@ -2,9 +2,11 @@
 
 Every baseline works on the matrix layout of :mod:`gcs_planner.planners.objective` (nodes
 0..K-1 the starts, K..K+N-1 the tasks) and returns routes of task nodes.  The pieces here are
-the textbook building blocks the baselines combine: nearest-neighbour ordering, cheapest
-insertion with cached per-route insertion costs, single-linkage/MST helpers, assigning task
-groups to vehicles with the Hungarian method, and (randomised) open 2-opt.
+the textbook building blocks the baselines combine beyond those of
+:mod:`gcs_planner.planners.moves` (nearest-neighbour order, best-improvement 2-opt, single
+cheapest insertion): cheapest insertion of *all* open tasks at once with cached per-route
+costs, MST helpers, assigning task groups to vehicles with the Hungarian method, and the
+randomised first-improvement open 2-opt of GRASP.
 
 All of them respect ``closed`` (the leg back to the start counts) and use the matrix as given
 (``dist[a, b]`` is the cost of flying from a to b), so they are correct on asymmetric matrices.
@@ -20,24 +22,11 @@ from scipy.optimize import linear_sum_assignment
 from scipy.sparse.csgraph import minimum_spanning_tree
 
 
-def nn_order(dist: np.ndarray, start: int, tasks: Sequence[int]) -> list[int]:
-    """Nearest-neighbour order of ``tasks`` from ``start`` (ties: the lower node index).
-
-    O(m^2) for m tasks.
-    """
-    left = np.asarray(sorted(tasks), dtype=np.int64)
-    order: list[int] = []
-    cur = start
-    while left.size:
-        i = int(np.argmin(dist[cur, left]))
-        cur = int(left[i])
-        order.append(cur)
-        left = np.delete(left, i)
-    return order
-
-
 class Insertion:
     """Routes under construction with cached cheapest-insertion costs.
+
+    The batched, vectorised form of :func:`gcs_planner.planners.moves.cheapest_insertion`:
+    one numpy update prices every open task at every position of a route.
 
     ``cost[t, k]`` is the smallest increase of route ``k``'s length when task node ``t`` is
     inserted into it (at position ``pos[t, k]``); only the column of the route that changed is
@@ -188,9 +177,12 @@ def _two_opt_pass(dist: np.ndarray, nodes: np.ndarray, closed: bool, pairs: np.n
     return improved
 
 
-def two_opt(dist: np.ndarray, start: int, route: Sequence[int], closed: bool,
-            rng: np.random.Generator | None = None) -> list[int]:
-    """Open-path 2-opt of one route until no reversal shortens it.
+def randomized_two_opt(dist: np.ndarray, start: int, route: Sequence[int], closed: bool,
+                       rng: np.random.Generator) -> list[int]:
+    """Randomised first-improvement open 2-opt of one route until no reversal shortens it.
+
+    (The deterministic best-improvement variant is
+    :func:`gcs_planner.planners.moves.two_opt_path`.)
 
     Parameters
     ----------
@@ -201,9 +193,9 @@ def two_opt(dist: np.ndarray, start: int, route: Sequence[int], closed: bool,
         Task nodes in order.
     closed : bool
         Include the leg back to the start.
-    rng : numpy Generator or None
-        If given, each pass scans the candidate reversals in a random order (the randomised
-        2-opt of GRASP); otherwise in lexicographic order (deterministic).
+    rng : numpy Generator
+        Each pass scans the candidate reversals in a fresh random order and applies every
+        improving one it meets (the randomised 2-opt of GRASP).
 
     Returns
     -------
@@ -218,7 +210,7 @@ def two_opt(dist: np.ndarray, start: int, route: Sequence[int], closed: bool,
     keep = ii >= 1
     pairs = np.column_stack([ii[keep], jj[keep]]).astype(np.int64)
     while True:
-        order = pairs[rng.permutation(len(pairs))] if rng is not None else pairs
-        if not _two_opt_pass(dist, nodes, closed, np.ascontiguousarray(order)):
+        order = np.ascontiguousarray(pairs[rng.permutation(len(pairs))])
+        if not _two_opt_pass(dist, nodes, closed, order):
             break
     return [int(t) for t in nodes[1:]]

@@ -24,7 +24,7 @@ import numpy as np
 
 from .. import PlannerResult, register
 from ..objective import better, evaluate
-from ._common import Insertion, two_opt
+from ._common import Insertion, randomized_two_opt
 
 RESTARTS = 32
 BETA = 0.25
@@ -52,7 +52,7 @@ def grasp_2opt(dist: np.ndarray, n_vehicles: int, *, alpha: float, seed: int,
     best, best_key = None, None
     for _ in range(RESTARTS):
         routes = grasp_construct(dist, n_vehicles, alpha, closed, rng)
-        routes = [two_opt(dist, k, r, closed, rng) for k, r in enumerate(routes)]
+        routes = [randomized_two_opt(dist, k, r, closed, rng) for k, r in enumerate(routes)]
         J, total, makespan, _ = evaluate(dist, routes, alpha, closed)
         if best_key is None or better((J, makespan, total), best_key):
             best, best_key = routes, (J, makespan, total)

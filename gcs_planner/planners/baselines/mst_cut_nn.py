@@ -19,7 +19,8 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from .. import PlannerResult, register
-from ._common import assign_groups, mst_edges, nn_order, symmetrised
+from ..moves import nearest_neighbour_order
+from ._common import assign_groups, mst_edges, symmetrised
 
 
 @register("mst_cut_nn")
@@ -38,4 +39,4 @@ def mst_cut_nn(dist: np.ndarray, n_vehicles: int, *, alpha: float, seed: int,
     _, label = connected_components(graph, directed=False)
     groups = [list(K + np.flatnonzero(label == c)) for c in range(label.max() + 1)]
     routes = assign_groups(dist, K, groups)
-    return PlannerResult([nn_order(dist, k, r) for k, r in enumerate(routes)])
+    return PlannerResult([nearest_neighbour_order(dist, k, r) for k, r in enumerate(routes)])

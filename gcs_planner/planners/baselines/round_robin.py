@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import PlannerResult, register
-from ._common import nn_order
+from ..moves import nearest_neighbour_order
 
 
 @register("round_robin")
@@ -27,5 +27,5 @@ def round_robin(dist: np.ndarray, n_vehicles: int, *, alpha: float, seed: int,
     tasks = K + rng.permutation(dist.shape[0] - K)
     first = int(rng.integers(K))
     owner = (first + np.arange(tasks.size)) % K
-    routes = [nn_order(dist, k, tasks[owner == k]) for k in range(K)]
+    routes = [nearest_neighbour_order(dist, k, tasks[owner == k]) for k in range(K)]
     return PlannerResult(routes)
