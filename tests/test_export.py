@@ -67,7 +67,7 @@ HOME_AMSL = 312.25
 H_SAFETY = 40.0
 # A route over rising and falling ground: start, a valley waypoint, two tasks, a ridge.
 ROUTE = [
-    Wp(33.2183472, -98.1567891, HOME_AMSL + H_SAFETY, HOME_AMSL),
+    Wp(33.2183472, -98.1567891, HOME_AMSL + H_SAFETY, HOME_AMSL, "home"),
     Wp(33.2201234, -98.1512345, 295.5 + H_SAFETY, 295.5),
     Wp(33.2256789, -98.1498765, 340.123456789 + H_SAFETY, 340.123456789, "ridge-1"),
     Wp(33.2302468, -98.1444444, 401.75 + H_SAFETY + 3.0, 401.75),
@@ -116,6 +116,14 @@ def test_speed_hold_and_takeoff_override():
     holds = {(it.lat_deg, it.lon_deg): it.param1 for it in items[3:-1]}
     for wp in ROUTE[1:]:
         assert holds[(wp.lat_deg, wp.lon_deg)] == (3.0 if wp.task else 0.0)
+
+
+def test_closed_route_return_home_is_not_a_task():
+    closed = ROUTE + [ROUTE[0]]
+    items = route_items(closed, hold_s=5.0, end="land")
+    assert items[-2].param1 == 0.0 and (items[-2].lat_deg, items[-2].lon_deg) == (
+        ROUTE[0].lat_deg, ROUTE[0].lon_deg)
+    assert [it.param1 for it in items[2:-2]] == [0.0, 5.0, 0.0, 5.0]
 
 
 def test_vehicle_without_tasks_gets_only_home():

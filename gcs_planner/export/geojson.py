@@ -2,7 +2,8 @@
 
 One feature per vehicle: a LineString through its waypoints (a Point when the vehicle has
 no task and never leaves its start), properties ``vehicle``, ``length_m``, ``tasks`` (in
-visiting order); then one Point per task with ``name`` and ``vehicle``.  Coordinates are
+visiting order); then one Point per task of ``route.tasks`` (where its waypoint is) with
+``name`` and ``vehicle``.  Coordinates are
 ``[lon, lat, alt AMSL m]`` as RFC 7946 orders them, 8 decimals (~1 mm).
 """
 
@@ -38,6 +39,7 @@ def routes_geojson(routes: Sequence[RouteLike]) -> dict[str, Any]:
     task_points: list[dict[str, Any]] = []
     for route in routes:
         name = str(getattr(route.vehicle, "name", route.vehicle))
+        tasks = set(route.tasks)  # not the start's "home" label
         coords = [_position(wp) for wp in route.waypoints]
         geometry = ({"type": "LineString", "coordinates": coords} if len(coords) > 1
                     else {"type": "Point", "coordinates": coords[0]})
@@ -47,7 +49,7 @@ def routes_geojson(routes: Sequence[RouteLike]) -> dict[str, Any]:
         task_points += [{"type": "Feature",
                          "geometry": {"type": "Point", "coordinates": _position(wp)},
                          "properties": {"name": wp.task, "vehicle": name}}
-                        for wp in route.waypoints if wp.task is not None]
+                        for wp in route.waypoints if wp.task in tasks]
     return {"type": "FeatureCollection", "features": features + task_points}
 
 

@@ -228,7 +228,8 @@ def route_items(
     speed_mps : float, optional
         When given, a DO_CHANGE_SPEED (ground speed) follows the take-off.
     hold_s : float
-        Hold time (param1) at task waypoints.
+        Hold time (param1) at task waypoints (those with a ``task`` other than the
+        start's label, which a closed route's final waypoint repeats).
     acceptance_radius_m : float
         Acceptance radius (param2) of every waypoint; 0 = the autopilot's default
         (ArduPilot ``WPNAV_RADIUS``, PX4 ``NAV_ACC_RAD``).
@@ -289,7 +290,8 @@ def route_items(
         items.append(item(CMD_DO_CHANGE_SPEED, FRAME_MISSION, 0.0, 0.0, 0.0,
                           1.0, float(speed_mps), -1.0, 0.0))
     for wp in waypoints[1:]:
-        hold = hold_s if wp.task is not None else 0.0
+        # stitch labels the start and a closed route's return to it "home": not a task.
+        hold = hold_s if wp.task is not None and wp.task != start.task else 0.0
         items.append(item(CMD_NAV_WAYPOINT, mav_frame, wp.lat_deg, wp.lon_deg,
                           alt_in_frame(wp.alt_amsl_m, wp.ground_m), hold, acceptance_radius_m))
     last = waypoints[-1]
