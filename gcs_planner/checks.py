@@ -1,0 +1,671 @@
+"""Pre-flight checks of what is about to be flown: ours, or any ``.waypoints`` / ``.plan``.
+
+Every check flies the mission items through the flight model of
+:mod:`gcs_planner.separation` (straight legs, altitude interpolated in the file's frame,
+vertical takeoff and landing, the vehicle's speeds) over the DEM, sampled at <= half the DEM
+cell, and reports each failure with the vehicle, the item (a leg is named by the item it flies
+to), the position and the value against its limit:
+
+========== ===========================================================================
+sanity     sequence numbers 0..n-1, supported commands and frames, finite values, lat/lon
+           ranges, a home item, an altitude reference on every go-to item, the item count
+           within the vehicle's ``capacity``
+home       item 0's altitude against the DEM under it (relative altitudes hang from it)
+clearance  height above the terrain of every leg >= the minimum (default: the mission's
+           H_safety minus a tolerance; paper Sec. III, z = h + H_safety); the takeoff climb
+           and the landing descent are exempt
+low_agl    a warning for any waypoint under 5 m above the ground
+ceiling    altitude AMSL along every leg <= the mission's ``ceiling_amsl_m``
+max_agl    height above ground along every leg <= the mission's ``max_agl_m``
+no_fly     no waypoint inside a no-fly zone and no leg crossing one (exact segment-polygon
+           intersection in metres, not only the vertices)
+coverage   every sample over valid DEM data: nodata, or a run of exact zeros where the
+           terrain around is high (a void filled with 0, not sea level), is a hole
+tasks      every task of the mission within ``task_radius_m`` of some vehicle's waypoint
+endurance  3D length and flight time (cruise speed, climb rate, holds) within
+           ``(1 - reserve)`` of ``max_range_m`` / ``max_flight_time_s``
+separation every pair of vehicles closer than ``min_separation_m`` horizontally while closer
+           than ``min_vertical_m`` vertically on a common clock
+========== ===========================================================================
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+import scipy.ndimage
+
+from . import items as mi
+from .errors import DemError, MissionError
+from .mission import no_fly_xy
+from .export.items import SUPPORTED_COMMANDS, home_problem, item_problem
+from .separation import (
+    ALTITUDE_FRAMES,
+    CLIMB,
+    CRUISE,
+    DESCENT,
+    FLOWN_COMMANDS,
+    GOTO_COMMANDS,
+    HOLD,
+    FlownPath,
+    VehicleMission,
+    deconflict,
+    find_conflicts,
+    fly_mission,
+    resolve_vehicle,
+)
+
+if TYPE_CHECKING:
+    from .mission import Mission, Vehicle
+    from .terrain import Terrain
+
+__all__ = ["CHECKS", "CheckReport", "Finding", "VehicleMission", "deconflict", "run_checks"]
+
+CHECKS: tuple[str, ...] = ("sanity", "home", "clearance", "low_agl", "ceiling", "max_agl",
+                           "no_fly", "coverage", "tasks", "endurance", "separation")
+LOW_AGL_WARN_M = 5.0          # a waypoint this close to the ground earns a warning
+HOME_ALT_TOLERANCE_M = 10.0   # item 0 altitude vs the DEM under it
+ZERO_VOID_SURROUND_M = 30.0   # a run of exact zeros whose rim has this median height is a void
+DEFAULT_MAX_AGL_M = 120.0     # the mission schema's default (and the usual legal limit)
+
+
+@dataclass(frozen=True)
+class Finding:
+    """One result of one check.
+
+    Attributes
+    ----------
+    check : str
+        One of :data:`CHECKS`.
+    status : {"pass", "fail", "warn"}
+    vehicle : str or None
+    item : int or None
+        The item's seq; a leg is named by the item it flies to.
+    lat_deg, lon_deg : float or None
+        Where (the worst point of a leg, the entry into a zone, the closest approach).
+    value, limit : float or None
+        The measured value and the limit it was held to, in ``unit``.
+    unit : str
+    message : str
+        One line a person can act on.
+    other : str or None
+        The second vehicle of a separation finding.
+    time_s : float or None
+        Mission clock time (separation).
+    """
+
+    check: str
+    status: str
+    vehicle: str | None
+    item: int | None
+    lat_deg: float | None
+    lon_deg: float | None
+    value: float | None
+    limit: float | None
+    unit: str
+    message: str
+    other: str | None = None
+    time_s: float | None = None
+
+
+@dataclass
+class CheckReport:
+    """All findings of one run, plus the flown paths (for the profile plots).
+
+    Attributes
+    ----------
+    findings : list of Finding
+    paths : dict of str to FlownPath
+        The flown path of each vehicle whose items could be flown.
+    min_clearance_m : float
+        The clearance floor the paths were held to.
+    """
+
+    findings: list[Finding] = field(default_factory=list)
+    paths: dict[str, FlownPath] = field(default_factory=dict)
+    min_clearance_m: float = 0.0
+
+    @property
+    def passed(self) -> bool:
+        """True when no finding failed (warnings do not fail a mission)."""
+        return not any(f.status == "fail" for f in self.findings)
+
+    def failed(self, check: str | None = None) -> list[Finding]:
+        """The failing findings, of one check or all."""
+        return [f for f in self.findings if f.status == "fail" and check in (None, f.check)]
+
+    def to_text(self) -> str:
+        """The human report: one line per finding, then the verdict."""
+        lines = [f"{'STATUS':<6} {'CHECK':<10} {'VEHICLE':<12} {'ITEM':>4} {'LAT':>11} "
+                 f"{'LON':>12} {'VALUE':>11}  MESSAGE"]
+        order = {c: i for i, c in enumerate(CHECKS)}
+        for f in sorted(self.findings, key=lambda f: (order.get(f.check, 99), f.vehicle or "")):
+            pos = (f"{f.lat_deg:11.6f} {f.lon_deg:12.6f}" if f.lat_deg is not None
+                   else f"{'':11} {'':12}")
+            val = f"{f.value:.1f} {f.unit}" if f.value is not None else ""
+            item = "" if f.item is None else str(f.item)
+            lines.append(f"{f.status.upper():<6} {f.check:<10} {f.vehicle or '-':<12} "
+                         f"{item:>4} {pos} {val:>11}  {f.message}")
+        failed = self.failed()
+        warned = [f for f in self.findings if f.status == "warn"]
+        if failed:
+            checks = sorted({f.check for f in failed}, key=lambda c: order.get(c, 99))
+            verdict = (f"FAIL: {len(failed)} failure(s) in {', '.join(checks)}; "
+                       f"{len(warned)} warning(s); do not fly this mission")
+        else:
+            verdict = f"PASS: all checks passed; {len(warned)} warning(s)"
+        return "\n".join(lines + [verdict]) + "\n"
+
+    def to_json(self) -> str:
+        """The report for machines: ``{"passed", "min_clearance_m", "vehicles", "findings"}``."""
+        vehicles = [{"name": p.name, "length_m": round(p.length_m, 2),
+                     "duration_s": round(p.duration_s, 2),
+                     "min_clearance_m": _round(_cruise_min(p, p.agl_m)),
+                     "notes": list(p.notes)} for p in self.paths.values()]
+        findings = [{k: (_round(v) if isinstance(v, float) else v) for k, v in asdict(f).items()}
+                    for f in self.findings]
+        return json.dumps({"passed": self.passed, "min_clearance_m": _round(self.min_clearance_m),
+                           "vehicles": vehicles, "findings": findings}, indent=2) + "\n"
+
+
+def _round(v: float | None) -> float | None:
+    return None if v is None or not math.isfinite(v) else round(v, 6)
+
+
+def _cruise_min(path: FlownPath, values: np.ndarray) -> float:
+    """Smallest finite value over the samples of cruise legs (inf if none)."""
+    mask = _cruise_mask(path) & np.isfinite(values)
+    return float(values[mask].min()) if mask.any() else math.inf
+
+
+def _cruise_mask(path: FlownPath) -> np.ndarray:
+    """Samples on which clearance is held: everything but the takeoff climb and landing."""
+    return ~np.isin(path.seg_kind[path.seg], (CLIMB, DESCENT))
+
+
+class _Context:
+    """What every check needs: the terrain, the mission and the lat/lon of metric points."""
+
+    def __init__(self, terrain: Terrain, mission: Mission | None) -> None:
+        self.terrain = terrain
+        self.mission = mission
+        self.findings: list[Finding] = []
+
+    def latlon(self, x: float, y: float) -> tuple[float, float]:
+        lat, lon = self.terrain.to_latlon(np.array([x]), np.array([y]))
+        return float(lat[0]), float(lon[0])
+
+    def add(self, check: str, status: str, vehicle: str | None, message: str, *,
+            item: int | None = None, xy: tuple[float, float] | None = None,
+            latlon: tuple[float, float] | None = None, value: float | None = None,
+            limit: float | None = None, unit: str = "m", **extra: object) -> None:
+        if xy is not None:
+            latlon = self.latlon(*xy)
+        lat, lon = latlon if latlon is not None else (None, None)
+        self.findings.append(Finding(check, status, vehicle, item, lat, lon,
+                                     None if value is None else float(value),
+                                     None if limit is None else float(limit), unit, message,
+                                     **extra))  # type: ignore[arg-type]
+
+
+def run_checks(missions: Sequence[VehicleMission], terrain: Terrain,
+               mission: Mission | None = None, *, min_clearance_m: float | None = None,
+               tolerance_m: float = 1.0, task_radius_m: float = 5.0,
+               time_step_s: float = 0.5) -> CheckReport:
+    """Run every pre-flight check on the missions of a team.
+
+    Parameters
+    ----------
+    missions : sequence of VehicleMission
+        One per vehicle; item 0 of each is home.
+    terrain : Terrain
+        The DEM the missions fly over (native resolution is the strictest test).
+    mission : Mission, optional
+        Safety height, ceiling, max AGL, no-fly zones, tasks, separation minima and the
+        vehicles' speeds and limits.  Without it the mission-level checks (tasks,
+        no-fly, ceiling, endurance limits, separation) are reported as not checked.
+    min_clearance_m : float, optional
+        The clearance floor; default ``mission.safety_height_m - tolerance_m``.
+    tolerance_m : float
+        Slack under H_safety for the default floor (straight legs between stitched
+        waypoints, rounding of the files).
+    task_radius_m : float
+        A task is visited when a waypoint lies within this horizontal distance.
+    time_step_s : float
+        Clock step of the separation check.
+
+    Returns
+    -------
+    CheckReport
+
+    Raises
+    ------
+    MissionError
+        Neither ``mission`` nor ``min_clearance_m`` gives a clearance floor.
+    DemError
+        A waypoint lies outside the DEM: the DEM does not cover the mission.
+    """
+    if min_clearance_m is None:
+        if mission is None:
+            raise MissionError("no minimum terrain clearance: give the mission file (its "
+                               "safety_height_m) or a minimum clearance (--min-clearance)")
+        min_clearance_m = float(mission.safety_height_m) - tolerance_m
+    ctx = _Context(terrain, mission)
+    report = CheckReport(min_clearance_m=float(min_clearance_m))
+    holes = _holes(terrain)
+    zones = no_fly_xy(mission, terrain) if mission is not None else []
+    flown: list[tuple[VehicleMission, Vehicle, FlownPath]] = []
+    for vm in missions:
+        vehicle = resolve_vehicle(vm, mission)
+        if not _sanity(ctx, vm, vehicle):
+            continue
+        _require_coverage(terrain, vm)
+        path = fly_mission(vm, terrain, vehicle)
+        report.paths[vm.name] = path
+        flown.append((vm, vehicle, path))
+        _home(ctx, vm, path)
+        _clearance(ctx, path, float(min_clearance_m))
+        _low_agl(ctx, path)
+        _ceiling_and_agl(ctx, path)
+        _no_fly(ctx, vm, path, zones)
+        _coverage(ctx, path, holes)
+        _endurance(ctx, path, vehicle)
+    _tasks(ctx, [(vm, p) for vm, _, p in flown], task_radius_m)
+    _separation(ctx, [p for *_, p in flown], [v for _, v, _ in flown], time_step_s)
+    report.findings = ctx.findings
+    return report
+
+
+# -- sanity -----------------------------------------------------------------------------------
+
+def _sanity(ctx: _Context, vm: VehicleMission, vehicle: Vehicle) -> bool:
+    """Mission file sanity; False when the items cannot be flown at all (no home)."""
+    name = vm.name
+    bad = 0
+    problem = home_problem(vm.items)
+    if problem is None and not _has_position(vm.items[0]):
+        problem = "home item (seq 0) has no position (lat/lon 0, 0)"
+    if problem is not None:
+        ctx.add("sanity", "fail", name, f"{problem}; the checker cannot fly this mission",
+                item=0)
+        return False
+    for i, it in enumerate(vm.items):
+        issue = None
+        if it.seq != i:
+            issue = f"item {i} has seq {it.seq}; items must be numbered 0..n-1 in order"
+        elif (p := item_problem(it)) is not None:
+            issue = f"item {i} {p[0]}: {p[1]}"
+        elif it.command not in FLOWN_COMMANDS and it.command != mi.CMD_DO_JUMP:
+            issue = f"item {i}: command {it.command} is not flown by the checker"
+        elif i > 0 and it.command in GOTO_COMMANDS and it.frame not in ALTITUDE_FRAMES:
+            issue = (f"item {i}: {SUPPORTED_COMMANDS[it.command]} in frame {it.frame} has no "
+                     "altitude reference; use frame 0, 3 or 10")
+        elif i > 0 and it.command in GOTO_COMMANDS and not _has_position(it):
+            issue = f"item {i}: {SUPPORTED_COMMANDS[it.command]} at lat/lon 0, 0 (no position)"
+        if issue is not None:
+            bad += 1
+            ctx.add("sanity", "fail", name, issue, item=i,
+                    latlon=(it.lat_deg, it.lon_deg) if _has_position(it) else None)
+    capacity = getattr(vehicle, "capacity", None)
+    if capacity is not None and len(vm.items) > capacity:
+        bad += 1
+        ctx.add("sanity", "fail", name, f"{len(vm.items)} items exceed the autopilot's capacity "
+                f"of {capacity}; split the route or simplify it", value=len(vm.items),
+                limit=capacity, unit="items")
+    if not bad:
+        ctx.add("sanity", "pass", name, f"{len(vm.items)} items, home at seq 0, all supported"
+                + (f", within capacity {capacity}" if capacity is not None else ""),
+                value=len(vm.items), limit=capacity, unit="items",
+                latlon=(vm.items[0].lat_deg, vm.items[0].lon_deg))
+    return True
+
+
+def _has_position(it: mi.MissionItem) -> bool:
+    return (math.isfinite(it.lat_deg) and math.isfinite(it.lon_deg)
+            and -90 <= it.lat_deg <= 90 and -180 <= it.lon_deg <= 180
+            and not (it.lat_deg == 0 and it.lon_deg == 0))
+
+
+def _require_coverage(terrain: Terrain, vm: VehicleMission) -> None:
+    """Bad input (exit 2) when a waypoint is off the DEM altogether."""
+    pts = [it for it in vm.items if it.command in GOTO_COMMANDS | {mi.CMD_NAV_LAND}
+           and _has_position(it)]
+    lat = np.array([it.lat_deg for it in pts])
+    lon = np.array([it.lon_deg for it in pts])
+    x, y = terrain.to_xy(lat, lon)
+    outside = np.flatnonzero(~terrain.contains(x, y))
+    if outside.size:
+        it = pts[outside[0]]
+        dem = terrain.path or "the DEM"
+        raise DemError(f"{dem} does not cover vehicle {vm.name} item {it.seq} at "
+                       f"({it.lat_deg:.6f}, {it.lon_deg:.6f}); it covers "
+                       f"{terrain.describe_extent()}: give the DEM of the mission's area")
+
+
+# -- per-vehicle checks ---------------------------------------------------------------------
+
+def _per_segment(path: FlownPath, values: np.ndarray, mask: np.ndarray, worst: str
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """(worst value, sample index of it) per segment over masked samples (inf/-inf if none)."""
+    fill = np.inf if worst == "min" else -np.inf
+    v = np.where(mask & np.isfinite(values), values, fill)
+    starts = path.seg_starts()
+    red = np.minimum if worst == "min" else np.maximum
+    best = red.reduceat(v, starts)
+    # Index of the worst sample of each segment: the first sample attaining it.
+    at = np.where(v == best[path.seg], np.arange(v.size), v.size)
+    return best, np.minimum.reduceat(at, starts)
+
+
+def _leg(path: FlownPath, g: int) -> str:
+    kind = int(path.seg_kind[g])
+    if kind == HOLD:
+        return f"hold at item {path.seg_item[g]}"
+    if kind in (CLIMB, DESCENT):
+        return f"{'climb' if kind == CLIMB else 'descent'} to item {path.seg_item[g]}"
+    return f"leg {path.seg_from[g]}->{path.seg_item[g]}"
+
+
+def _home(ctx: _Context, vm: VehicleMission, path: FlownPath) -> None:
+    ground = path.ground_m[0]
+    home = vm.items[0]
+    where = (home.lat_deg, home.lon_deg)
+    if not math.isfinite(ground):
+        return  # coverage reports the hole under home
+    diff = path.home_amsl_m - ground
+    status = "warn" if abs(diff) > HOME_ALT_TOLERANCE_M else "pass"
+    advice = ("; relative altitudes are measured from where the vehicle arms: check item 0"
+              if status == "warn" else "")
+    ctx.add("home", status, vm.name, f"home altitude {path.home_amsl_m:.1f} m AMSL, DEM ground "
+            f"{ground:.1f} m ({diff:+.1f} m){advice}", item=0, latlon=where, value=diff,
+            limit=HOME_ALT_TOLERANCE_M)
+
+
+def _clearance(ctx: _Context, path: FlownPath, floor_m: float) -> None:
+    """Terrain clearance along every leg (paper Sec. III: z = h + H_safety)."""
+    agl = path.agl_m
+    worst, idx = _per_segment(path, agl, _cruise_mask(path), "min")
+    bad = np.flatnonzero(worst < floor_m)
+    for g in bad:
+        k = idx[g]
+        ctx.add("clearance", "fail", path.name,
+                f"{_leg(path, g)} clears the terrain by {worst[g]:.1f} m, below the "
+                f"{floor_m:.1f} m minimum: raise item {path.seg_item[g]} or add a waypoint",
+                item=int(path.seg_item[g]), xy=(path.x_m[k], path.y_m[k]), value=worst[g],
+                limit=floor_m)
+    if not bad.size and np.isfinite(worst).any():
+        g = int(np.argmin(worst))
+        k = idx[g]
+        ctx.add("clearance", "pass", path.name,
+                f"lowest clearance {worst[g]:.1f} m on {_leg(path, g)} (minimum {floor_m:.1f} m)",
+                item=int(path.seg_item[g]), xy=(path.x_m[k], path.y_m[k]), value=worst[g],
+                limit=floor_m)
+
+
+def _low_agl(ctx: _Context, path: FlownPath) -> None:
+    """Warn for a waypoint under 5 m above the ground (the end of each leg and climb)."""
+    ends = path.seg_ends()
+    kinds = path.seg_kind
+    agl = path.agl_m[ends]
+    pts = np.flatnonzero(((kinds == CRUISE) | (kinds == CLIMB)) & np.isfinite(agl))
+    low = pts[agl[pts] < LOW_AGL_WARN_M]
+    for g in low:
+        k = ends[g]
+        ctx.add("low_agl", "warn", path.name,
+                f"item {path.seg_item[g]} is {agl[g]:.1f} m above the ground (under "
+                f"{LOW_AGL_WARN_M:.0f} m)", item=int(path.seg_item[g]),
+                xy=(path.x_m[k], path.y_m[k]), value=agl[g], limit=LOW_AGL_WARN_M)
+
+
+def _ceiling_and_agl(ctx: _Context, path: FlownPath) -> None:
+    """Max altitude AMSL and max height above ground along every leg."""
+    mission = ctx.mission
+    # The tops of the takeoff climb and the landing descent are samples of the adjacent legs.
+    cruise = _cruise_mask(path)
+    limits = [("max_agl", path.agl_m, getattr(mission, "max_agl_m", DEFAULT_MAX_AGL_M),
+               "above the ground", "lower item {item}")]
+    ceiling = getattr(mission, "ceiling_amsl_m", None)
+    if ceiling is not None:
+        limits.append(("ceiling", path.z_m, ceiling, "AMSL", "lower item {item}"))
+    else:
+        ctx.add("ceiling", "pass", path.name,
+                "no ceiling_amsl_m in the mission" if mission is not None
+                else "not checked: no mission file")
+    for check, values, limit, what, advice in limits:
+        worst, idx = _per_segment(path, values, cruise, "max")
+        bad = np.flatnonzero(worst > limit)
+        for g in bad:
+            k = idx[g]
+            item = int(path.seg_item[g])
+            ctx.add(check, "fail", path.name,
+                    f"{_leg(path, g)} reaches {worst[g]:.1f} m {what}, above the "
+                    f"{limit:.1f} m limit: {advice.format(item=item)}", item=item,
+                    xy=(path.x_m[k], path.y_m[k]), value=worst[g], limit=limit)
+        if not bad.size and np.isfinite(worst).any():
+            g = int(np.argmax(worst))
+            k = idx[g]
+            ctx.add(check, "pass", path.name,
+                    f"highest {worst[g]:.1f} m {what} on {_leg(path, g)} (limit {limit:.1f} m)",
+                    item=int(path.seg_item[g]), xy=(path.x_m[k], path.y_m[k]),
+                    value=worst[g], limit=limit)
+
+
+def _holes(terrain: Terrain) -> np.ndarray:
+    """Cells that are holes in the DEM: nodata, and voids filled with exact zeros.
+
+    A connected run of exact 0 m cells whose rim (the cells around it) has a median height
+    above :data:`ZERO_VOID_SURROUND_M` is a void, not sea level: DEMs such as early SRTM
+    releases filled voids with 0, and aircraft have flown into hills through them.
+    The mask is dilated by one cell, the reach of the bilinear interpolation.
+    """
+    zeros = terrain.valid & (terrain.elevation_m == 0.0)
+    holes = ~terrain.valid
+    if zeros.any():
+        eight = np.ones((3, 3), dtype=bool)
+        labels, n = scipy.ndimage.label(zeros, structure=eight)
+        rim = scipy.ndimage.grey_dilation(labels, footprint=eight)
+        rim = np.where(terrain.valid & ~zeros, rim, 0)
+        medians = np.asarray(scipy.ndimage.median(terrain.elevation_m, labels=rim,
+                                                  index=np.arange(1, n + 1)), dtype=float)
+        voids = np.concatenate(([False], np.nan_to_num(medians, nan=0.0) > ZERO_VOID_SURROUND_M))
+        holes = holes | (voids[labels] & zeros)
+    return scipy.ndimage.binary_dilation(holes, structure=np.ones((3, 3), dtype=bool))
+
+
+def _coverage(ctx: _Context, path: FlownPath, holes: np.ndarray) -> None:
+    """Every sample over valid DEM data (no nodata, no zero-filled void)."""
+    t = ctx.terrain
+    row, col = t.rowcol(path.x_m, path.y_m)
+    rows, cols = t.shape
+    inside = (row >= 0) & (row < rows) & (col >= 0) & (col < cols)
+    hole = ~inside | ~np.isfinite(path.ground_m)
+    hole[inside] |= holes[row[inside], col[inside]]
+    if not hole.any():
+        ctx.add("coverage", "pass", path.name,
+                f"every leg over valid DEM data ({path.seg.size} samples)")
+        return
+    for g in np.unique(path.seg[hole]):
+        k = int(np.flatnonzero(hole & (path.seg == g))[0])
+        gap = float(np.count_nonzero(hole & (path.seg == g)))
+        ctx.add("coverage", "fail", path.name,
+                f"{_leg(path, g)} crosses a hole in the DEM (nodata or a zero-filled void): "
+                "its terrain is unknown; use a void-filled DEM or route around it",
+                item=int(path.seg_item[g]), xy=(path.x_m[k], path.y_m[k]), value=gap,
+                unit="samples")
+
+
+def _inside(px: np.ndarray, py: np.ndarray, poly: np.ndarray) -> np.ndarray:
+    """Even-odd point-in-polygon test, vectorised over points and edges."""
+    x0, y0 = poly[:, 0], poly[:, 1]
+    x1, y1 = np.roll(x0, -1), np.roll(y0, -1)
+    px, py = px[:, None], py[:, None]
+    straddle = (y0 > py) != (y1 > py)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xcross = x0 + (py - y0) * (x1 - x0) / (y1 - y0)
+    return np.count_nonzero(straddle & (px < xcross), axis=1) % 2 == 1
+
+
+def _crossings(a: np.ndarray, b: np.ndarray, poly: np.ndarray) -> list[np.ndarray]:
+    """Parameters t in [0, 1] where each segment a->b meets the polygon boundary.
+
+    Exact segment-segment intersection (orientation tests) of every segment against every
+    edge; touching counts, collinear overlaps give both ends of the overlap.
+    """
+    p, r = a[:, None, :], (b - a)[:, None, :]
+    q = poly[None, :, :]
+    s = (np.roll(poly, -1, axis=0) - poly)[None, :, :]
+    cross = lambda u, v: u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]  # noqa: E731
+    rxs = cross(r, s)
+    qp = q - p
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = cross(qp, s) / rxs
+        u = cross(qp, r) / rxs
+    eps = 1e-9
+    hit = (np.abs(rxs) > eps) & (t >= -eps) & (t <= 1 + eps) & (u >= -eps) & (u <= 1 + eps)
+    # Collinear overlaps: project the edge's ends onto the segment.
+    rr = np.sum(r * r, axis=-1)
+    collinear = (np.abs(rxs) <= eps) & (np.abs(cross(qp, r)) <= eps) & (rr > 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t0 = np.sum(qp * r, axis=-1) / rr
+        t1 = np.sum((qp + s) * r, axis=-1) / rr
+    out = []
+    for i in range(a.shape[0]):
+        ts = [t[i][hit[i]]]
+        if collinear[i].any():
+            lo = np.minimum(t0[i], t1[i])[collinear[i]]
+            hi = np.maximum(t0[i], t1[i])[collinear[i]]
+            ok = (hi >= 0) & (lo <= 1)
+            ts += [np.clip(lo[ok], 0, 1), np.clip(hi[ok], 0, 1)]
+        out.append(np.clip(np.concatenate(ts), 0.0, 1.0))
+    return out
+
+
+def _no_fly(ctx: _Context, vm: VehicleMission, path: FlownPath,
+            zones: list[tuple[str, np.ndarray]]) -> None:
+    """No waypoint inside a no-fly zone and no leg crossing one (segment-polygon test)."""
+    if ctx.mission is None:
+        ctx.add("no_fly", "pass", path.name, "not checked: no mission file")
+        return
+    if not zones:
+        ctx.add("no_fly", "pass", path.name, "no no-fly zones in the mission")
+        return
+    starts, ends = path.seg_starts(), path.seg_ends()
+    a = np.column_stack([path.x_m[starts], path.y_m[starts]])
+    b = np.column_stack([path.x_m[ends], path.y_m[ends]])
+    length = np.hypot(*(b - a).T)
+    bad = 0
+    for name, poly in zones:
+        ts = _crossings(a, b, poly)
+        start_in = _inside(a[:, 0], a[:, 1], poly)
+        for g in range(a.shape[0]):
+            if not (ts[g].size or start_in[g]):
+                continue
+            # Length inside: cut the segment at the crossings and test each piece's middle.
+            cuts = np.unique(np.concatenate(([0.0, 1.0], ts[g])))
+            mids = 0.5 * (cuts[:-1] + cuts[1:])
+            pts = a[g] + mids[:, None] * (b[g] - a[g])
+            pieces = _inside(pts[:, 0], pts[:, 1], poly) if mids.size else np.zeros(0, bool)
+            inside_m = float(np.sum((cuts[1:] - cuts[:-1])[pieces]) * length[g])
+            entry = 0.0 if start_in[g] else float(ts[g].min())
+            bad += 1
+            what = ("is inside" if length[g] == 0 else
+                    f"enters ({inside_m:.0f} m inside)" if not start_in[g] else
+                    f"starts inside ({inside_m:.0f} m inside)")
+            ctx.add("no_fly", "fail", path.name,
+                    f"{_leg(path, g)} {what} no-fly zone '{name}': move or add waypoints "
+                    "to fly around it", item=int(path.seg_item[g]),
+                    xy=tuple(a[g] + entry * (b[g] - a[g])), value=inside_m)
+    if not bad:
+        ctx.add("no_fly", "pass", path.name,
+                f"no waypoint inside and no leg crossing any of {len(zones)} no-fly zone(s)")
+
+
+def _endurance(ctx: _Context, path: FlownPath, vehicle: Vehicle) -> None:
+    """3D length and flight time against the vehicle's limits less the reserve."""
+    reserve = float(vehicle.reserve)
+    for what, value, limit, unit in (
+        ("range", path.length_m, vehicle.max_range_m, "m"),
+        ("flight time", path.duration_s, vehicle.max_flight_time_s, "s"),
+    ):
+        shown = f"{value / 1000:.2f} km" if unit == "m" else f"{value / 60:.1f} min"
+        if limit is None:
+            ctx.add("endurance", "pass", path.name, f"{what} {shown}: no limit given for "
+                    f"vehicle {vehicle.name}", value=value, unit=unit)
+            continue
+        usable = (1.0 - reserve) * float(limit)
+        ok = value <= usable
+        ctx.add("endurance", "pass" if ok else "fail", path.name,
+                f"{what} {shown} {'within' if ok else 'exceeds'} {usable:.0f} {unit} "
+                f"({limit:.0f} {unit} less {reserve:.0%} reserve)"
+                + ("" if ok else ": shorten the route or give it to another vehicle"),
+                value=value, limit=usable, unit=unit)
+    for note in path.notes:
+        ctx.add("endurance", "warn", path.name, note)
+    if path.ends_airborne and not path.notes:
+        ctx.add("endurance", "warn", path.name,
+                "the mission ends in the air (no RTL or LAND): the vehicle holds at its last "
+                "waypoint until the pilot takes over")
+
+
+def _tasks(ctx: _Context, flown: list[tuple[VehicleMission, FlownPath]],
+           radius_m: float) -> None:
+    """Every task within ``radius_m`` of a waypoint of some vehicle."""
+    mission = ctx.mission
+    if mission is None or not mission.tasks:
+        return
+    names, wx, wy = [], [], []
+    for vm, path in flown:
+        ends = path.seg_ends()[path.seg_kind == CRUISE]
+        names += [vm.name] * ends.size
+        wx.append(path.x_m[ends])
+        wy.append(path.y_m[ends])
+    tx, ty = ctx.terrain.to_xy(np.array([t.lat_deg for t in mission.tasks]),
+                               np.array([t.lon_deg for t in mission.tasks]))
+    if names:
+        wx_a, wy_a = np.concatenate(wx), np.concatenate(wy)
+        d = np.hypot(tx[:, None] - wx_a[None, :], ty[:, None] - wy_a[None, :])
+        near = d.argmin(axis=1)
+        dist = d[np.arange(len(tx)), near]
+    else:
+        near, dist = np.zeros(len(tx), int), np.full(len(tx), math.inf)
+    for i, task in enumerate(mission.tasks):
+        ok = dist[i] <= radius_m
+        who = names[near[i]] if names else None
+        msg = (f"task '{task.name}' visited by {who} ({dist[i]:.1f} m from its waypoint)" if ok
+               else f"task '{task.name}' is not visited: nearest waypoint "
+                    f"{dist[i]:.0f} m away ({who or 'no vehicle'}); plan it into a route")
+        ctx.add("tasks", "pass" if ok else "fail", who, msg,
+                latlon=(task.lat_deg, task.lon_deg), value=dist[i] if names else None,
+                limit=radius_m)
+
+
+def _separation(ctx: _Context, paths: list[FlownPath], vehicles: list[Vehicle],
+                step_s: float) -> None:
+    """Pairs of vehicles closer than both minima at the same time (common clock)."""
+    if len(paths) < 2:
+        return
+    mission = ctx.mission
+    if mission is None:
+        ctx.add("separation", "warn", None, "not checked: separation minima come from the "
+                "mission file (--mission)")
+        return
+    sep, vert = float(mission.min_separation_m), float(mission.min_vertical_m)
+    conflicts = find_conflicts(paths, [float(v.start_delay_s) for v in vehicles],
+                               min_separation_m=sep, min_vertical_m=vert, time_step_s=step_s)
+    for c in conflicts:
+        ctx.add("separation", "fail", c.a,
+                f"{c.a} (to item {c.seq_a}) and {c.b} (to item {c.seq_b}) are "
+                f"{c.horizontal_m:.1f} m apart horizontally, {c.vertical_m:.1f} m vertically "
+                f"at t = {c.t_closest_s:.1f} s (closer than {sep:.0f} m / {vert:.0f} m from "
+                f"t = {c.t_start_s:.1f} to {c.t_end_s:.1f} s): use plan --deconflict layers "
+                "or delay", item=c.seq_a, xy=(c.x_m, c.y_m), value=c.horizontal_m, limit=sep,
+                other=c.b, time_s=c.t_closest_s)
+    if not conflicts:
+        ctx.add("separation", "pass", None,
+                f"{len(paths)} vehicles never closer than {sep:.0f} m horizontally while "
+                f"within {vert:.0f} m vertically", limit=sep)

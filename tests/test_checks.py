@@ -1,0 +1,346 @@
+"""Pre-flight checks on hand-made missions over synthetic terrains (gcs_planner.checks)."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gcs_planner import items as mi
+from gcs_planner.checks import VehicleMission, deconflict, run_checks
+from gcs_planner.errors import DemError, MissionError
+from gcs_planner.mission import Mission, NoFlyZone, Task, Vehicle
+from gcs_planner.separation import find_conflicts, fly_mission
+from gcs_planner.terrain import Terrain
+
+CELL = 20.0
+X0, Y0 = 700_000.0, 4_070_000.0   # north-west corner, UTM 16N (Tennessee)
+GROUND = 300.0
+
+
+def flat(rows: int = 100, cols: int = 100) -> np.ndarray:
+    return np.full((rows, cols), GROUND)
+
+
+def terrain_of(elev: np.ndarray) -> Terrain:
+    return Terrain.from_array(elev, x0_m=X0, y0_m=Y0, cell_m=CELL)
+
+
+def mission_of(**kw) -> Mission:
+    base = dict(path=Path("m.yaml"), name="t", dem_path=Path("dem.tif"), alpha=0.5,
+                safety_height_m=40.0, ceiling_amsl_m=None, resolution_m=None,
+                vehicles=(), tasks=(), no_fly=())
+    base.update(kw)
+    return Mission(**base)
+
+
+def latlon(t: Terrain, x: float, y: float) -> tuple[float, float]:
+    lat, lon = t.to_latlon(np.array([X0 + x]), np.array([Y0 - y]))
+    return float(lat[0]), float(lon[0])
+
+
+def mission_items(t: Terrain, home_xy, points, *, frame=mi.FRAME_GLOBAL_RELATIVE_ALT,
+                  takeoff_m: float = 40.0, end=mi.CMD_NAV_RETURN_TO_LAUNCH) -> list[mi.MissionItem]:
+    """Home, takeoff, one waypoint per (east_m, south_m, alt) from the grid's NW corner, end."""
+    lat, lon = latlon(t, *home_xy)
+    ground = float(t.height(np.array([X0 + home_xy[0]]), np.array([Y0 - home_xy[1]]))[0])
+    out = [mi.MissionItem(0, mi.FRAME_GLOBAL, mi.CMD_NAV_WAYPOINT, lat, lon, ground, current=1),
+           mi.MissionItem(1, frame, mi.CMD_NAV_TAKEOFF, 0.0, 0.0, takeoff_m)]
+    for x, y, alt in points:
+        la, lo = latlon(t, x, y)
+        out.append(mi.MissionItem(len(out), frame, mi.CMD_NAV_WAYPOINT, la, lo, alt))
+    if end is not None:
+        out.append(mi.MissionItem(len(out), mi.FRAME_MISSION, end))
+    return out
+
+
+# -- terrain clearance ----------------------------------------------------------------------
+
+def ridge_terrain() -> Terrain:
+    elev = flat()
+    elev[:, 28:33] = 370.0      # a north-south ridge, x = 560..660 m
+    return terrain_of(elev)
+
+
+def test_leg_dipping_below_ridge_fails_exactly_that_leg():
+    t = ridge_terrain()
+    # Leg 3->4 climbs from 40 m to 115 m above home across the 70 m ridge and is below it
+    # there; every other leg (and the RTL at 115 m) clears it by > 40 m.
+    items = mission_items(t, (100, 1000), [(300, 1000, 40), (500, 1000, 40),
+                                           (1100, 1000, 115), (1100, 1400, 115)])
+    report = run_checks([VehicleMission("uav1", items)], t, mission_of())
+    fails = report.failed("clearance")
+    assert [f.item for f in fails] == [4]
+    f = fails[0]
+    assert f.vehicle == "uav1" and f.limit == pytest.approx(39.0)
+    # The worst point lies on the ridge, where the leg is at 340 + 60..160 / 600 * 75 m.
+    assert f.value < 0
+    x, y = t.to_xy(np.array([f.lat_deg]), np.array([f.lon_deg]))
+    assert 560 <= x[0] - X0 <= 660
+    assert not report.passed
+
+
+def test_same_mission_raised_passes_and_samples_every_half_cell():
+    t = ridge_terrain()
+    items = mission_items(t, (100, 1000), [(300, 1000, 115), (1100, 1000, 115)])
+    report = run_checks([VehicleMission("uav1", items)], t, mission_of())
+    assert report.passed, report.to_text()
+    path = report.paths["uav1"]
+    same = path.seg[1:] == path.seg[:-1]
+    step = np.hypot(np.diff(path.x_m), np.diff(path.y_m))[same]
+    assert step.max() <= CELL / 2 + 1e-9
+
+
+def test_thin_ridge_between_waypoints_is_not_missed():
+    # A one-cell ridge between two waypoints that are both well clear of the ground.
+    elev = flat()
+    elev[:, 50] = 380.0
+    t = terrain_of(elev)
+    items = mission_items(t, (100, 1000), [(1900, 1000, 60)], end=None)
+    report = run_checks([VehicleMission("uav1", items)], t, mission_of())
+    assert [f.item for f in report.failed("clearance")] == [2]
+
+
+def test_terrain_frame_follows_the_ground_over_the_ridge():
+    t = ridge_terrain()
+    items = mission_items(t, (100, 1000), [(1100, 1000, 45), (1900, 1000, 45)],
+                          frame=mi.FRAME_GLOBAL_TERRAIN_ALT, end=mi.CMD_NAV_LAND)
+    report = run_checks([VehicleMission("uav1", items)], t, mission_of())
+    assert not report.failed("clearance"), report.to_text()
+    path = report.paths["uav1"]
+    # Height above ground interpolates linearly from the 40 m takeoff to 45 m at x = 1100.
+    on_ridge = (path.seg == 1) & (path.x_m - X0 > 570) & (path.x_m - X0 < 650)
+    expected = 40 + 5 * (path.x_m[on_ridge] - X0 - 100) / 1000
+    assert np.allclose(path.z_m[on_ridge], 370 + expected)
+
+
+def test_relative_altitudes_hang_from_the_home_item():
+    t = terrain_of(flat())
+    items = mission_items(t, (100, 1000), [(1000, 1000, 50)], end=mi.CMD_NAV_LAND)
+    # Home altitude 250 m in the file (50 m under the DEM): the flight is 50 m lower.
+    items[0] = replace(items[0], alt_m=250.0)
+    report = run_checks([VehicleMission("uav1", items)], t, mission_of())
+    assert report.paths["uav1"].z_m.max() == pytest.approx(300.0)
+    assert [f.item for f in report.failed("clearance")] == [2]
+    assert any(f.check == "home" and f.status == "warn" for f in report.findings)
+
+
+def test_low_waypoint_warns_ceiling_and_max_agl_fail():
+    t = terrain_of(flat())
+    items = mission_items(t, (100, 1000), [(600, 1000, 3), (900, 1000, 200)])
+    m = mission_of(ceiling_amsl_m=450.0)
+    report = run_checks([VehicleMission("uav1", items)], t, m, min_clearance_m=1.0)
+    assert [f.item for f in report.findings if f.check == "low_agl"] == [2]
+    assert {f.item for f in report.failed("max_agl")} == {3, 4}   # the leg up, and the RTL
+    assert {f.item for f in report.failed("ceiling")} == {3, 4}
+    assert report.failed("max_agl")[0].limit == 120.0
+
+
+# -- no-fly zones ----------------------------------------------------------------------------
+
+def test_leg_clipping_a_no_fly_corner_fails_with_endpoints_outside():
+    t = terrain_of(flat())
+    # Square zone x, y in 800..1000 m; the leg (600, 1050) -> (1050, 600) cuts its corner
+    # near (900, 900) with both endpoints and every waypoint outside it.
+    corners = [(800, 800), (1000, 800), (1000, 1000), (800, 1000)]
+    zone = NoFlyZone("quarry", tuple(latlon(t, x, y) for x, y in corners))
+    items = mission_items(t, (600, 1400), [(600, 1050, 60), (1050, 600, 60), (1400, 600, 60)],
+                          end=mi.CMD_NAV_LAND)
+    report = run_checks([VehicleMission("uav1", items)], t, mission_of(no_fly=(zone,)))
+    fails = report.failed("no_fly")
+    assert [f.item for f in fails] == [3]
+    assert "quarry" in fails[0].message
+    # Inside from (800, 850) to (850, 800): 70.7 m, entered on the zone's west edge.
+    assert fails[0].value == pytest.approx(np.hypot(50, 50), abs=0.5)
+    x, y = t.to_xy(np.array([fails[0].lat_deg]), np.array([fails[0].lon_deg]))
+    assert x[0] - X0 == pytest.approx(800, abs=0.5) and Y0 - y[0] == pytest.approx(850, abs=0.5)
+
+
+def test_leg_passing_beside_a_zone_passes():
+    t = terrain_of(flat())
+    corners = [(800, 800), (1000, 800), (1000, 1000), (800, 1000)]
+    zone = NoFlyZone("quarry", tuple(latlon(t, x, y) for x, y in corners))
+    items = mission_items(t, (600, 1400), [(600, 990, 60), (990, 600, 60)], end=mi.CMD_NAV_LAND)
+    report = run_checks([VehicleMission("uav1", items)], t, mission_of(no_fly=(zone,)))
+    assert not report.failed("no_fly"), report.to_text()
+
+
+def test_waypoint_inside_no_fly_zone_fails():
+    t = terrain_of(flat())
+    corners = [(800, 800), (1000, 800), (1000, 1000), (800, 1000)]
+    zone = NoFlyZone("school", tuple(latlon(t, x, y) for x, y in corners))
+    items = mission_items(t, (100, 900), [(900, 900, 60), (1500, 900, 60)], end=None)
+    report = run_checks([VehicleMission("uav1", items)], t, mission_of(no_fly=(zone,)))
+    assert {f.item for f in report.failed("no_fly")} == {2, 3}
+
+
+# -- coverage ------------------------------------------------------------------------------------
+
+def test_nodata_hole_under_a_leg_fails_coverage():
+    elev = flat()
+    elev[45:55, 45:55] = np.nan
+    t = terrain_of(elev)
+    items = mission_items(t, (100, 1000), [(1900, 1000, 60), (1900, 1800, 60)], end=None)
+    report = run_checks([VehicleMission("uav1", items)], t, mission_of())
+    assert [f.item for f in report.failed("coverage")] == [2]
+
+
+def test_zero_filled_void_in_high_terrain_is_a_hole_but_sea_is_not():
+    elev = flat()
+    elev[45:50, 45:50] = 0.0            # void filled with 0 amid 300 m hills
+    elev[:, 90:] = 0.0                  # sea along the east edge, low coast next to it
+    elev[:, 85:90] = 4.0
+    t = terrain_of(elev)
+    void = mission_items(t, (100, 950), [(1500, 950, 400)], end=None)
+    sea = mission_items(t, (100, 100), [(1700, 100, 400), (1900, 100, 400)], end=None)
+    report = run_checks([VehicleMission("a", void), VehicleMission("b", sea)], t,
+                        mission_of(max_agl_m=500))
+    assert [(f.vehicle, f.item) for f in report.failed("coverage")] == [("a", 2)]
+
+
+def test_dem_not_covering_the_mission_is_bad_input():
+    t = terrain_of(flat())
+    items = mission_items(t, (100, 1000), [(5000, 1000, 60)])
+    with pytest.raises(DemError, match="does not cover vehicle uav1 item 2"):
+        run_checks([VehicleMission("uav1", items)], t, mission_of())
+
+
+# -- tasks, endurance, sanity -------------------------------------------------------------------
+
+def test_every_task_visited():
+    t = terrain_of(flat())
+    items = mission_items(t, (100, 1000), [(900, 1000, 60)])
+    tasks = (Task("seen", *latlon(t, 902, 1000)), Task("missed", *latlon(t, 900, 500)))
+    report = run_checks([VehicleMission("uav1", items)], t, mission_of(tasks=tasks))
+    status = {f.message.split("'")[1]: f.status for f in report.findings if f.check == "tasks"}
+    assert status == {"seen": "pass", "missed": "fail"}
+
+
+def test_endurance_counts_climb_and_fails_over_the_limit():
+    t = terrain_of(flat())
+    items = mission_items(t, (100, 1000), [(1900, 1000, 60)])
+    v = Vehicle("uav1", *latlon(t, 100, 1000), speed_mps=10.0, climb_rate_mps=2.0,
+                max_range_m=4000.0, max_flight_time_s=420.0, reserve=0.2)
+    path = fly_mission(VehicleMission("uav1", items), t, v)
+    # Climb 40 m, 60 m up along the 1800 m leg, 1800 m back at 360 m AMSL, descend 60 m.
+    assert path.length_m == pytest.approx(40 + np.hypot(1800, 20) + 1800 + 60, abs=0.5)
+    assert path.duration_s == pytest.approx(20 + np.hypot(1800, 20) / 10 + 180 + 30, abs=0.5)
+    report = run_checks([VehicleMission("uav1", items, vehicle=v)], t, mission_of())
+    fails = report.failed("endurance")
+    assert len(fails) == 2 and {f.unit for f in fails} == {"m", "s"}
+    assert fails[0].limit == pytest.approx(3200.0)
+    roomy = replace(v, max_range_m=10_000.0, max_flight_time_s=3600.0)
+    assert not run_checks([VehicleMission("uav1", items, vehicle=roomy)], t,
+                          mission_of()).failed("endurance")
+
+
+def test_sanity_sequence_command_and_capacity():
+    t = terrain_of(flat())
+    items = mission_items(t, (100, 1000), [(900, 1000, 60), (1200, 1000, 60)])
+    items[3] = replace(items[3], seq=7)
+    items[2] = replace(items[2], command=31000)
+    v = Vehicle("uav1", *latlon(t, 100, 1000), capacity=4)
+    report = run_checks([VehicleMission("uav1", items, vehicle=v)], t, mission_of())
+    msgs = [f.message for f in report.failed("sanity")]
+    assert any("item 3 has seq 7" in m for m in msgs)
+    assert any("item 2" in m and "31000" in m for m in msgs)
+    assert any("capacity of 4" in m for m in msgs)
+
+
+def test_missing_home_fails_sanity_without_flying():
+    t = terrain_of(flat())
+    items = mission_items(t, (100, 1000), [(900, 1000, 60)])[1:]
+    items = [it.with_seq(i) for i, it in enumerate(items)]
+    report = run_checks([VehicleMission("uav1", items)], t, mission_of())
+    assert report.failed("sanity") and "uav1" not in report.paths
+
+
+def test_do_jump_loop_is_flown_repeatedly():
+    t = terrain_of(flat())
+    items = mission_items(t, (100, 1000), [(900, 1000, 60), (900, 600, 60)], end=None)
+    once = fly_mission(VehicleMission("u", items), t, Vehicle("u", 0, 0)).length_m
+    items.append(mi.MissionItem(len(items), mi.FRAME_MISSION, mi.CMD_DO_JUMP, param1=2, param2=2))
+    thrice = fly_mission(VehicleMission("u", items), t, Vehicle("u", 0, 0)).length_m
+    loop = 400 + 400                  # 3 -> 2 is the jump's leg, then 2 -> 3
+    assert thrice - once == pytest.approx(2 * loop, rel=1e-3)
+
+
+def test_no_minimum_clearance_is_an_error():
+    t = terrain_of(flat())
+    items = mission_items(t, (100, 1000), [(900, 1000, 60)])
+    with pytest.raises(MissionError, match="minimum terrain clearance"):
+        run_checks([VehicleMission("uav1", items)], t, None)
+    report = run_checks([VehicleMission("uav1", items)], t, None, min_clearance_m=30)
+    assert report.passed
+
+
+# -- separation and deconfliction ----------------------------------------------------------------
+
+def crossing(t: Terrain) -> list[VehicleMission]:
+    """Two vehicles crossing at the grid centre (1000, 1000) at the same time and altitude."""
+    a = mission_items(t, (200, 1000), [(1800, 1000, 40)])
+    b = mission_items(t, (1000, 1800), [(1000, 200, 40)])
+    return [VehicleMission("a", a), VehicleMission("b", b)]
+
+
+def test_crossing_vehicles_are_found_at_the_crossing():
+    t = terrain_of(flat())
+    m = mission_of(vehicles=(Vehicle("a", 0, 0), Vehicle("b", 0, 0)))
+    report = run_checks(crossing(t), t, m)
+    fails = report.failed("separation")
+    assert fails and {(f.vehicle, f.other) for f in fails} == {("a", "b")}
+    first = fails[0]
+    # Both climb 40 m at 3 m/s then fly 800 m at 12 m/s to the centre.
+    assert first.time_s == pytest.approx(40 / 3 + 800 / 12, abs=1.0)
+    assert first.value < 5.0
+    x, y = t.to_xy(np.array([first.lat_deg]), np.array([first.lon_deg]))
+    assert abs(x[0] - X0 - 1000) < 10 and abs(Y0 - y[0] - 1000) < 10
+
+
+def test_start_delay_in_the_mission_separates_them():
+    t = terrain_of(flat())
+    m = mission_of(vehicles=(Vehicle("a", 0, 0), Vehicle("b", 0, 0, start_delay_s=20.0)))
+    assert not run_checks(crossing(t), t, m).failed("separation")
+
+
+def test_fast_crossing_between_grid_times_is_not_stepped_over():
+    t = terrain_of(flat())
+    fast = (Vehicle("a", 0, 0, speed_mps=60.0), Vehicle("b", 0, 0, speed_mps=60.0))
+    paths = [fly_mission(vm, t, v) for vm, v in zip(crossing(t), fast)]
+    c = find_conflicts(paths, [0.0, 0.0], min_separation_m=5.0, min_vertical_m=15.0,
+                       time_step_s=2.0)
+    # Out through the centre and back again on the RTL legs.
+    assert len(c) == 2 and max(x.horizontal_m for x in c) < 5.0
+
+
+@pytest.mark.parametrize("mode", ["layers", "delay"])
+def test_deconflict_clears_the_crossing(mode):
+    t = terrain_of(flat())
+    m = mission_of(vehicles=(Vehicle("a", 0, 0), Vehicle("b", 0, 0)))
+    fixed, delays = deconflict(crossing(t), t, m, mode=mode)
+    report = run_checks(fixed, t, m)
+    assert report.passed, report.to_text()
+    if mode == "layers":
+        assert delays == {"a": 0.0, "b": 0.0}
+        lift = [it.alt_m for it in fixed[1].items[1:3]]
+        assert lift == [60.0, 60.0]                       # 40 + (15 + 5) m
+        assert fixed[0].items == crossing(t)[0].items     # the first keeps its layer
+    else:
+        assert delays["a"] == 0.0 and delays["b"] > 0
+        assert fixed[1].vehicle.start_delay_s == delays["b"]
+
+
+def test_report_text_and_json():
+    t = ridge_terrain()
+    items = mission_items(t, (100, 1000), [(500, 1000, 40), (1100, 1000, 115)])
+    report = run_checks([VehicleMission("uav1", items)], t, mission_of())
+    text = report.to_text()
+    assert "FAIL   clearance" in text and text.rstrip().splitlines()[-1].startswith("FAIL")
+    data = json.loads(report.to_json())
+    assert data["passed"] is False
+    assert data["vehicles"][0]["name"] == "uav1"
+    bad = [f for f in data["findings"] if f["status"] == "fail"]
+    assert bad[0]["check"] == "clearance" and bad[0]["item"] == 3
