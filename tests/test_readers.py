@@ -103,6 +103,33 @@ def test_non_numeric_field(tmp_path):
            "column 10 (longitude)", "'-98.15x'", "a number")
 
 
+@pytest.mark.parametrize("raw", ["1_000.5", "\u0663\u0663.2", "0x21", "33.2.1", ""])
+def test_numbers_qgc_cannot_read_are_refused(tmp_path, raw):
+    # Python's float() takes the first two; QGroundControl would read them as 0.
+    _fails(_write(tmp_path, GOOD[:3] + [_with(WP, 8, raw)] + GOOD[4:]), ":4:",
+           "column 9 (latitude)", "a number")
+
+
+def test_trailing_tab_is_a_13th_field(tmp_path):
+    _fails(_write(tmp_path, GOOD[:3] + [WP + "\t"] + GOOD[4:]), ":4:", "13 tab-separated")
+
+
+def test_header_with_trailing_space(tmp_path):
+    _fails(_write(tmp_path, ["QGC WPL 110 "] + GOOD[1:]), ":1:", "wrong header")
+
+
+def test_form_feed_is_not_a_line_break(tmp_path):
+    _fails(_write(tmp_path, GOOD[:3] + [_with(WP, 8, "33.2\x0c2")] + GOOD[4:]), ":4:",
+           "column 9 (latitude)")
+
+
+def test_oversized_file_is_refused_unread(tmp_path):
+    path = tmp_path / "huge.waypoints"
+    with path.open("wb") as fh:
+        fh.truncate(65 * 2**20)  # sparse: costs no disk
+    _fails(path, "too large")
+
+
 def test_non_integer_command(tmp_path):
     _fails(_write(tmp_path, GOOD[:3] + [_with(WP, 3, "16.5")] + GOOD[4:]), ":4:",
            "column 4 (command)", "an integer")

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -25,6 +26,8 @@ from ..items import CMD_NAV_WAYPOINT, MissionItem
 from .items import LATLON_DECIMALS, home_problem, item_problem
 
 HEADER = "QGC WPL 110"
+#: Larger files are refused unread (10 000 items take about 1 MB as text, 6 MB as a plan).
+MAX_FILE_BYTES = 64 * 2**20
 
 # Column index of each MissionItem field, and the name a message shows for it.
 _COLUMNS: tuple[tuple[str, str], ...] = (
@@ -119,10 +122,14 @@ def read_text_file(path: str | os.PathLike[str], kind: str) -> tuple[Path, str]:
     Raises
     ------
     MissionFileError
-        Missing or unreadable, empty, containing NUL bytes or not valid UTF-8.
+        Missing or unreadable, larger than :data:`MAX_FILE_BYTES`, empty, containing NUL
+        bytes or not valid UTF-8.
     """
     p = Path(path)
     try:
+        if p.is_file() and p.stat().st_size > MAX_FILE_BYTES:
+            raise MissionFileError(f"{p}: {p.stat().st_size / 2**20:.0f} MiB is too large for "
+                                   f"a {kind} file (limit {MAX_FILE_BYTES // 2**20} MiB)")
         data = p.read_bytes()
     except FileNotFoundError:
         raise MissionFileError(f"{p}: no such file; give the path of a {kind} file") from None
@@ -146,9 +153,20 @@ def read_text_file(path: str | os.PathLike[str], kind: str) -> tuple[Path, str]:
     return p, text.removeprefix("\ufeff")
 
 
+# ASCII numbers only: Python's int()/float() would also take "1_000" or non-ASCII digits,
+# which QGroundControl reads as 0.
+_INT_RE = re.compile(r"[+-]?[0-9]+")
+_FLOAT_RE = re.compile(r"[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?|[+-]?(nan|inf)",
+                       re.IGNORECASE)
+
+
 def _parse_field(field: str, raw: str) -> int | float:
     if field in _INT_FIELDS:
-        return int(raw)  # ValueError on "1.5", "x", ""
+        if not _INT_RE.fullmatch(raw):
+            raise ValueError(raw)
+        return int(raw)
+    if not _FLOAT_RE.fullmatch(raw):
+        raise ValueError(raw)
     return float(raw)
 
 
@@ -178,8 +196,8 @@ def read_waypoints(path: str | os.PathLike[str]) -> list[MissionItem]:
         sequence numbers other than 0..n-1, or no home item.
     """
     p, text = read_text_file(path, "QGC WPL 110 .waypoints")
-    lines = text.splitlines()
-    header = lines[0].strip()
+    lines = text.split("\n")  # not splitlines(): form feeds etc. are not line breaks here
+    header = lines[0].rstrip("\r")
     if header != HEADER:
         shown = header if len(header) <= 40 else header[:40] + "..."
         raise MissionFileError(f"{p}:1: wrong header {shown!r}; a .waypoints file starts "
@@ -188,16 +206,16 @@ def read_waypoints(path: str | os.PathLike[str]) -> list[MissionItem]:
     items: list[MissionItem] = []
     home_line = 0
     for lineno, line in enumerate(lines[1:], start=2):
-        line = line.rstrip("\r\n")
+        line = line.rstrip("\r")
         if not line.strip():
             continue
         where = f"{p}:{lineno}"
         if line.lstrip().startswith("#"):
             raise MissionFileError(f"{where}: comment line; QGroundControl rejects comments "
                                    "in QGC WPL 110 files, remove it")
-        fields = line.strip().split("\t")
+        fields = line.split("\t")  # exactly as QGroundControl splits
         if len(fields) != len(_COLUMNS):
-            if len(line.split()) == len(_COLUMNS):
+            if " " in line and len(line.split()) == len(_COLUMNS):
                 raise MissionFileError(f"{where}: fields are separated by spaces; QGC WPL 110 "
                                        "needs tabs (QGroundControl rejects the line)")
             raise MissionFileError(f"{where}: {len(fields)} tab-separated fields, expected "
