@@ -310,7 +310,8 @@ def test_plan_top_level_not_object(tmp_path):
 
 
 @pytest.mark.parametrize("path_keys, key", [
-    ((), "fileType"), ((), "mission"), (("mission",), "items"),
+    ((), "fileType"), ((), "mission"), ((), "groundStation"), ((), "geoFence"),
+    ((), "rallyPoints"), (("mission",), "items"), (("mission",), "firmwareType"),
     (("mission",), "plannedHomePosition"), (("mission", "items", 1), "params"),
     (("mission", "items", 1), "command"), (("mission", "items", 1), "autoContinue"),
 ])

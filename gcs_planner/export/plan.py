@@ -344,6 +344,11 @@ def read_plan(path: str | os.PathLike[str]) -> list[MissionItem]:
     version = r.integer(doc, "version", "top level")
     if version != 1:
         raise r.fail("version", f"{version}, expected 1 (the QGroundControl .plan version)")
+    # QGroundControl refuses a plan without any of these (PlanMasterController,
+    # JsonHelper::validateExternalQGCJsonFile), so a file missing them is not a plan.
+    r.get(doc, "groundStation", "top level", str)
+    r.get(doc, "geoFence", "top level", dict)
+    r.get(doc, "rallyPoints", "top level", dict)
     mission = r.get(doc, "mission", "top level", dict)
     mversion = r.integer(mission, "version", "mission")
     if mversion != 2:
