@@ -499,13 +499,13 @@ def _polygon(check: _Checker, raw: Any, where: str) -> tuple[tuple[float, float]
     if len(vertices) < 3:
         raise check.fail(where, f"has {len(vertices)} distinct vertices; a zone needs at least 3")
     pts = np.array([(lon, lat) for lat, lon in vertices])
-    if abs(_signed_area(pts)) < 1e-14:
-        raise check.fail(where, "has no area (its vertices are on one line)")
     crossing = _self_intersection(pts)
     if crossing is not None:
         a, b = crossing
-        raise check.fail(where, f"edges {a}-{a + 1} and {b}-{(b + 1) % len(pts)} cross; "
+        raise check.fail(where, f"edges {a}-{a + 1} and {b}-{(b + 1) % len(pts)} cross or touch; "
                          "list the vertices in order around the zone")
+    if abs(_signed_area(pts)) < 1e-14:
+        raise check.fail(where, "has no area (its vertices are on one line)")
     return tuple(vertices)
 
 
