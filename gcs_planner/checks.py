@@ -147,7 +147,8 @@ class CheckReport:
         for f in sorted(self.findings, key=lambda f: (order.get(f.check, 99), f.vehicle or "")):
             pos = (f"{f.lat_deg:11.6f} {f.lon_deg:12.6f}" if f.lat_deg is not None
                    else f"{'':11} {'':12}")
-            val = f"{f.value:.1f} {f.unit}" if f.value is not None else ""
+            digits = 0 if f.unit in ("items", "samples") else 1
+            val = f"{f.value:.{digits}f} {f.unit}" if f.value is not None else ""
             item = "" if f.item is None else str(f.item)
             lines.append(f"{f.status.upper():<6} {f.check:<10} {f.vehicle or '-':<12} "
                          f"{item:>4} {pos} {val:>11}  {f.message}")

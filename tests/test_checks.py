@@ -52,8 +52,9 @@ def mission_items(t: Terrain, home_xy, points, *, frame=mi.FRAME_GLOBAL_RELATIVE
     for x, y, alt in points:
         la, lo = latlon(t, x, y)
         out.append(mi.MissionItem(len(out), frame, mi.CMD_NAV_WAYPOINT, la, lo, alt))
-    if end is not None:
-        out.append(mi.MissionItem(len(out), mi.FRAME_MISSION, end))
+    if end is not None:  # RTL has no position; LAND without one lands where it is
+        out.append(mi.MissionItem(len(out), mi.FRAME_MISSION if end == mi.CMD_NAV_RETURN_TO_LAUNCH
+                                  else frame, end))
     return out
 
 

@@ -1,0 +1,207 @@
+"""``gcs-planner check`` end to end: real GeoTIFF, real .waypoints/.plan files, exit codes."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rasterio
+from rasterio.transform import from_origin
+from test_checks import CELL, X0, Y0, flat, latlon, mission_items
+
+from gcs_planner import items as mi
+from gcs_planner.cli import main
+from gcs_planner.export import write_plan, write_waypoints
+from gcs_planner.terrain import load_terrain
+
+
+@pytest.fixture()
+def site(tmp_path: Path) -> Path:
+    """A 2 x 2 km GeoTIFF (UTM 16N) with a 70 m north-south ridge at x = 560..660 m."""
+    elev = flat()
+    elev[:, 28:33] = 370.0
+    with rasterio.open(tmp_path / "site.tif", "w", driver="GTiff", width=100, height=100,
+                       count=1, dtype="float32", crs="EPSG:32616", nodata=-32768.0,
+                       transform=from_origin(X0, Y0, CELL, CELL)) as ds:
+        ds.write(elev.astype("float32"), 1)
+    return tmp_path
+
+
+def write_mission_yaml(site: Path, vehicles: dict[str, tuple[float, float]],
+                       task_xy: tuple[float, float], extra: str = "") -> Path:
+    t = load_terrain(site / "site.tif")
+    lines = ["name: test", "dem: site.tif", "safety_height_m: 40", "min_separation_m: 30",
+             "min_vertical_m: 15", "vehicles:"]
+    for name, xy in vehicles.items():
+        lat, lon = latlon(t, *xy)
+        lines.append(f"  - {{name: {name}, lat: {lat:.8f}, lon: {lon:.8f}, max_range_m: 20000}}")
+    lat, lon = latlon(t, *task_xy)
+    lines += ["tasks:", f"  - {{name: t1, lat: {lat:.8f}, lon: {lon:.8f}}}", extra]
+    path = site / "mission.yaml"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def run_cli(capsys, *argv: object) -> tuple[int, str, str]:
+    code = main(["check", *map(str, argv)])
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def safe_items(site: Path):
+    t = load_terrain(site / "site.tif")
+    return mission_items(t, (100, 1000), [(300, 1000, 115), (1100, 1000, 115)])
+
+
+def test_safe_waypoints_pass_and_write_a_profile(site, capsys):
+    path = write_waypoints(site / "uav1.waypoints", safe_items(site))
+    mission = write_mission_yaml(site, {"uav1": (100, 1000)}, (1100, 1000))
+    code, out, err = run_cli(capsys, path, "--mission", mission)
+    assert code == 0, out + err
+    assert out.rstrip().splitlines()[-1].startswith("PASS")
+    png = site / "uav1.profile.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert str(png) in err
+
+
+def test_leg_under_the_ridge_fails_with_exit_1(site, capsys):
+    t = load_terrain(site / "site.tif")
+    items = mission_items(t, (100, 1000), [(500, 1000, 40), (1100, 1000, 115)])
+    path = write_plan(site / "uav1.plan", items)
+    code, out, _ = run_cli(capsys, path, "--dem", site / "site.tif", "--min-clearance", 30,
+                           "--no-plots", "--json")
+    assert code == 1
+    data = json.loads(out)
+    assert not data["passed"]
+    fails = [f for f in data["findings"] if f["status"] == "fail"]
+    assert [(f["check"], f["item"]) for f in fails] == [("clearance", 3)]
+    assert not (site / "uav1.profile.png").exists()
+
+
+def test_plan_output_directory_checks_every_vehicle_and_their_separation(site, capsys):
+    t = load_terrain(site / "site.tif")
+    out_dir = site / "out"
+    out_dir.mkdir()
+    a = mission_items(t, (200, 1000), [(1800, 1000, 120)], end=mi.CMD_NAV_LAND, takeoff_m=120)
+    b = mission_items(t, (1000, 1800), [(1000, 200, 120)], end=mi.CMD_NAV_LAND, takeoff_m=120)
+    # Over the 70 m ridge at 120 m above home: 50 m clearance; they cross at the centre.
+    write_waypoints(out_dir / "a.waypoints", a)
+    write_plan(out_dir / "b.plan", b)
+    mission = write_mission_yaml(site, {"a": (200, 1000), "b": (1000, 1800)}, (1800, 1000))
+    (out_dir / "plan.json").write_text(json.dumps({
+        "mission": str(mission), "dem": str(site / "site.tif"),
+        "vehicles": [{"name": "a", "waypoints": "a.waypoints"}, {"name": "b", "plan": "b.plan"}],
+    }))
+    code, out, err = run_cli(capsys, out_dir, "--plots", site / "plots")
+    assert code == 1, err
+    sep = [line for line in out.splitlines() if line.startswith("FAIL   separation")]
+    assert len(sep) == 1 and "a (to item 2) and b (to item 2)" in sep[0]
+    assert "b" in sep[0] and "t = " in sep[0]
+    assert sorted(p.name for p in (site / "plots").iterdir()) == ["a.profile.png", "b.profile.png"]
+    assert "uav" not in out  # the vehicles are named by plan.json
+    for name in ("a", "b"):
+        assert any(line.startswith(f"PASS   clearance  {name} ") for line in out.splitlines())
+
+
+def test_without_mission_or_minimum_clearance_is_bad_input(site, capsys):
+    path = write_waypoints(site / "uav1.waypoints", safe_items(site))
+    code, _, err = run_cli(capsys, path, "--dem", site / "site.tif")
+    assert code == 2 and "--min-clearance" in err and len(err.splitlines()) == 1
+    code, _, err = run_cli(capsys, path)
+    assert code == 2 and "--dem" in err
+
+
+def test_directory_without_plan_json_is_bad_input(site, capsys):
+    code, _, err = run_cli(capsys, site)
+    assert code == 2 and "plan.json" in err
+
+
+# -- bad inputs: each is one line on stderr and exit 2 ------------------------------------------
+
+GOOD_LINES = None
+
+
+def _good_text(site: Path) -> list[str]:
+    return write_waypoints(site / "good.waypoints", safe_items(site)).read_text().splitlines()
+
+
+def _col(line: str, column: int, value: str) -> str:
+    cols = line.split("\t")
+    cols[column] = value
+    return "\t".join(cols)
+
+
+BAD_WAYPOINTS = {
+    "empty file": (lambda g: b"", "empty"),
+    "wrong header": (lambda g: "\n".join(["QGC WPL 120"] + g[1:]).encode(), "wrong header"),
+    "truncated line": (lambda g: "\n".join(g[:3] + ["\t".join(g[3].split("\t")[:7])]).encode(),
+                       "truncated"),
+    "non-numeric field": (lambda g: "\n".join(g[:3] + [_col(g[3], 10, "12O.5")] + g[4:]).encode(),
+                          "'12O.5'"),
+    "NaN altitude": (lambda g: "\n".join(g[:3] + [_col(g[3], 10, "nan")] + g[4:]).encode(),
+                     "not a finite number"),
+    "infinite latitude": (lambda g: "\n".join(g[:3] + [_col(g[3], 8, "inf")] + g[4:]).encode(),
+                          "not a finite number"),
+    "latitude 91": (lambda g: "\n".join(g[:3] + [_col(g[3], 8, "91.0")] + g[4:]).encode(),
+                    "outside [-90, 90]"),
+    "unknown frame": (lambda g: "\n".join(g[:3] + [_col(g[3], 2, "99")] + g[4:]).encode(),
+                      "frame 99"),
+    "binary garbage": (lambda g: bytes(range(256)) * 4, "binary"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_WAYPOINTS))
+def test_bad_waypoints_exit_2_with_one_line(site, capsys, case):
+    make, fragment = BAD_WAYPOINTS[case]
+    path = site / "uav1.waypoints"
+    path.write_bytes(make(_good_text(site)))
+    code, out, err = run_cli(capsys, path, "--dem", site / "site.tif", "--min-clearance", 30)
+    assert code == 2
+    assert out == ""
+    lines = err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("gcs-planner check: error: "), err
+    assert fragment in lines[0] and "Traceback" not in err
+
+
+def test_plan_with_wrong_file_type_exits_2(site, capsys):
+    path = write_plan(site / "uav1.plan", safe_items(site))
+    doc = json.loads(path.read_text())
+    doc["fileType"] = "GeoFence"
+    path.write_text(json.dumps(doc))
+    code, _, err = run_cli(capsys, path, "--dem", site / "site.tif", "--min-clearance", 30)
+    assert code == 2 and len(err.splitlines()) == 1 and "fileType" in err
+
+
+def test_dem_that_does_not_cover_the_mission_exits_2(site, capsys):
+    t = load_terrain(site / "site.tif")
+    items = mission_items(t, (100, 1000), [(9000, 1000, 115)])
+    path = write_waypoints(site / "far.waypoints", items)
+    code, _, err = run_cli(capsys, path, "--dem", site / "site.tif", "--min-clearance", 30)
+    assert code == 2 and len(err.splitlines()) == 1
+    assert "does not cover vehicle far item 2" in err
+
+
+def test_unreadable_dem_exits_2(site, capsys):
+    path = write_waypoints(site / "uav1.waypoints", safe_items(site))
+    (site / "junk.tif").write_bytes(b"not a tiff")
+    code, _, err = run_cli(capsys, path, "--dem", site / "junk.tif", "--min-clearance", 30)
+    assert code == 2 and len(err.splitlines()) == 1 and "junk.tif" in err
+
+
+def test_nodata_hole_in_a_real_geotiff_fails_coverage(site, capsys):
+    elev = flat()
+    elev[45:55, 45:55] = -32768.0
+    with rasterio.open(site / "holes.tif", "w", driver="GTiff", width=100, height=100, count=1,
+                       dtype="float32", crs="EPSG:32616", nodata=-32768.0,
+                       transform=from_origin(X0, Y0, CELL, CELL)) as ds:
+        ds.write(elev.astype("float32"), 1)
+    t = load_terrain(site / "holes.tif")
+    items = mission_items(t, (100, 1000), [(1900, 1000, 60)], end=mi.CMD_NAV_LAND)
+    path = write_waypoints(site / "uav1.waypoints", items)
+    code, out, _ = run_cli(capsys, path, "--dem", site / "holes.tif", "--min-clearance", 30,
+                           "--no-plots")
+    assert code == 1
+    assert [line.split()[1] for line in out.splitlines() if line.startswith("FAIL ")] == ["coverage"]
+    assert np.isnan(t.height(np.array([X0 + 1000]), np.array([Y0 - 1000])))[0]
