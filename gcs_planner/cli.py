@@ -20,6 +20,7 @@ from .errors import GcsPlannerError
 
 # (subcommand, module) in the order shown by --help.
 COMMANDS: tuple[tuple[str, str], ...] = (
+    ("check", "gcs_planner.check_cmd"),
 )
 
 
