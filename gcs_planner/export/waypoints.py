@@ -18,6 +18,7 @@ import math
 import os
 import re
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 
 from ..atomic import write_text_atomic
@@ -155,19 +156,28 @@ def read_text_file(path: str | os.PathLike[str], kind: str) -> tuple[Path, str]:
 
 # ASCII numbers only: Python's int()/float() would also take "1_000" or non-ASCII digits,
 # which QGroundControl reads as 0.
-_INT_RE = re.compile(r"[+-]?[0-9]+")
-_FLOAT_RE = re.compile(r"[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?|[+-]?(nan|inf)",
-                       re.IGNORECASE)
+_INT = r"[+-]?[0-9]+"
+_FLOAT = r"(?:[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?|[+-]?(?:nan|inf))"
+_INT_RE = re.compile(_INT)
+_FLOAT_RE = re.compile(_FLOAT, re.IGNORECASE)
+# A whole well-formed line: one match instead of twelve on the common path.
+_LINE_RE = re.compile("\t".join([_INT] * 4 + [_FLOAT] * 7 + [_INT]), re.IGNORECASE)
 
 
-def _parse_field(field: str, raw: str) -> int | float:
-    if field in _INT_FIELDS:
-        if not _INT_RE.fullmatch(raw):
-            raise ValueError(raw)
-        return int(raw)
-    if not _FLOAT_RE.fullmatch(raw):
-        raise ValueError(raw)
-    return float(raw)
+def _check_fields(fields: list[str], where: str) -> None:
+    """Raise for the first field that is not the number its column needs."""
+    for (field, _), raw in zip(_COLUMNS, fields):
+        if field in _INT_FIELDS and not _INT_RE.fullmatch(raw):
+            raise MissionFileError(f"{where}: {_column(field)} is {raw!r}, expected an integer")
+        if field not in _INT_FIELDS and not _FLOAT_RE.fullmatch(raw):
+            raise MissionFileError(f"{where}: {_column(field)} is {raw!r}, expected a number")
+
+
+def _item(f: list[str]) -> MissionItem:
+    return MissionItem(seq=int(f[0]), current=int(f[1]), frame=int(f[2]), command=int(f[3]),
+                       param1=float(f[4]), param2=float(f[5]), param3=float(f[6]),
+                       param4=float(f[7]), lat_deg=float(f[8]), lon_deg=float(f[9]),
+                       alt_m=float(f[10]), autocontinue=int(f[11]))
 
 
 def read_waypoints(path: str | os.PathLike[str]) -> list[MissionItem]:
@@ -221,21 +231,15 @@ def read_waypoints(path: str | os.PathLike[str]) -> list[MissionItem]:
             raise MissionFileError(f"{where}: {len(fields)} tab-separated fields, expected "
                                    f"{len(_COLUMNS)} (seq current frame command param1-4 lat "
                                    "lon alt autocontinue); the line is truncated or malformed")
-        values: dict[str, int | float] = {}
-        for (field, _), raw in zip(_COLUMNS, fields):
-            raw = raw.strip()
-            try:
-                values[field] = _parse_field(field, raw)
-            except ValueError:
-                kind = "an integer" if field in _INT_FIELDS else "a number"
-                raise MissionFileError(f"{where}: {_column(field)} is {raw!r}, expected "
-                                       f"{kind}") from None
-        if values["seq"] != len(items):
-            raise MissionFileError(f"{where}: sequence number {values['seq']}, expected "
+        if not _LINE_RE.fullmatch(line):
+            fields = [raw.strip() for raw in fields]  # spaces around a field are harmless
+            _check_fields(fields, where)
+        item = _item(fields)
+        if item.seq != len(items):
+            raise MissionFileError(f"{where}: sequence number {item.seq}, expected "
                                    f"{len(items)}; items must be numbered 0..n-1 in order")
-        if values["seq"] == 0 and values["command"] == 0:
-            values["command"] = CMD_NAV_WAYPOINT  # Mission Planner's home
-        item = MissionItem(**values)  # type: ignore[arg-type]
+        if item.seq == 0 and item.command == 0:
+            item = replace(item, command=CMD_NAV_WAYPOINT)  # Mission Planner's home
         problem = item_problem(item)
         if problem is not None:
             raise MissionFileError(f"{where}: {_column(problem[0])}: {problem[1]}")
