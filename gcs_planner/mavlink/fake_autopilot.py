@@ -1,0 +1,606 @@
+"""A fake autopilot: a real MAVLink 2 endpoint that stores missions the way ArduPilot does.
+
+It is what the uploader is tested against, and a stand-in for SITL when none is at hand.
+Vehicle side of the MAVLink mission protocol (https://mavlink.io/en/services/mission.html),
+following ArduPilot's ``MissionItemProtocol`` rather than the idealised protocol:
+
+* upload: MISSION_COUNT -> MISSION_REQUEST_INT(seq) ... -> MISSION_ACK.  An item that is not
+  the one requested gets ``MAV_MISSION_INVALID_SEQUENCE`` and the transfer carries on; the
+  vehicle re-requests after 1 s of silence and gives up with
+  ``MAV_MISSION_OPERATION_CANCELLED`` after 8 s without an item.  The final ``ACCEPTED`` is
+  sent once: a repeated last item after the end gets no answer.  A second ground station
+  (another sysid/compid) is ``DENIED`` while an upload runs; more items than ``capacity``
+  gives ``MAV_MISSION_NO_SPACE``; unsupported frames or commands give
+  ``MAV_MISSION_UNSUPPORTED_FRAME`` / ``MAV_MISSION_UNSUPPORTED`` and end the transfer.
+* download: MISSION_REQUEST_LIST -> MISSION_COUNT, then any MISSION_REQUEST_INT / legacy
+  MISSION_REQUEST in any order; seq 0 is the vehicle's own home, not the uploaded item 0.
+  A download while an upload runs is ``DENIED``.
+* MISSION_CLEAR_ALL, MISSION_SET_CURRENT and ``MAV_CMD_DO_SET_MISSION_CURRENT``,
+  MISSION_CURRENT; AUTOPILOT_VERSION on request (MAVSDK asks for it); any other command gets
+  ``MAV_RESULT_UNSUPPORTED``.
+* HEARTBEAT, SYS_STATUS, GLOBAL_POSITION_INT (at home) and MISSION_CURRENT at 1 Hz.
+
+``firmware="px4"`` behaves like PX4 instead: HEARTBEAT autopilot ``MAV_AUTOPILOT_PX4``, no
+home item (seq 0 is the first mission item), 250 ms re-requests, 5 s transfer timeout, and the
+final ACK repeated when the last item is sent again.
+
+Fault injection (:class:`Faults`) acts on whole datagrams in both directions: loss,
+duplication, reordering, fixed delay, and a vehicle that never answers mission or command
+messages.  Everything runs on one background thread; :class:`FakeAutopilot` is a context
+manager.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import random
+import threading
+import time
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from ..errors import GcsPlannerError
+from ..items import (
+    FRAME_GLOBAL,
+    FRAME_GLOBAL_INT,
+    FRAME_GLOBAL_RELATIVE_ALT,
+    FRAME_GLOBAL_RELATIVE_ALT_INT,
+    FRAME_GLOBAL_TERRAIN_ALT,
+    FRAME_GLOBAL_TERRAIN_ALT_INT,
+    FRAME_MISSION,
+    MissionItem,
+)
+from .link import Link, item_from_msg, item_to_msg, mavlink
+
+FIRMWARES = ("ardupilot", "px4")
+
+# MAV_FRAMEs ArduPilot accepts in a mission (AP_Mission::mavlink_int_to_mission_cmd).
+SUPPORTED_FRAMES = frozenset({
+    FRAME_GLOBAL, FRAME_MISSION, FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_INT,
+    FRAME_GLOBAL_RELATIVE_ALT_INT, FRAME_GLOBAL_TERRAIN_ALT, FRAME_GLOBAL_TERRAIN_ALT_INT,
+})
+# The mission commands of ArduPilot's AP_Mission (a subset is enough for a test vehicle,
+# but it must include every command a real mission uses).
+SUPPORTED_COMMANDS = frozenset({
+    16, 17, 18, 19, 20, 21, 22, 30, 31, 82, 83, 84, 85, 92, 93, 94,       # NAV_*
+    112, 113, 114, 115,                                                  # CONDITION_*
+    177, 178, 179, 181, 183, 184, 189, 191, 193, 194, 201, 202, 203, 205,  # DO_*
+    206, 207, 208, 210, 211, 212, 213, 214, 215, 216, 217, 218, 219, 222, 223,
+    1000, 1001, 2000, 2001, 2500, 2501, 3000, 42600,
+})
+# MAV_MODE_FLAG_CUSTOM_MODE_ENABLED: ArduPilot always sets it.
+_BASE_MODE = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+_CAPABILITIES = (mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
+                 | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+                 | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+                 | mavlink.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET)
+_MISSION = mavlink.MAV_MISSION_TYPE_MISSION
+_ALL_TYPES = mavlink.MAV_MISSION_TYPE_ALL
+
+
+@dataclass(frozen=True)
+class Timing:
+    """Vehicle-side mission protocol timers, in seconds."""
+
+    rerequest_s: float
+    cancel_s: float
+    telemetry_s: float = 1.0
+
+    @classmethod
+    def of(cls, firmware: str) -> Timing:
+        """ArduPilot: re-request after 1 s, cancel after 8 s (``MissionItemProtocol``);
+        PX4: 250 ms retry, 5 s protocol timeout (``MavlinkMissionManager``)."""
+        return cls(1.0, 8.0) if firmware == "ardupilot" else cls(0.25, 5.0)
+
+    def scaled(self, factor: float) -> Timing:
+        """The same protocol with every timer multiplied by ``factor`` (fast tests)."""
+        return Timing(self.rerequest_s * factor, self.cancel_s * factor, self.telemetry_s)
+
+
+@dataclass(frozen=True)
+class Faults:
+    """Link faults, applied to every datagram in each direction independently.
+
+    Attributes
+    ----------
+    loss : float
+        Probability that a datagram is dropped (0.2 = 20 % each way).
+    duplicate : float
+        Probability that a datagram is delivered twice.
+    reorder : float
+        Probability that a datagram is held back 5-40 ms so that later ones overtake it.
+    delay_s : float
+        Fixed one-way latency added to every datagram.
+    never_answer : bool
+        Telemetry keeps flowing but mission and command messages get no reply.
+    seed : int
+        Seed of the fault generator (runs are reproducible up to thread timing).
+    """
+
+    loss: float = 0.0
+    duplicate: float = 0.0
+    reorder: float = 0.0
+    delay_s: float = 0.0
+    never_answer: bool = False
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("loss", "duplicate", "reorder"):
+            v = getattr(self, name)
+            if not 0.0 <= v < 1.0:
+                raise GcsPlannerError(f"fault {name}={v}: give a probability in [0, 1)")
+        if not (math.isfinite(self.delay_s) and self.delay_s >= 0.0):
+            raise GcsPlannerError(f"fault delay {self.delay_s} s: give a delay >= 0")
+
+    @property
+    def touches_datagrams(self) -> bool:
+        return bool(self.loss or self.duplicate or self.reorder or self.delay_s)
+
+
+class FaultyLink(Link):
+    """A :class:`Link` whose datagrams, in and out, go through :class:`Faults`."""
+
+    def __init__(self, device: str, faults: Faults, **kwargs: Any) -> None:
+        super().__init__(device, **kwargs)
+        if faults.touches_datagrams and not self.is_udp:
+            self.close()
+            raise GcsPlannerError(f"fault injection needs a UDP link, not {device!r}")
+        self.faults = faults
+        self._rng = random.Random(faults.seed)
+        self._queue: list[tuple[float, int, bool, bytes]] = []  # due, tie, outbound, data
+        self._tie = 0
+        self._qlock = threading.Lock()
+
+    def _schedule(self, data: bytes, outbound: bool) -> list[bytes]:
+        """Apply the faults to one datagram; return the copies due now, queue the rest."""
+        f, rng, now = self.faults, self._rng, time.monotonic()
+        if rng.random() < f.loss:
+            return []
+        copies = 2 if rng.random() < f.duplicate else 1
+        due_now: list[bytes] = []
+        for _ in range(copies):
+            delay = f.delay_s + (rng.uniform(0.005, 0.04) if rng.random() < f.reorder else 0.0)
+            if delay <= 0.0:
+                due_now.append(data)
+                continue
+            with self._qlock:
+                self._tie += 1
+                heapq.heappush(self._queue, (now + delay, self._tie, outbound, data))
+        return due_now
+
+    def _write(self, buf: bytes) -> None:
+        for data in self._schedule(buf, outbound=True):
+            self.conn.write(data)
+
+    def _due(self) -> list[tuple[bool, bytes]]:
+        now, out = time.monotonic(), []
+        with self._qlock:
+            while self._queue and self._queue[0][0] <= now:
+                _, _, is_out, data = heapq.heappop(self._queue)
+                out.append((is_out, data))
+        return out
+
+    def next_due_s(self) -> float:
+        """Seconds until the next held datagram is due (inf when none)."""
+        with self._qlock:
+            return self._queue[0][0] - time.monotonic() if self._queue else math.inf
+
+    def _receive(self, timeout_s: float) -> list[bytes]:
+        raw = super()._receive(min(timeout_s, max(self.next_due_s(), 0.0)))
+        inbound: list[bytes] = []
+        for data in raw:
+            inbound.extend(self._schedule(data, outbound=False))
+        for is_out, data in self._due():
+            if is_out:
+                with self._send_lock:
+                    if not self._closed:
+                        self.conn.write(data)
+            else:
+                inbound.append(data)
+        return inbound
+
+
+@dataclass
+class _Upload:
+    """An upload in progress (ArduPilot's ``receiving`` state)."""
+
+    gcs: tuple[int, int]
+    count: int
+    items: list[MissionItem] = field(default_factory=list)
+    use_int: bool = True
+    last_request_t: float = 0.0
+    last_receive_t: float = 0.0
+
+    @property
+    def next_seq(self) -> int:
+        return len(self.items)
+
+
+class FakeAutopilot:
+    """A simulated vehicle that answers the MAVLink mission protocol like ArduPilot (or PX4).
+
+    Parameters
+    ----------
+    listen : str
+        pymavlink connection string.  ``udpin:127.0.0.1:0`` listens on a port the OS picks
+        (see :attr:`port`); ``udpout:HOST:PORT`` sends to a ground station first, as SITL's
+        ``--out`` does.
+    sysid, compid : int
+        The vehicle's MAVLink identity (compid 1 = autopilot).
+    firmware : {"ardupilot", "px4"}
+        Whose mission behaviour to copy.
+    mav_type : int
+        MAV_TYPE in the HEARTBEAT (2 quadrotor, 1 fixed wing, ...).
+    home : (lat_deg, lon_deg, alt_amsl_m)
+        Where the vehicle is; returned as item 0 on an ArduPilot download.
+    capacity : int
+        Most items the vehicle stores (ArduPilot: including home).
+    faults : Faults
+        Link faults to inject.
+    signing_key : bytes, optional
+        32-byte MAVLink 2 signing secret; when set, unsigned or wrongly signed input is
+        dropped, as a vehicle with signing enabled does.
+    timing : Timing, optional
+        Re-request and cancel timers (default: the firmware's).
+    """
+
+    def __init__(self, listen: str = "udpin:127.0.0.1:0", *, sysid: int = 1, compid: int = 1,
+                 firmware: str = "ardupilot", mav_type: int = mavlink.MAV_TYPE_QUADROTOR,
+                 home: tuple[float, float, float] = (33.2185, -98.1580, 320.0),
+                 capacity: int = 1000, faults: Faults = Faults(),
+                 signing_key: bytes | None = None, timing: Timing | None = None) -> None:
+        if firmware not in FIRMWARES:
+            raise GcsPlannerError(f"firmware {firmware!r}: use one of {', '.join(FIRMWARES)}")
+        if not 1 <= sysid <= 255:
+            raise GcsPlannerError(f"sysid {sysid}: give a MAVLink system id in 1..255")
+        if capacity < 1:
+            raise GcsPlannerError(f"capacity {capacity}: give at least 1 item")
+        self.sysid, self.compid, self.firmware = sysid, compid, firmware
+        self.mav_type, self.capacity, self.faults = mav_type, capacity, faults
+        self.home_lat_deg, self.home_lon_deg, self.home_amsl_m = home
+        self.timing = timing or Timing.of(firmware)
+        self.link = FaultyLink(listen, faults, source_system=sysid, source_component=compid,
+                               signing_key=signing_key, require_signed=True)
+        self._lock = threading.Lock()
+        self._mission: list[MissionItem] = []
+        self._current = 0
+        self._upload: _Upload | None = None
+        self._last_gcs: tuple[int, int] | None = None  # who completed the last upload
+        self.uploads_completed = 0
+        # The last MISSION_ACKs sent, (gcs, result name), for tests and the CLI log.
+        self.acks_sent: deque[tuple[tuple[int, int], str]] = deque(maxlen=1000)
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._next_telemetry = 0.0
+        self._boot = time.monotonic()
+
+    # -- public ---------------------------------------------------------------------------
+
+    @property
+    def port(self) -> int | None:
+        """UDP port the vehicle is bound to (None for other transports)."""
+        addr = self.link.local_address
+        return addr[1] if addr else None
+
+    @property
+    def gcs_url(self) -> str:
+        """The connection string a ground station on this host uses to reach the vehicle."""
+        return f"udpout:127.0.0.1:{self.port}"
+
+    @property
+    def mission(self) -> list[MissionItem]:
+        """The stored mission as uploaded (ArduPilot: item 0 is the uploaded home)."""
+        with self._lock:
+            return list(self._mission)
+
+    def downloadable(self) -> list[MissionItem]:
+        """The mission as a download returns it (ArduPilot: item 0 = the vehicle's home)."""
+        with self._lock:
+            return self._download_items()
+
+    @property
+    def current(self) -> int:
+        with self._lock:
+            return self._current
+
+    @property
+    def bad_frames(self) -> int:
+        """Frames dropped as malformed or wrongly signed so far."""
+        return self.link.bad_frames
+
+    def write_waypoints(self, path: str | Path) -> Path:
+        """Write the stored mission (as a download returns it) as a QGC WPL 110 file."""
+        from ..export import write_waypoints
+
+        items = self.downloadable()
+        if self.firmware == "px4":  # .waypoints files need a home item first
+            home = self._home_item()
+            items = [home] + [it.with_seq(i + 1) for i, it in enumerate(items)]
+        return write_waypoints(path, items)
+
+    def start(self) -> FakeAutopilot:
+        """Start the vehicle thread (idempotent); returns self."""
+        if self._thread is None:
+            self._thread = threading.Thread(target=self._run, name=f"fake-autopilot-{self.sysid}",
+                                            daemon=True)
+            self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        """Stop the thread and close the link."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
+        self.link.close()
+
+    def __enter__(self) -> FakeAutopilot:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def wait_uploads(self, n: int, timeout_s: float) -> bool:
+        """Wait until ``n`` uploads have completed (tests)."""
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            if self.uploads_completed >= n:
+                return True
+            time.sleep(0.01)
+        return self.uploads_completed >= n
+
+    # -- loop -----------------------------------------------------------------------------
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            now = time.monotonic()
+            if now >= self._next_telemetry:
+                self._send_telemetry()
+                self._next_telemetry = now + self.timing.telemetry_s
+            with self._lock:
+                self._upload_timers(now)
+            wait = min(self._next_telemetry - now, 0.05, max(self.link.next_due_s(), 0.0))
+            for msg in self.link.read(max(wait, 0.0)):
+                try:
+                    with self._lock:
+                        self._handle(msg)
+                except (AttributeError, TypeError, ValueError, OverflowError):
+                    # A frame with a valid CRC but nonsense fields must not kill the vehicle.
+                    self.link.bad_frames += 1
+
+    def _send(self, msg: Any) -> None:
+        self.link.send(msg)
+
+    def _send_telemetry(self) -> None:
+        autopilot = (mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA if self.firmware == "ardupilot"
+                     else mavlink.MAV_AUTOPILOT_PX4)
+        self._send(mavlink.MAVLink_heartbeat_message(
+            self.mav_type, autopilot, _BASE_MODE, 0, mavlink.MAV_STATE_STANDBY, 3))
+        self._send(mavlink.MAVLink_sys_status_message(
+            0, 0, 0, 100, 12600, 0, 100, 0, 0, 0, 0, 0, 0))
+        boot_ms = int((time.monotonic() - self._boot) * 1000) & 0xFFFFFFFF
+        self._send(mavlink.MAVLink_global_position_int_message(
+            boot_ms, round(self.home_lat_deg * 1e7), round(self.home_lon_deg * 1e7),
+            round(self.home_amsl_m * 1000), 0, 0, 0, 0, 0))
+        with self._lock:
+            seq, total = self._current, self._download_count()
+        self._send(mavlink.MAVLink_mission_current_message(seq, total))
+
+    # -- mission store --------------------------------------------------------------------
+
+    def _home_item(self) -> MissionItem:
+        return MissionItem(seq=0, frame=FRAME_GLOBAL, command=16, lat_deg=self.home_lat_deg,
+                           lon_deg=self.home_lon_deg, alt_m=self.home_amsl_m, current=0)
+
+    def _download_items(self) -> list[MissionItem]:
+        if self.firmware == "px4":
+            return list(self._mission)
+        # ArduPilot always holds a home at seq 0 and reports its own current home there.
+        return [self._home_item()] + list(self._mission[1:])
+
+    def _download_count(self) -> int:
+        return len(self._download_items())
+
+    # -- protocol -------------------------------------------------------------------------
+
+    def _ack(self, gcs: tuple[int, int], result: int, mission_type: int = _MISSION) -> None:
+        self.acks_sent.append((gcs, mavlink.enums["MAV_MISSION_RESULT"][result].name))
+        self._send(mavlink.MAVLink_mission_ack_message(gcs[0], gcs[1], result, mission_type))
+
+    def _request(self, up: _Upload, now: float) -> None:
+        cls = (mavlink.MAVLink_mission_request_int_message if up.use_int
+               else mavlink.MAVLink_mission_request_message)
+        self._send(cls(up.gcs[0], up.gcs[1], up.next_seq, _MISSION))
+        up.last_request_t = now
+
+    def _upload_timers(self, now: float) -> None:
+        up = self._upload
+        if up is None or self.faults.never_answer:
+            return
+        if now - up.last_receive_t > self.timing.cancel_s:
+            self._upload = None
+            self._ack(up.gcs, mavlink.MAV_MISSION_OPERATION_CANCELLED)
+        elif now - up.last_request_t > self.timing.rerequest_s:
+            self._request(up, now)
+
+    def _for_me(self, msg: Any) -> bool:
+        return (getattr(msg, "target_system", self.sysid) in (0, self.sysid)
+                and getattr(msg, "target_component", self.compid) in (0, self.compid))
+
+    def _handle(self, msg: Any) -> None:
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        if src[0] == self.sysid or self.faults.never_answer or not self._for_me(msg):
+            return
+        handler = _HANDLERS.get(msg.get_type())
+        if handler is not None:
+            handler(self, msg, src, time.monotonic())
+
+    def _on_count(self, msg: Any, gcs: tuple[int, int], now: float) -> None:
+        if msg.mission_type != _MISSION:
+            self._ack(gcs, mavlink.MAV_MISSION_UNSUPPORTED, msg.mission_type)
+            return
+        up = self._upload
+        if up is not None and up.gcs != gcs:
+            self._ack(gcs, mavlink.MAV_MISSION_DENIED)
+            return
+        if msg.count > self.capacity:
+            self._upload = None
+            self._ack(gcs, mavlink.MAV_MISSION_NO_SPACE)
+            return
+        if msg.count == 0:
+            self._upload = None
+            self._commit([], gcs)
+            return
+        # A new MISSION_COUNT from the same GCS restarts its transfer (ArduPilot does too).
+        self._upload = _Upload(gcs, msg.count, last_receive_t=now)
+        self._request(self._upload, now)
+
+    def _item_problem(self, item: MissionItem) -> int | None:
+        if item.frame not in SUPPORTED_FRAMES:
+            return mavlink.MAV_MISSION_UNSUPPORTED_FRAME
+        if item.command not in SUPPORTED_COMMANDS:
+            return mavlink.MAV_MISSION_UNSUPPORTED
+        if not all(math.isfinite(v) for v in (item.lat_deg, item.lon_deg, item.alt_m)):
+            return mavlink.MAV_MISSION_INVALID
+        if item.frame != FRAME_MISSION and item.command < 100:
+            if not -90.0 <= item.lat_deg <= 90.0:
+                return mavlink.MAV_MISSION_INVALID_PARAM5_X
+            if not -180.0 <= item.lon_deg <= 180.0:
+                return mavlink.MAV_MISSION_INVALID_PARAM6_Y
+        return None
+
+    def _on_item(self, msg: Any, gcs: tuple[int, int], now: float) -> None:
+        if msg.mission_type != _MISSION:
+            return
+        up = self._upload
+        if up is None:
+            # The final ACK is not repeated by ArduPilot; PX4 re-acks the last item.
+            if (self.firmware == "px4" and gcs == self._last_gcs
+                    and msg.seq == len(self._mission) - 1):
+                self._ack(gcs, mavlink.MAV_MISSION_ACCEPTED)
+            return
+        if gcs != up.gcs:
+            self._ack(gcs, mavlink.MAV_MISSION_DENIED)
+            return
+        if msg.seq != up.next_seq:
+            self._ack(gcs, mavlink.MAV_MISSION_INVALID_SEQUENCE)
+            return
+        item = item_from_msg(msg)
+        problem = self._item_problem(item)
+        if problem is not None:
+            self._upload = None
+            self._ack(gcs, problem)
+            return
+        if msg.get_type() == "MISSION_ITEM":
+            up.use_int = False
+        up.items.append(item)
+        up.last_receive_t = now
+        if up.next_seq == up.count:
+            self._upload = None
+            self._commit(up.items, gcs)
+        else:
+            self._request(up, now)
+
+    def _commit(self, items: Sequence[MissionItem], gcs: tuple[int, int]) -> None:
+        self._mission = list(items)
+        if self._current >= self._download_count():  # ArduPilot keeps a current that fits
+            self._current = 0
+        self._last_gcs = gcs
+        self.uploads_completed += 1
+        self._ack(gcs, mavlink.MAV_MISSION_ACCEPTED)
+
+    def _on_request_list(self, msg: Any, gcs: tuple[int, int], now: float) -> None:
+        if msg.mission_type != _MISSION:  # no fence or rally points stored
+            self._send(mavlink.MAVLink_mission_count_message(gcs[0], gcs[1], 0, msg.mission_type))
+            return
+        if self._upload is not None:
+            self._ack(gcs, mavlink.MAV_MISSION_DENIED)
+            return
+        self._send(mavlink.MAVLink_mission_count_message(
+            gcs[0], gcs[1], self._download_count(), _MISSION))
+
+    def _on_request(self, msg: Any, gcs: tuple[int, int], now: float) -> None:
+        if msg.mission_type != _MISSION:
+            return
+        items = self._download_items()
+        if not 0 <= msg.seq < len(items):
+            self._ack(gcs, mavlink.MAV_MISSION_INVALID_SEQUENCE)
+            return
+        it = replace(items[msg.seq], current=int(msg.seq == self._current))
+        if msg.get_type() == "MISSION_REQUEST_INT":
+            self._send(item_to_msg(it, gcs[0], gcs[1]))
+        else:
+            self._send(mavlink.MAVLink_mission_item_message(
+                gcs[0], gcs[1], it.seq, it.frame, it.command, it.current, it.autocontinue,
+                it.param1, it.param2, it.param3, it.param4, it.lat_deg, it.lon_deg, it.alt_m,
+                _MISSION))
+
+    def _on_clear(self, msg: Any, gcs: tuple[int, int], now: float) -> None:
+        if msg.mission_type not in (_MISSION, _ALL_TYPES):
+            self._ack(gcs, mavlink.MAV_MISSION_ACCEPTED, msg.mission_type)
+            return
+        if self._upload is not None and self._upload.gcs != gcs:
+            self._ack(gcs, mavlink.MAV_MISSION_DENIED, msg.mission_type)
+            return
+        self._upload = None
+        self._mission = []
+        self._current = 0
+        self._ack(gcs, mavlink.MAV_MISSION_ACCEPTED, msg.mission_type)
+
+    def _set_current(self, seq: int) -> bool:
+        if not 0 <= seq < max(self._download_count(), 1):
+            return False
+        self._current = seq
+        self._send(mavlink.MAVLink_mission_current_message(seq, self._download_count()))
+        return True
+
+    def _on_set_current(self, msg: Any, gcs: tuple[int, int], now: float) -> None:
+        if not self._set_current(msg.seq):
+            self._send(mavlink.MAVLink_mission_current_message(
+                self._current, self._download_count()))
+
+    def _on_command(self, msg: Any, gcs: tuple[int, int], now: float) -> None:
+        cmd, result = msg.command, mavlink.MAV_RESULT_UNSUPPORTED
+        if cmd == mavlink.MAV_CMD_DO_SET_MISSION_CURRENT:
+            ok = self._set_current(int(msg.param1))
+            result = mavlink.MAV_RESULT_ACCEPTED if ok else mavlink.MAV_RESULT_DENIED
+        elif cmd == mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES or (
+                cmd == mavlink.MAV_CMD_REQUEST_MESSAGE
+                and int(msg.param1) == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION):
+            result = mavlink.MAV_RESULT_ACCEPTED
+            self._send_command_ack(cmd, result, gcs)
+            self._send(mavlink.MAVLink_autopilot_version_message(
+                _CAPABILITIES, 0x04050000, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0,
+                self.sysid))
+            return
+        elif cmd in (mavlink.MAV_CMD_GET_HOME_POSITION,) or (
+                cmd == mavlink.MAV_CMD_REQUEST_MESSAGE
+                and int(msg.param1) == mavlink.MAVLINK_MSG_ID_HOME_POSITION):
+            result = mavlink.MAV_RESULT_ACCEPTED
+            self._send_command_ack(cmd, result, gcs)
+            self._send(mavlink.MAVLink_home_position_message(
+                round(self.home_lat_deg * 1e7), round(self.home_lon_deg * 1e7),
+                round(self.home_amsl_m * 1000), 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0],
+                0.0, 0.0, 0.0))
+            return
+        self._send_command_ack(cmd, result, gcs)
+
+    def _send_command_ack(self, cmd: int, result: int, gcs: tuple[int, int]) -> None:
+        self._send(mavlink.MAVLink_command_ack_message(cmd, result, 0, 0, gcs[0], gcs[1]))
+
+
+_HANDLERS = {
+    "MISSION_COUNT": FakeAutopilot._on_count,
+    "MISSION_ITEM_INT": FakeAutopilot._on_item,
+    "MISSION_ITEM": FakeAutopilot._on_item,
+    "MISSION_REQUEST_LIST": FakeAutopilot._on_request_list,
+    "MISSION_REQUEST_INT": FakeAutopilot._on_request,
+    "MISSION_REQUEST": FakeAutopilot._on_request,
+    "MISSION_CLEAR_ALL": FakeAutopilot._on_clear,
+    "MISSION_SET_CURRENT": FakeAutopilot._on_set_current,
+    "COMMAND_LONG": FakeAutopilot._on_command,
+    "COMMAND_INT": FakeAutopilot._on_command,
+}

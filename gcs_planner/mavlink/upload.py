@@ -1,0 +1,677 @@
+"""Mission upload over MAVLink 2: the ground-station side of the mission protocol.
+
+For each vehicle: wait for its HEARTBEAT (which names the firmware), optionally clear the
+mission, upload (MISSION_COUNT, answer each MISSION_REQUEST_INT or legacy MISSION_REQUEST
+with MISSION_ITEM_INT, MISSION_ACK), download it back and compare item by item, optionally
+set the current item to 0.  The behaviour follows what real autopilots and ground stations
+do (https://mavlink.io/en/services/mission.html; QGroundControl ``PlanManager``; ArduPilot
+``MissionItemProtocol``; MAVSDK ``MavlinkMissionTransferClient``):
+
+* ArduPilot keeps home as item 0: it is sent, and on download seq 0 is the vehicle's own
+  current home, so verification skips its position.  PX4 (and any other autopilot) has no
+  home item: it is dropped and the sequence and DO_JUMP targets are shifted down by one,
+  as QGroundControl does.
+* Timeouts and retries default to QGroundControl's (1.5 s per ack, 5 retries).  The vehicle
+  drives an upload; on silence we resend MISSION_COUNT (before the first request) or the
+  item last requested.  Repeated and out-of-order requests are served as they come.
+* ArduPilot answers a repeated item with MISSION_ACK INVALID_SEQUENCE and carries on: such
+  ACKs are ignored while the upload runs.  Any other error ACK fails the upload by name.
+* ArduPilot sends the final ACCEPTED once.  If it is lost the uploader does not resend items
+  forever: it asks for the mission list; DENIED means the vehicle is still receiving (keep
+  serving requests), a MISSION_COUNT means it has finished, and the download decides.
+* A vehicle that cancels the transfer (OPERATION_CANCELLED after its own 8 s timeout, a
+  likely event on a very lossy link with a long mission) gets the whole upload again, up to
+  ``attempts`` times.
+* Only messages from the vehicle's own system id are read and every message sent carries
+  it as target: on a link that shows several vehicles, a mission reaches only its own.
+
+Several vehicles upload concurrently (:func:`upload_all`), one thread each; vehicles that
+share a connection string share one :class:`~gcs_planner.mavlink.link.Link`, whose reader
+thread routes messages by system id.
+"""
+
+from __future__ import annotations
+
+import queue
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from ..errors import GcsPlannerError, LinkError, MissionFileError
+from ..items import CMD_DO_JUMP, MissionItem
+from ..progress import Progress
+from .link import (
+    GCS_COMPID,
+    GCS_SYSID,
+    Link,
+    Tolerance,
+    compare_items,
+    item_from_msg,
+    item_to_msg,
+    mavlink,
+    mission_result_name,
+    mission_result_text,
+)
+
+_MISSION = mavlink.MAV_MISSION_TYPE_MISSION
+# Missions at least this long get a progress bar.
+PROGRESS_MIN_ITEMS = 50
+
+
+@dataclass(frozen=True)
+class UploadOptions:
+    """How an upload behaves; defaults follow QGroundControl.
+
+    Attributes
+    ----------
+    ack_timeout_s : float
+        Silence after which a message is resent (QGroundControl: 1.5 s).
+    retries : int
+        Resends in a row without an answer before giving up (QGroundControl: 5).
+    heartbeat_timeout_s : float
+        How long to wait for the vehicle's HEARTBEAT.
+    attempts : int
+        Whole uploads tried when the vehicle cancels or the transfer stalls.
+    clear_first : bool
+        Send MISSION_CLEAR_ALL before the upload.
+    verify : bool
+        Download the mission afterwards and compare it item by item.
+    set_current : bool
+        Set the current mission item to 0 afterwards.
+    download_window : int
+        Item requests kept in flight during a download from ArduPilot (which answers them
+        in any order, as MAVProxy relies on); PX4 and others get one at a time.
+    gcs_sysid, gcs_compid : int
+        Our MAVLink identity (255 / 190 MAV_COMP_ID_MISSIONPLANNER).
+    signing_key : bytes, optional
+        32-byte MAVLink 2 signing secret: everything sent is signed.
+    tolerance : Tolerance
+        How closely downloaded items must match.
+    """
+
+    ack_timeout_s: float = 1.5
+    retries: int = 5
+    heartbeat_timeout_s: float = 10.0
+    attempts: int = 2
+    clear_first: bool = False
+    verify: bool = True
+    set_current: bool = False
+    download_window: int = 8
+    gcs_sysid: int = GCS_SYSID
+    gcs_compid: int = GCS_COMPID
+    signing_key: bytes | None = field(default=None, repr=False)
+    tolerance: Tolerance = Tolerance()
+
+    def __post_init__(self) -> None:
+        if not (self.ack_timeout_s > 0 and self.heartbeat_timeout_s > 0):
+            raise GcsPlannerError("timeouts must be positive numbers of seconds")
+        if self.retries < 0 or self.attempts < 1 or self.download_window < 1:
+            raise GcsPlannerError("retries must be >= 0, attempts and download window >= 1")
+
+
+@dataclass(frozen=True)
+class UploadJob:
+    """One vehicle to upload: its name, link, system id and mission (item 0 = home)."""
+
+    vehicle: str
+    link: str
+    sysid: int
+    items: tuple[MissionItem, ...]
+
+
+@dataclass(frozen=True)
+class UploadResult:
+    """What happened to one vehicle's upload.
+
+    ``items`` counts the items the vehicle holds after the upload (PX4: without home);
+    ``error`` is the one-line reason when ``ok`` is False.
+    """
+
+    vehicle: str
+    link: str
+    sysid: int
+    ok: bool
+    items: int = 0
+    elapsed_s: float = 0.0
+    verified: bool = False
+    firmware: str = ""
+    attempts: int = 0
+    acked: bool = False
+    error: str = ""
+
+    def line(self) -> str:
+        """The one line the CLI prints for this vehicle."""
+        head = f"{self.vehicle}: sysid {self.sysid} on {self.link}:"
+        if not self.ok:
+            return f"{head} FAILED after {self.elapsed_s:.1f} s: {self.error}"
+        check = "verified" if self.verified else "not verified"
+        note = "" if self.acked else " (final ACK lost, mission confirmed by download)"
+        return (f"{head} {self.items} items uploaded to {self.firmware} in "
+                f"{self.elapsed_s:.2f} s, {check}{note}")
+
+
+def prepare_items(items: Sequence[MissionItem], firmware: str) -> list[MissionItem]:
+    """The items to send to ``firmware``: ArduPilot keeps home, others drop it.
+
+    Without the home item every seq and every DO_JUMP target (param1) moves down by one,
+    as QGroundControl does for PX4.
+
+    Raises
+    ------
+    MissionFileError
+        No items, sequence numbers that are not 0..n-1, or a DO_JUMP to home / past the end.
+    """
+    items = list(items)
+    if not items:
+        raise MissionFileError("no mission items to upload (item 0 must be home)")
+    for i, it in enumerate(items):
+        if it.seq != i:
+            raise MissionFileError(f"mission item {i} has seq {it.seq}; items must be "
+                                   "numbered 0..n-1 with home at 0")
+    for it in items:
+        if it.command == CMD_DO_JUMP and not 1 <= int(it.param1) < len(items):
+            raise MissionFileError(f"mission item {it.seq}: DO_JUMP to item {int(it.param1)}, "
+                                   f"which is home or past the last item {len(items) - 1}")
+    if firmware == "ardupilot":
+        return items
+    out = []
+    for it in items[1:]:
+        param1 = it.param1 - 1 if it.command == CMD_DO_JUMP else it.param1
+        out.append(MissionItem(
+            seq=it.seq - 1, frame=it.frame, command=it.command, lat_deg=it.lat_deg,
+            lon_deg=it.lon_deg, alt_m=it.alt_m, param1=param1, param2=it.param2,
+            param3=it.param3, param4=it.param4, current=int(it.seq == 1),
+            autocontinue=it.autocontinue))
+    return out
+
+
+def firmware_of(autopilot: int) -> str:
+    """``ardupilot``, ``px4`` or ``generic`` from a HEARTBEAT's MAV_AUTOPILOT."""
+    if autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA:
+        return "ardupilot"
+    if autopilot == mavlink.MAV_AUTOPILOT_PX4:
+        return "px4"
+    return "generic"
+
+
+# -- links shared by several vehicles -------------------------------------------------------
+
+class SharedLink:
+    """A :class:`Link` read by one thread that routes each message to its sender's queue."""
+
+    def __init__(self, device: str, options: UploadOptions) -> None:
+        self.link = Link(device, source_system=options.gcs_sysid,
+                         source_component=options.gcs_compid,
+                         signing_key=options.signing_key, require_signed=False)
+        self.device = device
+        self._queues: dict[int, queue.Queue[Any]] = {}
+        self._seen: dict[int, int] = {}  # sysid -> MAV_AUTOPILOT of its heartbeats
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._pump, name=f"mavlink {device}",
+                                        daemon=True)
+        self._thread.start()
+
+    def subscribe(self, sysid: int) -> queue.Queue[Any]:
+        with self._lock:
+            return self._queues.setdefault(sysid, queue.Queue())
+
+    def seen_systems(self) -> dict[int, int]:
+        """System ids heard on this link (vehicles and ground stations), with MAV_AUTOPILOT."""
+        with self._lock:
+            return dict(self._seen)
+
+    def _pump(self) -> None:
+        # A GCS heartbeat at 1 Hz, as QGroundControl and MAVProxy send: a vehicle listening
+        # with udpin learns our address from it, and it tells the vehicle a GCS is there.
+        heartbeat = mavlink.MAVLink_heartbeat_message(
+            mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE, 3)
+        next_heartbeat = 0.0
+        while not self._stop.is_set():
+            if time.monotonic() >= next_heartbeat:
+                self.link.send(heartbeat)
+                next_heartbeat = time.monotonic() + 1.0
+            for msg in self.link.read(0.1):
+                sysid = msg.get_srcSystem()
+                with self._lock:
+                    if msg.get_type() == "HEARTBEAT":
+                        self._seen[sysid] = msg.autopilot
+                    q = self._queues.get(sysid)
+                if q is not None:
+                    q.put(msg)
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        self.link.close()
+
+
+class _Cancelled(Exception):
+    """The vehicle cancelled or the transfer stalled: worth another whole attempt."""
+
+
+class _FinalAckLost(Exception):
+    """Every item was served but no ACCEPTED came: the download has to decide."""
+
+
+# -- one vehicle ----------------------------------------------------------------------------
+
+class VehicleSession:
+    """The mission protocol with one vehicle (one system id) on a :class:`SharedLink`.
+
+    Parameters
+    ----------
+    shared : SharedLink
+        The link the vehicle is on.
+    sysid : int
+        The vehicle's system id; nothing is sent to or read from any other.
+    name : str
+        Vehicle name used in messages.
+    options : UploadOptions
+        Timeouts, retries and what to do.
+    progress : bool or None
+        Show a progress bar (None: for missions of at least 50 items when stderr is a TTY).
+    """
+
+    def __init__(self, shared: SharedLink, sysid: int, name: str, options: UploadOptions,
+                 progress: bool | None = None) -> None:
+        self.shared, self.sysid, self.name, self.opt = shared, sysid, name, options
+        self._queue = shared.subscribe(sysid)
+        self.compid = 0
+        self.firmware = ""
+        self._progress_flag = progress
+        self._bar: Progress | None = None
+
+    # -- plumbing -------------------------------------------------------------------------
+
+    def _where(self) -> str:
+        return f"vehicle {self.name} (sysid {self.sysid}) on {self.shared.device}"
+
+    def _send(self, msg: Any) -> None:
+        self.shared.link.send(msg)
+
+    def _for_us(self, msg: Any) -> bool:
+        return (getattr(msg, "target_system", 0) in (0, self.opt.gcs_sysid)
+                and getattr(msg, "target_component", 0) in (0, self.opt.gcs_compid)
+                and getattr(msg, "mission_type", _MISSION) == _MISSION)
+
+    def _recv(self, deadline: float, types: frozenset[str]) -> Any | None:
+        """The next message of one of ``types`` addressed to us, or None at ``deadline``."""
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return None
+            try:
+                msg = self._queue.get(timeout=left)
+            except queue.Empty:
+                return None
+            if msg.get_type() in types and self._for_us(msg):
+                return msg
+
+    def _tick(self, n: int = 1) -> None:
+        if self._bar is not None:
+            self._bar.update(n)
+
+    # -- steps ----------------------------------------------------------------------------
+
+    def wait_heartbeat(self) -> str:
+        """Wait for the vehicle's HEARTBEAT; sets :attr:`firmware` and :attr:`compid`.
+
+        Raises
+        ------
+        LinkError
+            No autopilot heartbeat from this system id in time (names the ids heard).
+        """
+        deadline = time.monotonic() + self.opt.heartbeat_timeout_s
+        while True:
+            msg = self._recv(deadline, frozenset({"HEARTBEAT"}))
+            if msg is None:
+                others = sorted(s for s, ap in self.shared.seen_systems().items()
+                                if s != self.sysid and ap != mavlink.MAV_AUTOPILOT_INVALID)
+                heard = (f"; heard vehicles with sysid {', '.join(map(str, others))} instead "
+                         "(check --sysid)" if others else
+                         "; check the connection string, that the vehicle is on and, for "
+                         "udpout:, that the address and port are the vehicle's")
+                raise LinkError(f"no HEARTBEAT from {self._where()} within "
+                                f"{self.opt.heartbeat_timeout_s:g} s{heard}")
+            if msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID:  # not a GCS or a gimbal
+                self.compid = msg.get_srcComponent()
+                self.firmware = firmware_of(msg.autopilot)
+                return self.firmware
+
+    def _refused(self, what: str, result: int, n: int | None = None) -> LinkError:
+        text = f"{self._where()} refused {what}: {mission_result_text(result)}"
+        if result == mavlink.MAV_MISSION_NO_SPACE and n is not None:
+            text += (f"; the mission has {n} items, more than the vehicle stores: shorten it "
+                     "(fewer waypoints) or split the tasks over more vehicles")
+        elif result == mavlink.MAV_MISSION_DENIED:
+            text += "; another ground station may be transferring a mission: retry when done"
+        elif result in (mavlink.MAV_MISSION_UNSUPPORTED, mavlink.MAV_MISSION_UNSUPPORTED_FRAME):
+            text += "; the firmware does not support a command or frame of this mission"
+        return LinkError(text)
+
+    def clear(self) -> None:
+        """MISSION_CLEAR_ALL and wait for its ACK (retried on timeout)."""
+        msg = mavlink.MAVLink_mission_clear_all_message(self.sysid, self.compid, _MISSION)
+        for _ in range(self.opt.retries + 1):
+            self._send(msg)
+            ack = self._recv(time.monotonic() + self.opt.ack_timeout_s,
+                             frozenset({"MISSION_ACK"}))
+            if ack is None:
+                continue
+            if ack.type != mavlink.MAV_MISSION_ACCEPTED:
+                raise self._refused("to clear its mission", ack.type)
+            return
+        raise LinkError(f"no MISSION_ACK to MISSION_CLEAR_ALL from {self._where()} after "
+                        f"{self.opt.retries + 1} tries")
+
+    def _upload_once(self, items: Sequence[MissionItem]) -> bool:
+        """One MISSION_COUNT..MISSION_ACK transaction; True when the final ACK came.
+
+        Raises
+        ------
+        _Cancelled
+            The vehicle cancelled, or no request came after the retries.
+        _FinalAckLost
+            All items were served but the transfer end was not confirmed.
+        LinkError
+            The vehicle refused the mission (error ACK other than INVALID_SEQUENCE).
+        """
+        n, opt = len(items), self.opt
+        wanted = frozenset({"MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK",
+                            "MISSION_COUNT"})
+        count_msg = mavlink.MAVLink_mission_count_message(self.sysid, self.compid, n, _MISSION)
+        self._send(count_msg)
+        served: set[int] = set()
+        last_sent: int | None = None
+        confirming = False  # all items served, the final ACK missing: asking for the list
+        misses = 0
+        deadline = time.monotonic() + opt.ack_timeout_s
+        while True:
+            msg = self._recv(deadline, wanted)
+            now = time.monotonic()
+            if msg is None:
+                misses += 1
+                if misses > opt.retries:
+                    if len(served) == n:
+                        raise _FinalAckLost()
+                    what = ("MISSION_COUNT" if last_sent is None else f"item {last_sent}")
+                    raise _Cancelled(f"no answer to {what} after {opt.retries + 1} tries of "
+                                     f"{opt.ack_timeout_s:g} s")
+                if len(served) == n:
+                    confirming = True
+                    self._send(mavlink.MAVLink_mission_request_list_message(
+                        self.sysid, self.compid, _MISSION))
+                elif last_sent is None:
+                    self._send(count_msg)
+                else:
+                    self._send(item_to_msg(items[last_sent], self.sysid, self.compid))
+                deadline = now + opt.ack_timeout_s
+                continue
+            kind = msg.get_type()
+            if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+                if not 0 <= msg.seq < n:
+                    continue  # a request for an item we do not have: not ours to answer
+                self._send(item_to_msg(items[msg.seq], self.sysid, self.compid))
+                if msg.seq not in served:
+                    served.add(msg.seq)
+                    self._tick()
+                last_sent, misses, confirming = msg.seq, 0, False
+                deadline = now + opt.ack_timeout_s
+            elif kind == "MISSION_COUNT":
+                if confirming:  # the vehicle answers the list request: it is done receiving
+                    raise _FinalAckLost()
+            elif msg.type == mavlink.MAV_MISSION_ACCEPTED:
+                if len(served) == n:
+                    return True
+                # An ACCEPTED before the last item is a stale or duplicated earlier ACK.
+            elif msg.type == mavlink.MAV_MISSION_INVALID_SEQUENCE:
+                continue  # ArduPilot's answer to a repeated item; the transfer goes on
+            elif msg.type == mavlink.MAV_MISSION_DENIED and confirming:
+                confirming = False  # still receiving: it will request what it misses
+                deadline = now + opt.ack_timeout_s
+            elif msg.type == mavlink.MAV_MISSION_OPERATION_CANCELLED:
+                raise _Cancelled("the vehicle cancelled the transfer "
+                                 f"({mission_result_name(msg.type)})")
+            else:
+                raise self._refused("the mission", msg.type, n)
+
+    def download(self) -> list[MissionItem]:
+        """MISSION_REQUEST_LIST then every item; returns them in seq order.
+
+        ArduPilot gets up to ``download_window`` requests in flight (it answers in any
+        order); others one at a time.  Missing items are re-requested after
+        ``ack_timeout_s``.
+
+        Raises
+        ------
+        LinkError
+            No MISSION_COUNT, DENIED, or no progress after the retries.
+        """
+        opt = self.opt
+        list_msg = mavlink.MAVLink_mission_request_list_message(self.sysid, self.compid, _MISSION)
+        count = None
+        for _ in range(opt.retries + 1):
+            self._send(list_msg)
+            deadline = time.monotonic() + opt.ack_timeout_s
+            while count is None:
+                msg = self._recv(deadline, frozenset({"MISSION_COUNT", "MISSION_ACK"}))
+                if msg is None:
+                    break
+                if msg.get_type() == "MISSION_COUNT":
+                    count = msg.count
+                elif msg.type not in (mavlink.MAV_MISSION_ACCEPTED,
+                                      mavlink.MAV_MISSION_INVALID_SEQUENCE):
+                    raise self._refused("the mission download", msg.type)
+            if count is not None:
+                break
+        if count is None:
+            raise LinkError(f"no MISSION_COUNT from {self._where()} after {opt.retries + 1} "
+                            "MISSION_REQUEST_LIST tries")
+        window = opt.download_window if self.firmware == "ardupilot" else 1
+        got: dict[int, MissionItem] = {}
+        pending: dict[int, float] = {}  # seq -> when requested
+        next_seq, misses = 0, 0
+        wanted = frozenset({"MISSION_ITEM_INT", "MISSION_ITEM"})
+        while len(got) < count:
+            now = time.monotonic()
+            while len(pending) < window and next_seq < count:
+                self._request_item(next_seq)
+                pending[next_seq] = now
+                next_seq += 1
+            msg = self._recv(min(pending.values()) + opt.ack_timeout_s, wanted)
+            if msg is None:
+                misses += 1
+                if misses > opt.retries:
+                    raise LinkError(f"download from {self._where()} stalled at item "
+                                    f"{min(pending)} of {count} after {opt.retries + 1} tries")
+                now = time.monotonic()
+                for seq, t in list(pending.items()):
+                    if now - t >= opt.ack_timeout_s:
+                        self._request_item(seq)
+                        pending[seq] = now
+                continue
+            if msg.seq in pending:
+                got[msg.seq] = item_from_msg(msg)
+                del pending[msg.seq]
+                misses = 0
+                self._tick()
+        self._send(mavlink.MAVLink_mission_ack_message(
+            self.sysid, self.compid, mavlink.MAV_MISSION_ACCEPTED, _MISSION))
+        return [got[i] for i in range(count)]
+
+    def _request_item(self, seq: int) -> None:
+        self._send(mavlink.MAVLink_mission_request_int_message(
+            self.sysid, self.compid, seq, _MISSION))
+
+    def verify(self, sent: Sequence[MissionItem], got: Sequence[MissionItem]) -> str | None:
+        """The first difference between the sent and downloaded missions, or None."""
+        if len(got) != len(sent):
+            return f"the vehicle holds {len(got)} items, {len(sent)} were sent"
+        for a, b in zip(sent, got):
+            diff = compare_items(a, b, skip_position=(self.firmware == "ardupilot"
+                                                      and a.seq == 0),
+                                 tol=self.opt.tolerance)
+            if diff is not None:
+                return f"item {a.seq}: {diff}"
+        return None
+
+    def set_current(self, seq: int = 0) -> None:
+        """MISSION_SET_CURRENT and wait for MISSION_CURRENT to report it."""
+        msg = mavlink.MAVLink_mission_set_current_message(self.sysid, self.compid, seq)
+        for _ in range(self.opt.retries + 1):
+            self._send(msg)
+            deadline = time.monotonic() + self.opt.ack_timeout_s
+            while (cur := self._recv(deadline, frozenset({"MISSION_CURRENT"}))) is not None:
+                if cur.seq == seq:
+                    return
+        raise LinkError(f"{self._where()} did not report current item {seq} after "
+                        f"{self.opt.retries + 1} MISSION_SET_CURRENT tries")
+
+    # -- the whole job --------------------------------------------------------------------
+
+    def run(self, items: Sequence[MissionItem], log: Callable[[str], None]) -> UploadResult:
+        """Heartbeat, clear, upload (with whole retries), verify, set current."""
+        t0 = time.monotonic()
+        self.wait_heartbeat()
+        wire = prepare_items(items, self.firmware)
+        if self.opt.clear_first:
+            self.clear()
+        total = len(wire) * (2 if self.opt.verify else 1)
+        show = self._progress_flag
+        if show is None:
+            show = None if len(wire) >= PROGRESS_MIN_ITEMS else False
+        acked, attempt = False, 0
+        with Progress(total, self.name, enabled=show) as bar:
+            self._bar = bar
+            for attempt in range(1, self.opt.attempts + 1):
+                try:
+                    acked = self._upload_once(wire)
+                    break
+                except _FinalAckLost:
+                    break
+                except _Cancelled as exc:
+                    if attempt == self.opt.attempts:
+                        raise LinkError(f"upload to {self._where()} failed: {exc} "
+                                        f"({attempt} attempts)") from None
+                    log(f"{self.name}: {exc}; uploading again "
+                        f"(attempt {attempt + 1}/{self.opt.attempts})")
+                    bar.done = 0
+            verified = False
+            if self.opt.verify or not acked:
+                got = self.download()
+                diff = self.verify(wire, got)
+                if diff is not None:
+                    why = "" if acked else " (its final ACK was lost)"
+                    raise LinkError(f"{self._where()} holds a different mission after the "
+                                    f"upload{why}: {diff}")
+                verified = True
+            self._bar = None
+        if self.opt.set_current:
+            self.set_current(0)
+        return UploadResult(
+            vehicle=self.name, link=self.shared.device, sysid=self.sysid, ok=True,
+            items=len(wire), elapsed_s=time.monotonic() - t0, verified=verified,
+            firmware=self.firmware, attempts=attempt, acked=acked)
+
+
+# -- public entry points ----------------------------------------------------------------------
+
+def _log_stderr(text: str) -> None:
+    print(text, file=sys.stderr, flush=True)
+
+
+def upload_all(jobs: Sequence[UploadJob], options: UploadOptions = UploadOptions(), *,
+               progress: bool | None = None,
+               log: Callable[[str], None] = _log_stderr) -> list[UploadResult]:
+    """Upload every job concurrently (one thread per vehicle); never raises for one vehicle.
+
+    Parameters
+    ----------
+    jobs : sequence of UploadJob
+        Vehicles with their link, system id and items (item 0 = home).
+    options : UploadOptions
+        Shared by all vehicles.
+    progress : bool, optional
+        Force progress bars on or off (default: long missions on a TTY).
+    log : callable
+        Where notes such as "uploading again" go (stderr).
+
+    Returns
+    -------
+    list of UploadResult
+        In the order of ``jobs``; failed ones have ``ok=False`` and ``error`` set.
+
+    Raises
+    ------
+    GcsPlannerError
+        Two jobs for the same system id on the same link, or a link that cannot be opened.
+    """
+    seen: dict[tuple[str, int], str] = {}
+    for job in jobs:
+        key = (job.link, job.sysid)
+        if key in seen:
+            raise GcsPlannerError(f"vehicles {seen[key]} and {job.vehicle} both map to sysid "
+                                  f"{job.sysid} on {job.link}; give each vehicle its own "
+                                  "--sysid")
+        seen[key] = job.vehicle
+    links: dict[str, SharedLink] = {}
+    results: list[UploadResult | None] = [None] * len(jobs)
+    try:
+        for job in jobs:
+            if job.link not in links:
+                links[job.link] = SharedLink(job.link, options)
+
+        def work(i: int, job: UploadJob) -> None:
+            t0 = time.monotonic()
+            try:
+                session = VehicleSession(links[job.link], job.sysid, job.vehicle, options,
+                                         progress)
+                results[i] = session.run(job.items, log)
+            except GcsPlannerError as exc:
+                results[i] = UploadResult(
+                    vehicle=job.vehicle, link=job.link, sysid=job.sysid, ok=False,
+                    elapsed_s=time.monotonic() - t0, error=str(exc))
+
+        threads = [threading.Thread(target=work, args=(i, job), name=f"upload {job.vehicle}")
+                   for i, job in enumerate(jobs)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+    finally:
+        for shared in links.values():
+            shared.close()
+    return [r for r in results if r is not None]
+
+
+def upload_mission(link: str, items: Sequence[MissionItem], *, sysid: int = 1,
+                   vehicle: str = "vehicle", options: UploadOptions = UploadOptions(),
+                   progress: bool | None = None) -> UploadResult:
+    """Upload one mission to one vehicle and return the result.
+
+    Raises
+    ------
+    LinkError
+        The upload failed (no heartbeat, refused, timed out, verification mismatch).
+    """
+    (result,) = upload_all([UploadJob(vehicle, link, sysid, tuple(items))], options,
+                           progress=progress)
+    if not result.ok:
+        raise LinkError(result.error)
+    return result
+
+
+def download_mission(link: str, *, sysid: int = 1, vehicle: str = "vehicle",
+                     options: UploadOptions = UploadOptions()) -> list[MissionItem]:
+    """Download the mission a vehicle holds (ArduPilot: item 0 is its current home)."""
+    shared = SharedLink(link, options)
+    try:
+        session = VehicleSession(shared, sysid, vehicle, options, progress=False)
+        session.wait_heartbeat()
+        return session.download()
+    finally:
+        shared.close()

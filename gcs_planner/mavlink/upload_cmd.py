@@ -1,0 +1,209 @@
+"""``gcs-planner upload``: send planned missions to vehicles over MAVLink and verify them.
+
+::
+
+    gcs-planner upload out/ --link uav1=udpout:127.0.0.1:14550 --link uav2=udpout:127.0.0.1:14560
+    gcs-planner upload out/uav1.waypoints --link udpin:0.0.0.0:14550 --sysid 1
+
+SOURCE is the ``plan`` output directory (``plan.json`` lists the vehicles with their system
+ids; without it every ``<vehicle>.waypoints`` or ``.plan`` there is a vehicle, numbered 1, 2,
+... in name order) or one mission file.  ``--link VEHICLE=CONN`` gives a vehicle its own
+connection; a bare ``--link CONN`` serves every vehicle without one (several vehicles behind
+one MAVProxy or SITL output, told apart by system id).  ``--sysid VEHICLE=N`` or, for one
+file, ``--sysid N`` overrides the system id.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from ..errors import GcsPlannerError, LinkError, MissionFileError
+
+HELP = "upload missions to vehicles over MAVLink 2 and verify them (one line per vehicle)"
+
+_MISSION_SUFFIXES = (".waypoints", ".plan")
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``gcs-planner upload``."""
+    parser.add_argument("source", type=Path,
+                        help="plan output directory (plan.json, <vehicle>.waypoints) or one "
+                             ".waypoints / .plan file")
+    parser.add_argument("--link", action="append", default=[], metavar="[VEHICLE=]CONN",
+                        required=True,
+                        help="pymavlink connection string (udpin:0.0.0.0:14550, "
+                             "udpout:HOST:PORT, udp:HOST:PORT, tcp:HOST:PORT, /dev/ttyUSB0), "
+                             "for one vehicle (VEHICLE=CONN) or for all others (repeatable)")
+    parser.add_argument("--sysid", action="append", default=[], metavar="[VEHICLE=]N",
+                        help="MAVLink system id of a vehicle (default: plan.json's, else 1, "
+                             "2, ... in vehicle order)")
+    parser.add_argument("--clear", action="store_true",
+                        help="clear the vehicle's mission (MISSION_CLEAR_ALL) first")
+    parser.add_argument("--no-verify", dest="verify", action="store_false",
+                        help="skip downloading the mission back to compare it")
+    parser.add_argument("--set-current", action="store_true",
+                        help="set the current mission item to 0 after the upload")
+    parser.add_argument("--ack-timeout", type=float, default=1.5, metavar="S",
+                        help="seconds of silence before a resend (default 1.5, as QGC)")
+    parser.add_argument("--retries", type=int, default=5,
+                        help="resends in a row before giving up (default 5, as QGC)")
+    parser.add_argument("--attempts", type=int, default=2,
+                        help="whole uploads tried when the vehicle cancels one (default 2)")
+    parser.add_argument("--heartbeat-timeout", type=float, default=10.0, metavar="S",
+                        help="seconds to wait for each vehicle's HEARTBEAT (default 10)")
+    parser.add_argument("--signing-key", type=Path, metavar="FILE",
+                        help="MAVLink 2 signing secret (32 bytes, raw or 64 hex digits)")
+    parser.add_argument("--gcs-sysid", type=int, default=255,
+                        help="our own MAVLink system id (default 255)")
+    parser.add_argument("--json", action="store_true",
+                        help="print the results as JSON instead of one line per vehicle")
+
+
+def _split_named(values: list[str], flag: str) -> tuple[dict[str, str], list[str]]:
+    """``NAME=VALUE`` entries by name, and the bare ones."""
+    named: dict[str, str] = {}
+    bare: list[str] = []
+    for v in values:
+        name, sep, rest = v.partition("=")
+        # "udpout:host:port" has no '='; a name never contains ':' or '/'.
+        if sep and name and not any(c in name for c in ":/"):
+            if name in named:
+                raise GcsPlannerError(f"{flag} {name}= given twice")
+            named[name] = rest
+        else:
+            bare.append(v)
+    return named, bare
+
+
+def _parse_sysid(text: str, where: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if not 1 <= value <= 255:
+        raise GcsPlannerError(f"{where}: system id {text!r} must be an integer in 1..255")
+    return value
+
+
+def _plan_vehicles(directory: Path) -> list[tuple[str, Path, int | None]]:
+    """Vehicles of a plan output directory: (name, mission file, sysid or None)."""
+    index = directory / "plan.json"
+    if index.is_file():
+        try:
+            data = json.loads(index.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise MissionFileError(f"{index}: cannot read it as JSON ({exc})") from None
+        entries = data.get("vehicles") if isinstance(data, dict) else None
+        if isinstance(entries, list) and entries:
+            out = []
+            for i, v in enumerate(entries):
+                if not isinstance(v, dict) or not isinstance(v.get("name"), str):
+                    raise MissionFileError(f"{index}: vehicles[{i}] has no name")
+                name = v["name"]
+                sysid = v.get("sysid")
+                if sysid is not None:
+                    sysid = _parse_sysid(str(sysid), f"{index}: vehicles[{i}].sysid")
+                else:
+                    sysid = i + 1  # the plan command's rule: index + 1 in mission order
+                out.append((name, _vehicle_file(directory, name, v), sysid))
+            return out
+    files = sorted(p for p in directory.iterdir() if p.suffix == ".waypoints")
+    if not files:
+        files = sorted(p for p in directory.iterdir() if p.suffix == ".plan")
+    if not files:
+        raise MissionFileError(f"{directory}: no plan.json, .waypoints or .plan files; run "
+                               "'gcs-planner plan MISSION --out DIR' first")
+    return [(p.stem, p, i + 1) for i, p in enumerate(files)]
+
+
+def _vehicle_file(directory: Path, name: str, entry: dict[str, Any]) -> Path:
+    """The mission file of one plan.json vehicle: named in the entry, else <name>.waypoints."""
+    candidates: list[Any] = [entry.get("waypoints"), entry.get("plan")]
+    files = entry.get("files")
+    if isinstance(files, dict):
+        candidates += [files.get("waypoints"), files.get("plan")]
+    candidates += [f"{name}{s}" for s in _MISSION_SUFFIXES]
+    for c in candidates:
+        if isinstance(c, str) and (directory / c).is_file():
+            return directory / c
+    raise MissionFileError(f"{directory}: vehicle {name} in plan.json has no "
+                           f"{name}.waypoints or {name}.plan beside it")
+
+
+def resolve_jobs(source: Path, links: list[str], sysids: list[str]) -> list[Any]:
+    """The upload jobs for ``source`` and the ``--link`` / ``--sysid`` options.
+
+    Raises
+    ------
+    GcsPlannerError
+        A vehicle without a link, a link or sysid naming an unknown vehicle, or more than
+        one bare ``--link``.
+    MissionFileError
+        A mission file that cannot be read.
+    """
+    from ..export import read_mission_file
+    from .upload import UploadJob
+
+    if not source.exists():
+        raise MissionFileError(f"{source}: no such file or directory; give the plan output "
+                               "directory or a .waypoints / .plan file")
+    named_links, bare_links = _split_named(links, "--link")
+    named_ids, bare_ids = _split_named(sysids, "--sysid")
+    if len(bare_links) > 1:
+        raise GcsPlannerError("more than one --link without a vehicle name; write "
+                              "--link VEHICLE=CONN for each vehicle")
+    if source.is_dir():
+        vehicles = _plan_vehicles(source)
+        if bare_ids:
+            raise GcsPlannerError("--sysid N without a vehicle name needs a single mission "
+                                  "file; write --sysid VEHICLE=N")
+    else:
+        if len(bare_ids) > 1:
+            raise GcsPlannerError("more than one --sysid for a single mission file")
+        sysid = _parse_sysid(bare_ids[0], "--sysid") if bare_ids else 1
+        vehicles = [(source.stem, source, sysid)]
+    names = {v[0] for v in vehicles}
+    for flag, named in (("--link", named_links), ("--sysid", named_ids)):
+        unknown = sorted(set(named) - names)
+        if unknown:
+            raise GcsPlannerError(f"{flag} names unknown vehicle(s) {', '.join(unknown)}; "
+                                  f"the vehicles are {', '.join(sorted(names))}")
+    jobs = []
+    for name, path, sysid in vehicles:
+        link = named_links.get(name) or (bare_links[0] if bare_links else None)
+        if link is None:
+            if not bare_links and named_links:
+                continue  # only the vehicles given a link are uploaded
+            raise GcsPlannerError(f"vehicle {name} has no link; add --link {name}=CONN")
+        if name in named_ids:
+            sysid = _parse_sysid(named_ids[name], f"--sysid {name}")
+        jobs.append(UploadJob(name, link, int(sysid or 1), tuple(read_mission_file(path))))
+    return jobs
+
+
+def run(args: argparse.Namespace) -> int:
+    """Upload every vehicle concurrently; exit 1 naming the vehicles that failed."""
+    from .link import load_signing_key
+    from .upload import UploadOptions, upload_all
+
+    key = load_signing_key(args.signing_key) if args.signing_key else None
+    options = UploadOptions(
+        ack_timeout_s=args.ack_timeout, retries=args.retries, attempts=args.attempts,
+        heartbeat_timeout_s=args.heartbeat_timeout, clear_first=args.clear,
+        verify=args.verify, set_current=args.set_current, gcs_sysid=args.gcs_sysid,
+        signing_key=key)
+    jobs = resolve_jobs(args.source, args.link, args.sysid)
+    results = upload_all(jobs, options)
+    if args.json:
+        print(json.dumps([r.__dict__ for r in results], indent=2))
+    else:
+        for r in results:
+            print(r.line())
+    failed = [r.vehicle for r in results if not r.ok]
+    if failed:
+        raise LinkError(f"upload failed for {', '.join(failed)} "
+                        f"({len(failed)} of {len(results)} vehicles)")
+    return 0

@@ -1,0 +1,381 @@
+"""Mission upload over real UDP on 127.0.0.1 against fake autopilots (ports chosen by the OS).
+
+The fake vehicles run ArduPilot's protocol with its timers scaled by 0.2 (re-request after
+0.2 s, cancel after 1.6 s) and the uploader's ack timeout is 0.3 s, so lossy links finish in
+seconds; the protocol paths exercised are the same as with the real timings.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import random
+import socket
+import threading
+import time
+
+import pytest
+
+from gcs_planner.cli import main
+from gcs_planner.errors import LinkError, MissionFileError
+from gcs_planner.export import write_waypoints
+from gcs_planner.items import CMD_DO_JUMP, FRAME_MISSION, MissionItem
+from gcs_planner.mavlink import (
+    FakeAutopilot,
+    Faults,
+    Timing,
+    UploadJob,
+    UploadOptions,
+    download_mission,
+    prepare_items,
+    upload_all,
+    upload_mission,
+)
+from gcs_planner.mavlink.fake_autopilot import FaultyLink
+from gcs_planner.mavlink.link import Link, compare_items, mavlink
+
+FAST = Timing.of("ardupilot").scaled(0.2)
+OPT = UploadOptions(ack_timeout_s=0.3, retries=5, heartbeat_timeout_s=3.0)
+
+
+def fake(**kw) -> FakeAutopilot:
+    kw.setdefault("timing", FAST)
+    return FakeAutopilot("udpin:127.0.0.1:0", **kw)
+
+
+def assert_stored(vehicle: FakeAutopilot, items: list[MissionItem]) -> None:
+    """The vehicle stores every item: lat/lon to 1e-7 deg, altitude to 1 mm, same params."""
+    stored = vehicle.mission
+    assert len(stored) == len(items)
+    for a, b in zip(items, stored):
+        assert (a.seq, a.frame, a.command, a.autocontinue) == (b.seq, b.frame, b.command,
+                                                                b.autocontinue)
+        assert abs(a.lat_deg - b.lat_deg) <= 0.5e-7 + 1e-12
+        assert abs(a.lon_deg - b.lon_deg) <= 0.5e-7 + 1e-12
+        assert abs(a.alt_m - b.alt_m) <= 1e-3
+        for k in (1, 2, 3, 4):
+            assert getattr(b, f"param{k}") == pytest.approx(getattr(a, f"param{k}"), rel=1e-6)
+
+
+# -- preparing items ------------------------------------------------------------------------
+
+def test_px4_drops_home_and_shifts_sequence_and_jumps(make_mission):
+    items = make_mission(4)
+    jump = MissionItem(seq=len(items), frame=FRAME_MISSION, command=CMD_DO_JUMP,
+                       param1=2.0, param2=3.0)
+    items = items + [jump]
+    px4 = prepare_items(items, "px4")
+    assert len(px4) == len(items) - 1
+    assert [it.seq for it in px4] == list(range(len(px4)))
+    assert px4[0].command == items[1].command and px4[0].lat_deg == items[1].lat_deg
+    assert px4[-1].command == CMD_DO_JUMP and px4[-1].param1 == 1.0 and px4[-1].param2 == 3.0
+    assert prepare_items(items, "ardupilot") == items
+
+
+def test_prepare_rejects_bad_sequences_and_jumps(make_mission):
+    items = make_mission(3)
+    with pytest.raises(MissionFileError, match="seq"):
+        prepare_items([items[0], items[2]], "ardupilot")
+    bad_jump = MissionItem(seq=len(items), frame=FRAME_MISSION, command=CMD_DO_JUMP, param1=0)
+    with pytest.raises(MissionFileError, match="DO_JUMP"):
+        prepare_items(items + [bad_jump], "px4")
+    with pytest.raises(MissionFileError, match="no mission items"):
+        prepare_items([], "ardupilot")
+
+
+def test_compare_items_precision():
+    a = MissionItem(seq=1, frame=3, command=16, lat_deg=33.12345678, lon_deg=-98.1, alt_m=60.5)
+    assert compare_items(a, MissionItem(seq=1, frame=6, command=16, lat_deg=33.1234568,
+                                        lon_deg=-98.1, alt_m=60.504)) is None
+    assert "latitude" in compare_items(a, MissionItem(seq=1, frame=3, command=16,
+                                                      lat_deg=33.1234569, lon_deg=-98.1,
+                                                      alt_m=60.5))
+    assert "altitude" in compare_items(a, MissionItem(seq=1, frame=3, command=16,
+                                                      lat_deg=33.12345678, lon_deg=-98.1,
+                                                      alt_m=60.52))
+    assert "frame" in compare_items(a, MissionItem(seq=1, frame=0, command=16,
+                                                   lat_deg=33.12345678, lon_deg=-98.1,
+                                                   alt_m=60.5))
+
+
+# -- loopback uploads -----------------------------------------------------------------------
+
+def _upload_k(make_mission, k: int, faults: Faults, n_waypoints: int = 20):
+    vehicles = [fake(sysid=i + 1, faults=Faults(**{**faults.__dict__, "seed": i}))
+                for i in range(k)]
+    missions = [make_mission(n_waypoints, vehicle=i) for i in range(k)]
+    with contextlib.ExitStack() as stack:
+        for v in vehicles:
+            stack.enter_context(v)
+        jobs = [UploadJob(f"uav{i + 1}", v.gcs_url, v.sysid, tuple(m))
+                for i, (v, m) in enumerate(zip(vehicles, missions))]
+        t0 = time.monotonic()
+        results = upload_all(jobs, OPT, progress=False)
+        elapsed = time.monotonic() - t0
+        for r, v, m in zip(results, vehicles, missions):
+            assert r.ok, r.error
+            assert r.verified and r.firmware == "ardupilot" and r.items == len(m)
+            assert_stored(v, m)
+        # An independent download reads the same mission back (home = the vehicle's own).
+        got = download_mission(vehicles[0].gcs_url, sysid=1, options=OPT)
+        assert got[0].lat_deg == pytest.approx(vehicles[0].home_lat_deg, abs=1e-7)
+        m = missions[0]
+        assert [compare_items(a, b) for a, b in zip(m[1:], got[1:])] == [None] * (len(m) - 1)
+    return results, elapsed
+
+
+def test_three_vehicles_at_once_read_back_identical(make_mission):
+    results, elapsed = _upload_k(make_mission, 3, Faults())
+    assert all(r.acked for r in results)
+    assert elapsed < 5.0  # concurrent: about one heartbeat wait, not three
+
+
+def test_twenty_percent_loss_still_succeeds(make_mission):
+    results, _ = _upload_k(make_mission, 3, Faults(loss=0.2), n_waypoints=12)
+    assert all(r.ok for r in results)
+
+
+def test_duplicated_and_reordered_packets(make_mission):
+    results, _ = _upload_k(make_mission, 3, Faults(duplicate=0.3, reorder=0.3))
+    assert all(r.ok for r in results)
+
+
+def test_over_capacity_is_a_clear_no_space_error(make_mission):
+    items = make_mission(30)
+    with fake(capacity=10) as v:
+        with pytest.raises(LinkError) as err:
+            upload_mission(v.gcs_url, items, sysid=1, vehicle="uav1", options=OPT)
+    msg = str(err.value)
+    assert "MAV_MISSION_NO_SPACE" in msg and "uav1" in msg and f"{len(items)} items" in msg
+    assert v.mission == []
+
+
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_dead_link_times_out_in_the_configured_time(make_mission):
+    link = f"udpout:127.0.0.1:{_free_udp_port()}"
+    opt = UploadOptions(heartbeat_timeout_s=0.8)
+    t0 = time.monotonic()
+    with pytest.raises(LinkError) as err:
+        upload_mission(link, make_mission(3), sysid=1, vehicle="uav1", options=opt)
+    assert 0.8 <= time.monotonic() - t0 < 2.5
+    assert "no HEARTBEAT" in str(err.value) and link in str(err.value)
+
+
+def test_vehicle_that_never_answers_times_out_with_a_message(make_mission):
+    opt = UploadOptions(ack_timeout_s=0.2, retries=2, attempts=2, heartbeat_timeout_s=3)
+    with fake(faults=Faults(never_answer=True)) as v:
+        t0 = time.monotonic()
+        with pytest.raises(LinkError) as err:
+            upload_mission(v.gcs_url, make_mission(3), sysid=1, vehicle="uav1", options=opt)
+        waited = time.monotonic() - t0
+    # heartbeat (<= 1 s) + 2 attempts x 3 tries x 0.2 s
+    assert waited < 1.2 + 2 * 3 * 0.2 + 1.0
+    assert "MISSION_COUNT" in str(err.value) and "uav1" in str(err.value)
+
+
+def test_lost_final_ack_is_confirmed_by_download(make_mission):
+    class LosesFinalAck(FakeAutopilot):
+        def _ack(self, gcs, result, mission_type=0):
+            if result == mavlink.MAV_MISSION_ACCEPTED and self.uploads_completed == 1:
+                return  # the one ACCEPTED ArduPilot sends never arrives
+            super()._ack(gcs, result, mission_type)
+
+    items = make_mission(6)
+    with LosesFinalAck("udpin:127.0.0.1:0", timing=FAST) as v:
+        r = upload_mission(v.gcs_url, items, options=OPT)
+    assert r.ok and r.verified and not r.acked
+    assert_stored(v, items)
+
+
+def test_px4_vehicle_gets_the_mission_without_home(make_mission):
+    items = make_mission(8)
+    with fake(firmware="px4") as v:
+        r = upload_mission(v.gcs_url, items, options=OPT)
+        assert r.firmware == "px4" and r.items == len(items) - 1 and r.verified
+        assert_stored(v, prepare_items(items, "px4"))
+
+
+def test_clear_and_set_current(make_mission):
+    items = make_mission(5)
+    opt = UploadOptions(ack_timeout_s=0.3, heartbeat_timeout_s=3, clear_first=True,
+                        set_current=True)
+    with fake() as v:
+        upload_mission(v.gcs_url, items, options=OPT)
+        with Link(v.gcs_url, source_system=255, source_component=190) as gcs:
+            gcs.send(mavlink.MAVLink_mission_set_current_message(1, 1, 3))
+            deadline = time.monotonic() + 2
+            while v.current != 3 and time.monotonic() < deadline:
+                gcs.read(0.05)
+        assert v.current == 3
+        r = upload_mission(v.gcs_url, items[:4], options=opt)
+        assert r.ok and v.current == 0 and len(v.mission) == 4
+
+
+def test_shared_link_reaches_only_the_named_sysid(make_mission):
+    """Two vehicles behind one GCS port (as behind MAVProxy): each gets only its mission."""
+    port = _free_udp_port()
+    link = f"udpin:127.0.0.1:{port}"
+    m1, m2 = make_mission(5, vehicle=0), make_mission(7, vehicle=1)
+    v1 = FakeAutopilot(f"udpout:127.0.0.1:{port}", sysid=1, timing=FAST)
+    v2 = FakeAutopilot(f"udpout:127.0.0.1:{port}", sysid=2, timing=FAST)
+    with v1, v2:
+        r = upload_mission(link, m2, sysid=2, vehicle="uav2", options=OPT)
+        assert r.ok
+        assert v1.mission == [] and len(v2.mission) == len(m2)
+        results = upload_all([UploadJob("uav1", link, 1, tuple(m1)),
+                              UploadJob("uav2", link, 2, tuple(m2))], OPT, progress=False)
+        assert [x.ok for x in results] == [True, True]
+        assert_stored(v1, m1)
+        assert_stored(v2, m2)
+
+
+def test_wrong_sysid_names_the_vehicles_heard(make_mission):
+    with fake(sysid=7) as v:
+        with pytest.raises(LinkError, match="sysid 7"):
+            upload_mission(v.gcs_url, make_mission(2), sysid=3, vehicle="uav3",
+                           options=UploadOptions(heartbeat_timeout_s=1.5))
+
+
+# -- signing --------------------------------------------------------------------------------
+
+def test_signed_vehicle_accepts_signed_uploader_and_refuses_others(make_mission):
+    key, other = bytes(range(32)), bytes(range(1, 33))
+    items = make_mission(5)
+    quick = dict(ack_timeout_s=0.2, retries=2, attempts=1, heartbeat_timeout_s=3)
+    with fake(signing_key=key) as v:
+        with pytest.raises(LinkError, match="MISSION_COUNT"):
+            upload_mission(v.gcs_url, items, options=UploadOptions(**quick))
+        with pytest.raises(LinkError):
+            upload_mission(v.gcs_url, items, options=UploadOptions(**quick, signing_key=other))
+        assert v.mission == [] and v.bad_frames > 0
+        r = upload_mission(v.gcs_url, items, options=UploadOptions(**quick, signing_key=key))
+        assert r.ok and r.verified
+        assert_stored(v, items)
+
+
+# -- garbage --------------------------------------------------------------------------------
+
+def _garbage(rng: random.Random, mav: mavlink.MAVLink) -> bytes:
+    """Random bytes, truncated or corrupted frames, and valid frames from strangers."""
+    kind = rng.randrange(4)
+    if kind == 0:
+        return rng.randbytes(rng.randrange(1, 300))
+    frame = bytearray(mavlink.MAVLink_mission_item_int_message(
+        rng.randrange(256), 1, rng.randrange(2000), rng.randrange(50), rng.randrange(65536),
+        0, 1, rng.random(), math.nan, 0, 0, rng.randrange(-2**31, 2**31),
+        rng.randrange(-2**31, 2**31), rng.random() * 1e6).pack(mav))
+    if kind == 1:
+        return bytes(frame[:rng.randrange(1, len(frame))])
+    if kind == 2:
+        frame[rng.randrange(len(frame))] ^= 0xFF
+        return bytes(frame) + rng.randbytes(rng.randrange(20))
+    return bytes(frame)  # valid CRC, from a random system to a random target
+
+
+def test_random_datagrams_leave_both_sides_working(make_mission):
+    rng = random.Random(5)
+    items = make_mission(15)
+    with fake() as v:
+        r0 = upload_mission(v.gcs_url, items, options=OPT)
+        assert r0.ok
+        # 1,000 datagrams at the vehicle from a stranger (sysid 77).
+        stranger = mavlink.MAVLink(None, srcSystem=77, srcComponent=1)
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            for _ in range(1000):
+                s.sendto(_garbage(rng, stranger), ("127.0.0.1", v.port))
+                time.sleep(0.0002)  # paced so the kernel delivers them, not drops them
+            time.sleep(0.2)
+        assert v.bad_frames > 500
+        # 1,000 at an uploader listening with udpin, while it uploads to a vehicle.
+        port = _free_udp_port()
+        v2 = FakeAutopilot(f"udpout:127.0.0.1:{port}", sysid=2, timing=FAST)
+        with v2, socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            def spray() -> None:
+                for _ in range(1000):
+                    s.sendto(_garbage(rng, stranger), ("127.0.0.1", port))
+                    time.sleep(0.0005)
+
+            t = threading.Thread(target=spray)
+            t.start()
+            r2 = upload_mission(f"udpin:127.0.0.1:{port}", items, sysid=2, options=OPT)
+            t.join()
+            assert r2.ok and r2.verified
+            assert_stored(v2, items)
+        # The first vehicle still answers, and counted the garbage it dropped.
+        r1 = upload_mission(v.gcs_url, items[:5], options=OPT)
+        assert r1.ok and len(v.mission) == 5
+
+
+def test_faulty_link_drops_about_the_asked_fraction():
+    a = FaultyLink("udpin:127.0.0.1:0", Faults(loss=0.2, seed=3), source_system=1,
+                   source_component=1)
+    with a, socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        hb = mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3).pack(
+            mavlink.MAVLink(None, srcSystem=9, srcComponent=1))
+        got = 0
+        for _ in range(20):  # in bursts the socket buffer holds
+            for _ in range(50):
+                s.sendto(bytes(hb), a.local_address)
+            end = time.monotonic() + 0.1
+            while time.monotonic() < end:
+                got += len(a.read(0.02))
+    assert 740 <= got <= 860
+
+
+# -- command line ---------------------------------------------------------------------------
+
+def test_cli_uploads_a_plan_directory_and_names_failures(tmp_path, make_mission, capsys):
+    out = tmp_path / "out"
+    out.mkdir()
+    m1, m2 = make_mission(6, vehicle=0), make_mission(40, vehicle=1)
+    write_waypoints(out / "uav1.waypoints", m1)
+    write_waypoints(out / "uav2.waypoints", m2)
+    (out / "plan.json").write_text(json.dumps(
+        {"vehicles": [{"name": "uav1", "sysid": 4}, {"name": "uav2"}]}))
+    quick = ["--ack-timeout", "0.3", "--heartbeat-timeout", "3"]
+    with fake(sysid=4) as v1, fake(sysid=2, capacity=20) as v2:
+        code = main(["upload", str(out), "--link", f"uav1={v1.gcs_url}",
+                     "--link", f"uav2={v2.gcs_url}", *quick])
+        captured = capsys.readouterr()
+        assert code == 1
+        lines = captured.out.strip().splitlines()
+        assert len(lines) == 2
+        assert lines[0].startswith("uav1: sysid 4") and "verified" in lines[0]
+        assert lines[1].startswith("uav2: sysid 2") and "NO_SPACE" in lines[1]
+        assert "upload failed for uav2" in captured.err
+        assert_stored(v1, m1)
+        # One file, one vehicle, JSON output.
+        code = main(["upload", str(out / "uav1.waypoints"), "--link", v2.gcs_url,
+                     "--sysid", "2", "--json", *quick])
+        assert code == 0
+        (res,) = json.loads(capsys.readouterr().out)
+        assert res["ok"] and res["sysid"] == 2 and res["items"] == len(m1)
+        assert_stored(v2, m1)
+
+
+def test_cli_bad_input_exits_2(tmp_path, capsys):
+    assert main(["upload", str(tmp_path / "missing"), "--link", "udpout:127.0.0.1:9"]) == 2
+    assert "no such file" in capsys.readouterr().err
+    key = tmp_path / "key"
+    key.write_bytes(b"short")
+    wp = tmp_path / "a.waypoints"
+    wp.write_text("QGC WPL 110\n")
+    assert main(["upload", str(wp), "--link", "udpout:127.0.0.1:9", "--signing-key",
+                 str(key)]) == 2
+    assert "32 raw bytes" in capsys.readouterr().err
+
+
+def test_signing_key_file_formats(tmp_path):
+    from gcs_planner.mavlink import load_signing_key
+
+    raw = os.urandom(32)
+    (tmp_path / "raw").write_bytes(raw)
+    (tmp_path / "hex").write_text(raw.hex() + "\n")
+    assert load_signing_key(tmp_path / "raw") == raw == load_signing_key(tmp_path / "hex")
