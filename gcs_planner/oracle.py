@@ -2,11 +2,12 @@
 
 The paper (Section III) computes ``D(., .)`` with A* over the terrain-aware configuration
 space.  A*'s heuristic only pays off for one pair at a time; here every point needs its
-distance to every other one, so each point runs one Dijkstra search (Dijkstra 1959) over the
-whole move graph that stops as soon as all of its targets are settled.  Because the graph
-is symmetric, the search from point ``i`` only targets the points ``j > i`` and the path
-``j -> i`` is the path ``i -> j`` reversed, which halves the work.  The searches are compiled
-with numba, release the GIL and run on a thread per core.
+distance to every other one, so each point runs one Dijkstra search (Dijkstra 1959; exact,
+with an O(1) bucket queue, see :func:`_search`) over the move graph that stops as soon as
+all of its targets are settled.  Because the graph is symmetric, the search from point ``i``
+only targets the points ``j > i`` and the path ``j -> i`` is the path ``i -> j`` reversed: each
+pair is searched once and the last searches stop early.  The searches are compiled with
+numba, release the GIL and run on a thread per core.
 
 Each exact point snaps to the cell that contains it; ``D[i, j]`` is the 3D leg from point
 ``i`` to its cell centre, plus the grid path between the centres, plus the leg from the last
@@ -40,103 +41,86 @@ _CACHE_VERSION = "oracle-v1"
 
 
 @njit(cache=True, nogil=True)
-def _search(indptr: np.ndarray, indices: np.ndarray, weights: np.ndarray, source: int,
-            targets: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # pragma: no cover
+def _search(indptr, indices, weights, width, n_buckets, source, targets):  # pragma: no cover
     """Dijkstra from ``source`` until every node of ``targets`` is settled.
 
-    Indexed binary min-heap with decrease-key (so the heap never holds more than one entry
-    per node).  Returns the distance to each target (inf if unreachable), the node
-    sequences ``source .. target`` concatenated, and their offsets (empty if unreachable).
+    The priority queue is a ring of buckets of ``width`` metres (Dial 1969), with ``width``
+    no larger than the lightest edge.  Then every node in the lowest non-empty bucket
+    already has its final distance: any other path to it leaves through a node at least as
+    far and adds an edge of at least ``width`` (the Delta-stepping argument of Meyer and
+    Sanders 2003 with Delta = the minimum weight, where no bucket is ever re-relaxed).  The
+    search is exact, and push and pop are O(1) instead of a heap's O(log V).  A node whose
+    distance drops is pushed again; its stale entries are skipped once it is settled.
+    ``n_buckets`` must exceed ``max(weights) / width + 1`` so the ring never wraps onto
+    live entries.
+
+    Returns the distance to each target (inf if unreachable), the node sequences
+    ``source .. target`` concatenated, and their offsets (an empty run if unreachable).
     """
     n = indptr.size - 1
     dist = np.full(n, np.inf)
     pred = np.empty(n, dtype=np.int32)
-    state = np.zeros(n, dtype=np.int8)  # 0 unseen, 1 in the heap, 2 settled
-    pos = np.empty(n, dtype=np.int32)
-    heap_node = np.empty(n, dtype=np.int32)
-    heap_key = np.empty(n, dtype=np.float64)
+    settled = np.zeros(n, dtype=np.bool_)
     wanted = np.zeros(n, dtype=np.int32)
     for t in targets:
         wanted[t] += 1
     remaining = targets.size
-
+    # Bucket b is a singly linked list of entries; an edge is relaxed successfully at most
+    # once, so indices.size + 1 entries suffice.
+    head = np.full(n_buckets, -1, dtype=np.int32)
+    entry_node = np.empty(indices.size + 1, dtype=np.int32)
+    entry_next = np.empty(indices.size + 1, dtype=np.int32)
     dist[source] = 0.0
     pred[source] = -1
-    heap_node[0] = source
-    heap_key[0] = 0.0
-    pos[source] = 0
-    state[source] = 1
-    size = 1
-    while size > 0 and remaining > 0:
-        u = heap_node[0]
-        du = heap_key[0]
-        state[u] = 2
-        size -= 1
-        if size > 0:  # move the last entry to the root and sift it down
-            node = heap_node[size]
-            key = heap_key[size]
-            i = 0
-            while True:
-                c = 2 * i + 1
-                if c >= size:
-                    break
-                if c + 1 < size and heap_key[c + 1] < heap_key[c]:
-                    c += 1
-                if heap_key[c] >= key:
-                    break
-                heap_node[i] = heap_node[c]
-                heap_key[i] = heap_key[c]
-                pos[heap_node[i]] = i
-                i = c
-            heap_node[i] = node
-            heap_key[i] = key
-            pos[node] = i
-        remaining -= wanted[u]
-        if remaining == 0:
-            break
-        for e in range(indptr[u], indptr[u + 1]):
-            v = indices[e]
-            if state[v] == 2:
+    entry_node[0] = source
+    entry_next[0] = -1
+    head[0] = 0
+    used = 1
+    queued = 1
+    k = 0
+    while queued > 0 and remaining > 0:
+        e = head[k % n_buckets]
+        head[k % n_buckets] = -1
+        while e != -1 and remaining > 0:
+            u = entry_node[e]
+            e = entry_next[e]
+            queued -= 1
+            if settled[u]:
                 continue
-            nd = du + weights[e]
-            if nd < dist[v]:
-                dist[v] = nd
-                pred[v] = u
-                if state[v] == 0:
-                    state[v] = 1
-                    i = size
-                    size += 1
-                else:
-                    i = pos[v]
-                while i > 0:  # sift up
-                    p = (i - 1) >> 1
-                    if heap_key[p] <= nd:
-                        break
-                    heap_node[i] = heap_node[p]
-                    heap_key[i] = heap_key[p]
-                    pos[heap_node[i]] = i
-                    i = p
-                heap_node[i] = v
-                heap_key[i] = nd
-                pos[v] = i
+            settled[u] = True
+            remaining -= wanted[u]
+            du = dist[u]
+            for a in range(indptr[u], indptr[u + 1]):
+                v = indices[a]
+                nd = du + weights[a]
+                if nd < dist[v]:
+                    dist[v] = nd
+                    pred[v] = u
+                    b = int(nd / width) % n_buckets
+                    entry_node[used] = v
+                    entry_next[used] = head[b]
+                    head[b] = used
+                    used += 1
+                    queued += 1
+        k += 1
 
     out_dist = np.full(targets.size, np.inf)
     offsets = np.zeros(targets.size + 1, dtype=np.int64)
-    for k in range(targets.size):
-        t = targets[k]
+    for i in range(targets.size):
+        t = targets[i]
         length = 0
-        if state[t] == 2:
-            out_dist[k] = dist[t]
+        if settled[t]:
+            out_dist[i] = dist[t]
             v = t
             while v != -1:
                 length += 1
                 v = pred[v]
-        offsets[k + 1] = offsets[k] + length
+        offsets[i + 1] = offsets[i] + length
     nodes = np.empty(offsets[-1], dtype=np.int32)
-    for k in range(targets.size):
-        v = targets[k]
-        for i in range(offsets[k + 1] - 1, offsets[k] - 1, -1):
-            nodes[i] = v
+    for i in range(targets.size):
+        v = targets[i]
+        for p in range(offsets[i + 1] - 1, offsets[i] - 1, -1):
+            nodes[p] = v
             v = pred[v]
     return out_dist, nodes, offsets
 
@@ -162,6 +146,9 @@ class DistanceOracle:
     space : ConfigSpace
     cells : ndarray (M,) of int64
         Graph node (cell) each point snaps to.
+    rank : ndarray (M,) of int64
+        Position of each point in the search order: the path of a pair is stored as found
+        by the search from its lower-ranked point.
     from_cache : bool
         Whether ``dist`` and the paths were loaded from the disk cache.
     """
@@ -171,7 +158,8 @@ class DistanceOracle:
     dist: np.ndarray
     space: ConfigSpace
     cells: np.ndarray
-    pair_nodes: np.ndarray = field(repr=False)    # concatenated node paths of pairs i < j
+    rank: np.ndarray
+    pair_nodes: np.ndarray = field(repr=False)    # node paths of rank pairs a < b, joined
     pair_offsets: np.ndarray = field(repr=False)  # (M (M - 1) / 2 + 1,) into pair_nodes
     from_cache: bool = False
 
@@ -179,9 +167,10 @@ class DistanceOracle:
         """Graph nodes from point ``i``'s cell to point ``j``'s cell, both included."""
         if i == j:
             return self.cells[i:i + 1].astype(np.int32)
-        k = pair_index(min(i, j), max(i, j), len(self.names))
+        a, b = int(self.rank[i]), int(self.rank[j])
+        k = pair_index(min(a, b), max(a, b), len(self.names))
         nodes = self.pair_nodes[self.pair_offsets[k]:self.pair_offsets[k + 1]]
-        return nodes if i < j else nodes[::-1]
+        return nodes if a < b else nodes[::-1]
 
     def path(self, i: int, j: int) -> np.ndarray:
         """The flown 3D polyline from point ``i`` to point ``j``.
@@ -257,8 +246,8 @@ def _check_connected(space: ConfigSpace, cells: np.ndarray, names: Sequence[str]
 def _load(path: Path, points_xy: np.ndarray) -> dict[str, np.ndarray] | None:
     try:
         with np.load(path) as data:
-            arrays = {k: data[k] for k in ("dist", "cells", "pair_nodes", "pair_offsets",
-                                           "points_xy")}
+            arrays = {k: data[k] for k in ("dist", "cells", "rank", "pair_nodes",
+                                           "pair_offsets", "points_xy")}
     except (OSError, ValueError, KeyError):
         return None  # missing or damaged: recompute and overwrite
     if arrays["points_xy"].shape != points_xy.shape or \
@@ -317,8 +306,9 @@ def compute_oracle(space: ConfigSpace, points_xy: np.ndarray, names: Sequence[st
 
     Notes
     -----
-    M - 1 single-source Dijkstra searches (point ``i`` targets ``j > i``), each stopped once
-    its targets are settled; O(M E log V) in the worst case, usually much less.
+    M - 1 single-source Dijkstra searches (point ``i`` targets ``j > i``) with a bucket
+    queue, each stopped once its targets are settled: O(M (E + L / w)) for the longest
+    distance L and the lightest move w, in the worst case.
     """
     points_xy = np.ascontiguousarray(points_xy, dtype=np.float64).reshape(-1, 2)
     names = list(names)
@@ -332,39 +322,62 @@ def compute_oracle(space: ConfigSpace, points_xy: np.ndarray, names: Sequence[st
     if cache_path is not None:
         hit = _load(cache_path, points_xy)
         if hit is not None:
-            return DistanceOracle(names=names, points_xy=points_xy, dist=hit["dist"], space=space,
-                                  cells=hit["cells"], pair_nodes=hit["pair_nodes"],
-                                  pair_offsets=hit["pair_offsets"], from_cache=True)
+            return DistanceOracle(names=names, points_xy=points_xy, space=space,
+                                  from_cache=True, **{k: v for k, v in hit.items()
+                                                      if k != "points_xy"})
 
     _check_connected(space, cells, names)
     graph = space.graph
-    grid_dist = np.zeros((m, m))
+    # Bucket width a hair under the lightest move, so that float rounding in d / width
+    # can never put two dependent nodes into one bucket.
+    width = float(graph.data.min()) * (1.0 - 1e-9) if graph.nnz else 1.0
+    n_buckets = int(graph.data.max() / width) + 2 if graph.nnz else 2
+    order = search_order(points_xy)
+    rank = np.argsort(order)
+    ranked_cells = cells[order]
+    grid_dist = np.zeros((m, m))  # in rank order, upper triangle
     pieces: list[np.ndarray] = [np.empty(0, dtype=np.int32)] * m
     lengths: list[np.ndarray] = [np.empty(0, dtype=np.int64)] * m
     sources = range(m - 1)
     with Progress(len(sources), "oracle", enabled=progress) as bar, \
             ThreadPoolExecutor(max_workers=workers or _workers()) as pool:
-        futures = {pool.submit(_search, graph.indptr, graph.indices, graph.data, int(cells[i]),
-                               cells[i + 1:]): i for i in sources}
+        # Submitted longest first, which also balances the threads.
+        futures = {pool.submit(_search, graph.indptr, graph.indices, graph.data, width,
+                               n_buckets, int(ranked_cells[q]), ranked_cells[q + 1:]): q
+                   for q in sources}
         for fut in as_completed(futures):
-            i = futures[fut]
+            q = futures[fut]
             d, nodes, offsets = fut.result()
-            grid_dist[i, i + 1:] = d
-            pieces[i] = nodes
-            lengths[i] = np.diff(offsets)
+            grid_dist[q, q + 1:] = d
+            pieces[q] = nodes
+            lengths[q] = np.diff(offsets)
             bar.update(1)
     # _check_connected guarantees every target was reached.
     assert np.isfinite(grid_dist).all()
-    dist = np.triu(grid_dist + legs[:, None] + legs[None, :], 1)
+    ranked_legs = legs[order]
+    dist = np.triu(grid_dist + ranked_legs[:, None] + ranked_legs[None, :], 1)
     dist += dist.T  # exactly symmetric, 0 on the diagonal
+    dist = dist[np.ix_(rank, rank)]
     pair_nodes = np.concatenate(pieces)
     pair_offsets = np.zeros(m * (m - 1) // 2 + 1, dtype=np.int64)
     np.cumsum(np.concatenate(lengths), out=pair_offsets[1:])
     if cache_path is not None:
-        _store(cache_path, dist=dist, cells=cells, pair_nodes=pair_nodes,
+        _store(cache_path, dist=dist, cells=cells, rank=rank, pair_nodes=pair_nodes,
                pair_offsets=pair_offsets, points_xy=points_xy)
     return DistanceOracle(names=names, points_xy=points_xy, dist=dist, space=space, cells=cells,
-                          pair_nodes=pair_nodes, pair_offsets=pair_offsets)
+                          rank=rank, pair_nodes=pair_nodes, pair_offsets=pair_offsets)
+
+
+def search_order(points_xy: np.ndarray) -> np.ndarray:
+    """The order in which points run their searches: farthest from the centroid first.
+
+    The search of the ``q``-th point only has to reach the points after it.  Taking the
+    outlying points first leaves the later searches a shrinking, central group of targets,
+    so they stop after a small ball instead of crossing the whole map (about a third less
+    work than an arbitrary order on uniform points).
+    """
+    spread = np.hypot(*(points_xy - points_xy.mean(axis=0)).T)
+    return np.argsort(-spread, kind="stable")
 
 
 def _legs(space: ConfigSpace, points_xy: np.ndarray, cells: np.ndarray) -> np.ndarray:
