@@ -1,4 +1,4 @@
-# Demo: four survey multirotors (15 m/s for 50 min, or 14 m/s for 55 min) visit 40 points
+# Demo: four survey multirotors (15 m/s cruise, 55 min endurance, 20 % reserve) visit 40 points
 # spread over the ridges and valleys of the Jacksboro fault (Cumberland Mountains, Tennessee),
 # on the DEM shipped in dem/.  Terrain-following at 40 m above ground; the 950 m AMSL ceiling
 # closes the crests of the main ridge (ground above 910 m, highest around 36.50 N 84.24 W), so
@@ -14,10 +14,10 @@ min_separation_m: 30
 min_vertical_m: 15
 
 vehicles:                   # start = home (take-off point)
-  - {name: uav1, lat: 36.63500, lon: -84.20500, speed_mps: 15, climb_rate_mps: 5, max_flight_time_s: 3000, reserve: 0.2, sysid: 1}
-  - {name: uav2, lat: 36.50500, lon: -84.17500, speed_mps: 15, climb_rate_mps: 5, max_flight_time_s: 3000, reserve: 0.2, sysid: 2}
-  - {name: uav3, lat: 36.60000, lon: -84.32200, speed_mps: 14, climb_rate_mps: 5, max_flight_time_s: 3300, reserve: 0.2, sysid: 3}
-  - {name: uav4, lat: 36.49500, lon: -84.30000, speed_mps: 14, climb_rate_mps: 5, max_flight_time_s: 3300, reserve: 0.2, sysid: 4}
+  - {name: uav1, lat: 36.63500, lon: -84.20500, speed_mps: 15, climb_rate_mps: 5, max_flight_time_s: 3300, reserve: 0.2, sysid: 1}
+  - {name: uav2, lat: 36.50500, lon: -84.17500, speed_mps: 15, climb_rate_mps: 5, max_flight_time_s: 3300, reserve: 0.2, sysid: 2}
+  - {name: uav3, lat: 36.60000, lon: -84.32200, speed_mps: 15, climb_rate_mps: 5, max_flight_time_s: 3300, reserve: 0.2, sysid: 3}
+  - {name: uav4, lat: 36.49500, lon: -84.30000, speed_mps: 15, climb_rate_mps: 5, max_flight_time_s: 3300, reserve: 0.2, sysid: 4}
 
 tasks:                      # ground height in the comment
   - {name: t01, lat: 36.64430, lon: -84.23524}   # 555 m
