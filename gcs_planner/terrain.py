@@ -27,6 +27,15 @@ from .errors import DemError
 
 WGS84 = CRS.from_epsg(4326)
 
+# Metres per elevation unit, keyed by the band's unit string (lower case); "" = unspecified.
+_UNIT_M: dict[str, float] = {
+    "": 1.0, "m": 1.0, "metre": 1.0, "meter": 1.0, "metres": 1.0, "meters": 1.0,
+    "ft": 0.3048, "foot": 0.3048, "feet": 0.3048,
+    "us-ft": 1200 / 3937, "us survey foot": 1200 / 3937, "ftus": 1200 / 3937,
+}
+# Beyond this many cells the planning grid would not fit the oracle: ask for resolution_m.
+MAX_CELLS = 25_000_000
+
 __all__ = ["Terrain", "load_terrain", "utm_crs"]
 
 
@@ -307,10 +316,16 @@ def load_terrain(path: str | os.PathLike[str], resolution_m: float | None = None
             src_crs = ds.crs
             src_transform = ds.transform
             band = ds.read(1, masked=True)
+            # Packed values and feet: the band's scale/offset and unit say how to get metres.
+            scale, offset = ds.scales[0], ds.offsets[0]
+            unit = (ds.units[0] or "").strip().lower()
     except rasterio.errors.RasterioError as exc:
         raise DemError(f"{path}: cannot read the DEM ({_first_line(exc)})") from None
+    to_metres = _UNIT_M.get(unit)
+    if to_metres is None:
+        raise DemError(f"{path}: unknown elevation unit {unit!r}; convert the DEM to metres")
 
-    data = np.ma.filled(band.astype(np.float64), np.nan)
+    data = np.ma.filled(band.astype(np.float64), np.nan) * (scale * to_metres) + offset * to_metres
     src_valid = ~np.ma.getmaskarray(band) & np.isfinite(data)
     data[~src_valid] = np.nan
     if not src_valid.any():
@@ -328,12 +343,16 @@ def load_terrain(path: str | os.PathLike[str], resolution_m: float | None = None
     )
     dst_crs = utm_crs(clat, clon)
 
-    if _already_on_grid(src_crs, src_transform, dst_crs, resolution_m):
-        elevation, valid, transform = data, src_valid, src_transform
-    else:
-        elevation, valid, transform = _reproject(
-            data, src_valid, src_transform, src_crs, dst_crs, resolution_m
-        )
+    try:
+        if _already_on_grid(src_crs, src_transform, dst_crs, resolution_m):
+            _check_size(rows, cols, src_transform.a)
+            elevation, valid, transform = data, src_valid, src_transform
+        else:
+            elevation, valid, transform = _reproject(
+                data, src_valid, src_transform, src_crs, dst_crs, resolution_m
+            )
+    except DemError as exc:
+        raise DemError(f"{path}: {exc}") from None
     if not valid.any():
         raise DemError(f"{path}: no cell of the DEM holds data after reprojection to {dst_crs}")
     return Terrain(elevation, valid, transform, dst_crs, path)
@@ -366,6 +385,7 @@ def _reproject(
     transform, width, height = rasterio.warp.calculate_default_transform(
         src_crs, dst_crs, cols, rows, *bounds, resolution=(resolution_m, resolution_m)
     )
+    _check_size(height, width, resolution_m)
     # XSCALE/YSCALE=1: sample the source bilinearly at each cell centre (a point height, as
     # h(x, y) promises) instead of GDAL's widened, averaging kernel when cells grow.
     elevation = np.full((height, width), np.nan)
@@ -386,6 +406,13 @@ def _reproject(
     )
     valid = mask.astype(bool) & np.isfinite(elevation)
     return elevation, valid, transform
+
+
+def _check_size(rows: int, cols: int, cell_m: float) -> None:
+    if rows * cols > MAX_CELLS:
+        coarser = cell_m * math.sqrt(rows * cols / MAX_CELLS)
+        raise DemError(f"a planning grid of {rows} x {cols} cells of {cell_m:.1f} m is too large; "
+                       f"set resolution_m to {math.ceil(coarser)} or more")
 
 
 def _first_line(exc: BaseException) -> str:

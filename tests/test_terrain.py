@@ -209,3 +209,25 @@ def test_fingerprint_changes_with_the_grid(repo_root, jacksboro) -> None:
     again = load_terrain(repo_root / "dem" / "jacksboro.tif")
     coarse = load_terrain(repo_root / "dem" / "jacksboro.tif", resolution_m=150)
     assert again.fingerprint() == jacksboro.fingerprint() != coarse.fingerprint()
+
+
+def test_feet_scale_and_offset_become_metres(tmp_path) -> None:
+    crs = utm_crs(36.6, -84.3)
+    z = np.array([[1000, 2000], [3000, 4000]], dtype=np.int16)
+    path = write_tif(tmp_path / "ft.tif", z, transform=from_origin(745000, 4060000, 10, 10), crs=crs)
+    with rasterio.open(path, "r+") as ds:
+        ds.units = ("ft",)
+        ds.scales = (0.5,)
+        ds.offsets = (100.0,)
+    t = load_terrain(path)
+    np.testing.assert_allclose(t.elevation_m, (z * 0.5 + 100.0) * 0.3048)
+    with rasterio.open(path, "r+") as ds:
+        ds.units = ("furlong",)
+    with pytest.raises(DemError, match="unknown elevation unit 'furlong'"):
+        load_terrain(path)
+
+
+def test_oversized_grid_asks_for_a_coarser_resolution(repo_root) -> None:
+    with pytest.raises(DemError, match=r"jacksboro.tif: a planning grid of .* cells of 5.0 m is too "
+                                       r"large; set resolution_m to \d+ or more"):
+        load_terrain(repo_root / "dem" / "jacksboro.tif", resolution_m=5.0)
