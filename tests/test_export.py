@@ -37,7 +37,6 @@ from gcs_planner.items import (
     CMD_NAV_WAYPOINT,
     FRAME_GLOBAL,
     FRAME_GLOBAL_RELATIVE_ALT,
-    FRAME_GLOBAL_TERRAIN_ALT,
     FRAME_MISSION,
 )
 
@@ -243,9 +242,9 @@ def test_failed_write_keeps_previous_file(tmp_path):
     before = path.read_bytes()
     bad = _items()
     bad[3] = bad[3].with_seq(7)
-    with pytest.raises(MissionFileError, match="seq 7"):
+    with pytest.raises(MissionFileError, match="uav.waypoints: item 3 has seq 7"):
         write_waypoints(path, bad)
-    with pytest.raises(MissionFileError, match="seq 7"):
+    with pytest.raises(MissionFileError, match="uav.plan: item 3 has seq 7"):
         write_plan(tmp_path / "uav.plan", bad)
     assert path.read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["uav.waypoints"]

@@ -44,7 +44,7 @@ import math
 from collections.abc import Sequence
 from typing import Protocol
 
-from ..errors import PlanningError
+from ..errors import MissionFileError, PlanningError
 from ..items import (
     AMSL_FRAMES,
     CMD_DO_CHANGE_SPEED,
@@ -121,10 +121,6 @@ class WaypointLike(Protocol):
     task: str | None
 
 
-def _frame_list(frames: Sequence[int] | dict[int, str]) -> str:
-    return ", ".join(f"{f} {SUPPORTED_FRAMES.get(f, '')}".strip() for f in frames)
-
-
 def describe_supported_commands() -> str:
     """``"16 NAV_WAYPOINT, 17 NAV_LOITER_UNLIM, ..."`` for error messages."""
     return ", ".join(f"{c} {n}" for c, n in sorted(SUPPORTED_COMMANDS.items()))
@@ -151,7 +147,7 @@ def item_problem(item: MissionItem) -> tuple[str, str] | None:
     """
     if item.frame not in SUPPORTED_FRAMES:
         return "frame", (f"unknown or unsupported frame {item.frame}; supported: "
-                         f"{_frame_list(SUPPORTED_FRAMES)}")
+                         f"{', '.join(f'{f} {n}' for f, n in SUPPORTED_FRAMES.items())}")
     if item.command not in SUPPORTED_COMMANDS:
         return "command", (f"unsupported command {item.command}; supported: "
                            f"{describe_supported_commands()}")
@@ -186,6 +182,29 @@ def home_problem(items: Sequence[MissionItem]) -> str | None:
         return (f"home item (seq 0) has frame {home.frame}; it must be 0 (altitude AMSL) so "
                 "that relative altitudes can be resolved")
     return None
+
+
+def check_items(items: Sequence[MissionItem], where: str = "mission") -> None:
+    """Writer-side validation: refuse to write a file that the readers would reject.
+
+    ``where`` (the file being written) starts the message.
+
+    Raises
+    ------
+    MissionFileError
+        Naming the first item whose seq is not its index, that breaks :func:`item_problem`,
+        or the missing home item (:func:`home_problem`).
+    """
+    for i, it in enumerate(items):
+        if it.seq != i:
+            raise MissionFileError(f"{where}: item {i} has seq {it.seq}; items must be "
+                                   "numbered 0..n-1 in order")
+        problem = item_problem(it)
+        if problem is not None:
+            raise MissionFileError(f"{where}: item {i} {problem[0]}: {problem[1]}")
+    problem = home_problem(items)
+    if problem is not None:
+        raise MissionFileError(f"{where}: {problem}")
 
 
 def _rounded(value: float, decimals: int) -> float:

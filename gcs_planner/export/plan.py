@@ -46,8 +46,8 @@ from ..items import (
     TERRAIN_FRAMES,
     MissionItem,
 )
-from .items import POSITIONAL_COMMANDS, item_problem
-from .waypoints import _check_items, read_text_file
+from .items import POSITIONAL_COMMANDS, check_items, item_problem
+from .waypoints import read_text_file
 
 #: ``firmware`` choice -> MAV_AUTOPILOT written as ``firmwareType``.
 FIRMWARE_TYPES: dict[str, int] = {"ardupilot": 3, "px4": 12}
@@ -110,15 +110,17 @@ def plan_dict(
     vehicle_type: int = VEHICLE_TYPE_QUAD,
     cruise_speed_mps: float = 15.0,
     hover_speed_mps: float = 5.0,
+    where: str = "mission",
 ) -> dict[str, Any]:
-    """The ``.plan`` JSON object for ``items`` (see :func:`write_plan`)."""
+    """The ``.plan`` JSON object for ``items`` (see :func:`write_plan`; ``where`` names the
+    destination in messages)."""
     if firmware not in FIRMWARE_TYPES:
-        raise MissionFileError(f"unknown firmware {firmware!r}; use one of "
+        raise MissionFileError(f"{where}: unknown firmware {firmware!r}; use one of "
                                f"{', '.join(FIRMWARE_TYPES)}")
-    _check_items(items, "mission")
+    check_items(items, where)
     if firmware == "px4" and any(it.frame in TERRAIN_FRAMES for it in items):
-        raise MissionFileError("PX4 rejects terrain-frame (10) mission items; use the "
-                               "relative or amsl altitude frame for PX4 vehicles")
+        raise MissionFileError(f"{where}: PX4 rejects terrain-frame (10) mission items; use "
+                               "the relative or amsl altitude frame for PX4 vehicles")
     home, rest = items[0], items[1:]
     modes = {_alt_mode(it.frame) for it in rest if it.command in POSITIONAL_COMMANDS}
     return {
@@ -186,7 +188,8 @@ def write_plan(
         terrain frames, a degenerate no-fly polygon.
     """
     doc = plan_dict(items, no_fly=no_fly, firmware=firmware, vehicle_type=vehicle_type,
-                    cruise_speed_mps=cruise_speed_mps, hover_speed_mps=hover_speed_mps)
+                    cruise_speed_mps=cruise_speed_mps, hover_speed_mps=hover_speed_mps,
+                    where=str(path))
     return write_text_atomic(path, json.dumps(doc, indent=4, sort_keys=True,
                                               allow_nan=False) + "\n")
 

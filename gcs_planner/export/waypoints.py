@@ -24,7 +24,7 @@ from pathlib import Path
 from ..atomic import write_text_atomic
 from ..errors import MissionFileError
 from ..items import CMD_NAV_WAYPOINT, MissionItem
-from .items import LATLON_DECIMALS, home_problem, item_problem
+from .items import LATLON_DECIMALS, check_items, home_problem, item_problem
 
 HEADER = "QGC WPL 110"
 #: Larger files are refused unread (10 000 items take about 1 MB as text, 6 MB as a plan).
@@ -51,7 +51,7 @@ def _param(value: float) -> str:
     return "nan" if math.isnan(value) else f"{value:.6f}"
 
 
-def format_waypoints(items: Sequence[MissionItem]) -> str:
+def format_waypoints(items: Sequence[MissionItem], where: str = "mission") -> str:
     """The text of a ``QGC WPL 110`` file holding ``items`` (validated, home first).
 
     Raises
@@ -60,7 +60,7 @@ def format_waypoints(items: Sequence[MissionItem]) -> str:
         If an item breaks :func:`~gcs_planner.export.items.item_problem`, the sequence
         numbers are not 0..n-1 or there is no home item.
     """
-    _check_items(items, "mission")
+    check_items(items, where)
     lines = [HEADER]
     for it in items:
         lines.append("\t".join((
@@ -86,21 +86,7 @@ def write_waypoints(path: str | os.PathLike[str], items: Sequence[MissionItem]) 
     Path
         The written file.
     """
-    return write_text_atomic(path, format_waypoints(items))
-
-
-def _check_items(items: Sequence[MissionItem], where: str) -> None:
-    """Writer-side validation: refuse to write what :func:`read_waypoints` would reject."""
-    for i, it in enumerate(items):
-        if it.seq != i:
-            raise MissionFileError(f"{where}: item {i} has seq {it.seq}; items must be "
-                                   "numbered 0..n-1 in order")
-        problem = item_problem(it)
-        if problem is not None:
-            raise MissionFileError(f"{where}: item {i} {problem[0]}: {problem[1]}")
-    problem = home_problem(items)
-    if problem is not None:
-        raise MissionFileError(f"{where}: {problem}")
+    return write_text_atomic(path, format_waypoints(items, str(path)))
 
 
 def read_text_file(path: str | os.PathLike[str], kind: str) -> tuple[Path, str]:
