@@ -361,7 +361,7 @@ def load_terrain(path: str | os.PathLike[str], resolution_m: float | None = None
 def _already_on_grid(src_crs: CRS, src_transform: Affine, dst_crs: CRS, resolution_m: float | None) -> bool:
     """True when the source is already a north-up square grid in the target CRS."""
     t = src_transform
-    square = t.b == 0 and t.d == 0 and t.a > 0 and math.isclose(-t.e, t.a, rel_tol=1e-9)
+    square = t.b == 0 and t.d == 0 and t.a > 0 and -t.e == t.a
     same_res = resolution_m is None or math.isclose(t.a, resolution_m, rel_tol=1e-9)
     return square and same_res and src_crs == dst_crs
 
