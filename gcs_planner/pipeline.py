@@ -1,0 +1,311 @@
+"""``gcs-planner plan``: mission file + DEM -> checked, terrain-safe missions for every vehicle.
+
+The whole chain of docs/architecture.md, in one direction: load the mission, the terrain and
+the configuration space, place the points, compute the distance oracle, solve the allocation
+and ordering (the paper's Iterative Exchange by default), stitch each route into safe
+waypoints, turn them into mission items, run the pre-flight checks, and only then write the
+output directory -- atomically, so that a failed run leaves a previous output untouched.
+
+Written into ``--out``::
+
+    <vehicle>.waypoints   QGC WPL 110 mission (home, takeoff, waypoints, RTL/LAND)
+    <vehicle>.plan        QGroundControl plan with the no-fly zones as exclusion fences
+    plan.json             what was planned from what (read by ``gcs-planner check out/``)
+    checks.txt/.json      the pre-flight check report
+    routes.geojson        routes and tasks for any GIS viewer
+    routes.png            bird's-eye map over a hillshade of the DEM
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from .errors import CheckFailed, MissionError
+
+if TYPE_CHECKING:
+    from .checks import CheckReport, VehicleMission
+    from .mission import Mission
+    from .planners import Solution
+    from .space import ConfigSpace
+    from .stitch import StitchedRoute
+    from .terrain import Terrain
+
+HELP = ("plan terrain-safe missions for every vehicle of a mission file and write "
+        ".waypoints/.plan files, plan.json, routes.geojson and routes.png")
+
+PLAN_FORMAT = "gcs-planner-plan"
+PLAN_VERSION = 1
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``gcs-planner plan``."""
+    parser.add_argument("mission", type=Path, help="mission file (YAML)")
+    parser.add_argument("--out", type=Path, required=True,
+                        help="output directory (created, or replaced if it holds an earlier plan)")
+    parser.add_argument("--method", default="exchange",
+                        help="planner (default: exchange, the paper's Iterative Exchange)")
+    parser.add_argument("--alpha", type=float, default=None,
+                        help="weight of total length vs makespan, 0..1 (default: the mission's)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of randomised planners")
+    parser.add_argument("--time-limit", type=float, default=None, metavar="S",
+                        help="seconds the planner may keep improving after its local optimum")
+    parser.add_argument("--frame", choices=("relative", "amsl", "terrain"), default="relative",
+                        help="altitude frame of the mission items (default: relative to home)")
+    parser.add_argument("--end", choices=("rtl", "land", "none"), default="rtl",
+                        help="last mission item: return to launch, land, or nothing")
+    parser.add_argument("--return-home", action="store_true",
+                        help="plan closed routes: the flight home is planned like any leg")
+    parser.add_argument("--deconflict", choices=("layers", "delay"), default=None,
+                        help="resolve separation conflicts by altitude layers or start delays")
+    parser.add_argument("--force", action="store_true",
+                        help="write the plan even if a pre-flight check fails (exit 1)")
+    parser.add_argument("--json", action="store_true", help="print the summary as JSON")
+
+
+@dataclass
+class PlanResult:
+    """Everything :func:`plan_mission` computed, before anything is written."""
+
+    mission: Mission
+    terrain: Terrain                # what the legs were checked against (native DEM)
+    space: ConfigSpace              # the planning grid
+    solution: Solution
+    routes: list[StitchedRoute]
+    missions: list[VehicleMission]
+    delays_s: dict[str, float]
+    report: CheckReport
+    closed: bool
+    fly_home: bool
+    timings_s: dict[str, float]
+
+
+def _log(message: str) -> None:
+    print(f"gcs-planner plan: {message}", file=sys.stderr, flush=True)
+
+
+def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | None = None,
+                 seed: int = 0, time_limit: float | None = None, frame: str = "relative",
+                 end: str = "rtl", return_home: bool = False,
+                 deconflict_mode: str | None = None) -> PlanResult:
+    """Run the planning chain on a mission file (nothing is written).
+
+    Parameters
+    ----------
+    mission : Mission
+        The loaded mission file (:func:`gcs_planner.mission.load_mission`).
+    method, alpha, seed, time_limit
+        As :func:`gcs_planner.planners.solve` (``alpha`` defaults to the mission's).
+    frame, end
+        As :func:`gcs_planner.export.route_items`.  The ``terrain`` frame also stitches
+        terrain-following legs (far fewer waypoints).
+    return_home : bool
+        Closed routes (also when the mission sets ``return_home: true``).
+    deconflict_mode : {"layers", "delay"}, optional
+        Applied when the separation check fails; the checks are then run again.
+
+    Returns
+    -------
+    PlanResult
+
+    Raises
+    ------
+    GcsPlannerError
+        Any bad input or infeasible plan, with a one-line message.
+    """
+    from .checks import VehicleMission, deconflict, run_checks
+    from .export import route_items
+    from .mission import locate_points, no_fly_xy
+    from .oracle import compute_oracle
+    from .planners import solve
+    from .space import build_space
+    from .stitch import stitch_routes
+    from .terrain import load_terrain
+
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+
+    def lap(stage: str) -> None:
+        nonlocal t0
+        now = time.perf_counter()
+        timings[stage] = now - t0
+        t0 = now
+
+    if alpha is not None and not (math.isfinite(alpha) and 0.0 <= alpha <= 1.0):
+        raise MissionError(f"--alpha {alpha}: must be a number in 0..1")
+    alpha = mission.alpha if alpha is None else float(alpha)
+    terrain = load_terrain(mission.dem_path, mission.resolution_m)
+    # Legs are checked against the DEM at its native resolution, as `check` does.
+    native = terrain if mission.resolution_m is None else load_terrain(mission.dem_path)
+    space = build_space(terrain, safety_height_m=mission.safety_height_m,
+                        no_fly=no_fly_xy(mission, terrain),
+                        ceiling_amsl_m=mission.ceiling_amsl_m)
+    points_xy, _ = locate_points(mission, terrain, space)
+    labels = ([f"start of vehicle {v.name}" for v in mission.vehicles]
+              + [f"task {t.name}" for t in mission.tasks])
+    lap("load")
+    _log(f"{mission.name}: {len(mission.vehicles)} vehicles, {len(mission.tasks)} tasks on "
+         f"{terrain}")
+    oracle = compute_oracle(space, points_xy, labels)
+    lap("oracle")
+    closed = bool(return_home or mission.return_home)
+    solution = solve(oracle.dist, len(mission.vehicles), alpha=alpha, method=method, seed=seed,
+                     time_limit=time_limit, closed=closed)
+    lap("solve")
+    _log(f"{method}: J = {solution.objective:.0f} m in {timings['solve']:.2f} s")
+    # RTL flies straight home at the current altitude, over whatever lies between: a mission
+    # ending in RTL gets the terrain-safe home leg as waypoints even when the routes were
+    # optimised open (it then just does not count in J).
+    fly_home = closed or end == "rtl"
+    routes = stitch_routes(oracle, space, solution, mission, closed=fly_home, terrain=native,
+                           follow_terrain=frame == "terrain")
+    lap("stitch")
+    missions = []
+    for route in routes:
+        v = route.vehicle
+        items = route_items(route.waypoints, frame=frame, end=end, speed_mps=v.speed_mps)
+        missions.append(VehicleMission(name=v.name, items=items, vehicle=v))
+    report = run_checks(missions, native, mission)
+    delays = {v.name: float(v.start_delay_s) for v in mission.vehicles}
+    if deconflict_mode is not None and report.failed("separation"):
+        _log(f"separation conflicts: deconflicting by {deconflict_mode}")
+        missions, delays = deconflict(missions, native, mission, deconflict_mode)
+        report = run_checks(missions, native, mission)
+    lap("checks")
+    return PlanResult(mission=mission, terrain=native, space=space, solution=solution, routes=routes,
+                      missions=missions, delays_s=delays, report=report, closed=closed,
+                      fly_home=fly_home, timings_s=timings)
+
+
+def _summary(result: PlanResult, out: Path, *, method: str, seed: int, frame: str, end: str,
+             forced: bool) -> dict[str, Any]:
+    """The plan.json document (paths relative to the output directory)."""
+    m = result.mission
+    sol = result.solution
+
+    def rel(p: Path) -> str:
+        return os.path.relpath(Path(p).resolve(), out)
+
+    vehicles = []
+    for route, vm, planned in zip(result.routes, result.missions, sol.lengths):
+        v = route.vehicle
+        vehicles.append({
+            "name": v.name, "sysid": v.sysid, "waypoints": f"{v.name}.waypoints",
+            "plan": f"{v.name}.plan", "tasks": list(route.tasks),
+            "length_m": round(route.length_m, 2), "planned_length_m": round(float(planned), 2),
+            "waypoint_count": len(route.waypoints), "item_count": len(vm.items),
+            "min_clearance_m": _num(route.min_clearance_m), "max_agl_m": _num(route.max_agl_m),
+            "start_delay_s": result.delays_s.get(v.name, 0.0),
+        })
+    return {
+        "format": PLAN_FORMAT, "version": PLAN_VERSION, "name": m.name,
+        "mission": rel(m.path), "dem": rel(m.dem_path),
+        "method": method, "alpha": sol.alpha, "seed": seed, "closed": result.closed,
+        "home_leg": ("planned" if result.closed else "appended for RTL" if result.fly_home
+                     else "none"),
+        "frame": frame, "end": end,
+        "J": round(sol.objective, 3), "total_m": round(sol.total, 3),
+        "makespan_m": round(sol.makespan, 3),
+        "checks": {"passed": result.report.passed, "forced": forced,
+                   "report": "checks.txt", "json": "checks.json"},
+        "timings_s": {k: round(v, 3) for k, v in result.timings_s.items()},
+        "vehicles": vehicles,
+    }
+
+
+def _num(v: float) -> float | None:
+    return None if not math.isfinite(v) else round(float(v), 2)
+
+
+def _table(summary: dict[str, Any]) -> str:
+    """The human summary printed on stdout."""
+    lines = [f"{'vehicle':<12} {'tasks':>5} {'length km':>10} {'waypoints':>9} "
+             f"{'min clearance m':>15}"]
+    for v in summary["vehicles"]:
+        clear = "-" if v["min_clearance_m"] is None else f"{v['min_clearance_m']:.1f}"
+        lines.append(f"{v['name']:<12} {len(v['tasks']):>5} {v['length_m'] / 1000:>10.2f} "
+                     f"{v['waypoint_count']:>9} {clear:>15}")
+    lines.append(f"J = {summary['J']:.0f} m  total = {summary['total_m'] / 1000:.2f} km  "
+                 f"makespan = {summary['makespan_m'] / 1000:.2f} km  "
+                 f"({summary['method']}, alpha {summary['alpha']:g}"
+                 f"{', closed routes' if summary['closed'] else ''})")
+    return "\n".join(lines) + "\n"
+
+
+def _check_out_dir(out: Path, mission: Mission) -> None:
+    """Refuse an output directory whose replacement would destroy something else."""
+    if out.exists() and not out.is_dir():
+        raise MissionError(f"--out {out}: exists and is not a directory; choose a directory")
+    if out.is_dir() and any(out.iterdir()) and not (out / "plan.json").is_file():
+        raise MissionError(f"--out {out}: exists, is not empty and holds no plan.json from an "
+                           "earlier plan; choose a new or empty directory (it is replaced whole)")
+    for p in (mission.path, mission.dem_path):
+        if Path(p).resolve().is_relative_to(out.resolve()):
+            raise MissionError(f"--out {out}: contains the input {p}, which replacing it would "
+                               "delete; choose another directory")
+
+
+def write_plan_dir(result: PlanResult, out: Path, summary: dict[str, Any]) -> None:
+    """Write every output file into ``out`` atomically (a temporary sibling, then a rename)."""
+    from .atomic import atomic_directory
+    from .export import write_plan, write_routes_geojson, write_waypoints
+    from .plots import save_routes_png
+
+    m = result.mission
+    with atomic_directory(out) as tmp:
+        for route, vm in zip(result.routes, result.missions):
+            v = route.vehicle
+            write_waypoints(tmp / f"{v.name}.waypoints", vm.items)
+            write_plan(tmp / f"{v.name}.plan", vm.items, no_fly=m.no_fly,
+                       cruise_speed_mps=v.speed_mps)
+        (tmp / "plan.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+        (tmp / "checks.txt").write_text(result.report.to_text(), encoding="utf-8")
+        (tmp / "checks.json").write_text(result.report.to_json(), encoding="utf-8")
+        write_routes_geojson(tmp / "routes.geojson", result.routes)
+        save_routes_png(tmp / "routes.png", result.space.terrain, result.routes, m,
+                        closed_mask=result.space.above_ceiling,
+                        title=f"{m.name}: J = {summary['J'] / 1000:.2f} km "
+                              f"({summary['method']}, alpha {summary['alpha']:g})")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Plan, check, write; returns the exit code (0, or 1 when a check failed)."""
+    from .mission import load_mission
+
+    out = Path(args.out)
+    mission = load_mission(args.mission)
+    _check_out_dir(out, mission)
+    result = plan_mission(mission, method=args.method, alpha=args.alpha, seed=args.seed,
+                          time_limit=args.time_limit, frame=args.frame, end=args.end,
+                          return_home=args.return_home, deconflict_mode=args.deconflict)
+    passed = result.report.passed
+    summary = _summary(result, out.resolve(), method=args.method, seed=args.seed,
+                       frame=args.frame, end=args.end, forced=args.force and not passed)
+    if not passed and not args.force:
+        sys.stdout.write(result.report.to_text())
+        n = len(result.report.failed())
+        raise CheckFailed(f"{n} pre-flight check failure(s) (report above); nothing written "
+                          f"to {out}; fix the mission, try --deconflict, or --force to write "
+                          "it anyway")
+    write_plan_dir(result, out, summary)
+    if args.json:
+        sys.stdout.write(json.dumps(summary, indent=2) + "\n")
+    else:
+        sys.stdout.write(_table(summary))
+        if not passed:
+            sys.stdout.write(result.report.to_text())
+    _log(f"wrote {out}/ ({', '.join(f'{k} {v:.2f} s' for k, v in result.timings_s.items())})")
+    if not passed:
+        _log("pre-flight checks FAILED; written anyway because of --force")
+        return 1
+    return 0
+
+
+__all__ = ["HELP", "PlanResult", "configure", "plan_mission", "run", "write_plan_dir"]
