@@ -1,8 +1,9 @@
 """Mission upload over real UDP on 127.0.0.1 against fake autopilots (ports chosen by the OS).
 
 The fake vehicles run ArduPilot's protocol with its timers scaled by 0.2 (re-request after
-0.2 s, cancel after 1.6 s) and the uploader's ack timeout is 0.3 s, so lossy links finish in
-seconds; the protocol paths exercised are the same as with the real timings.
+0.2 s, cancel after 1.6 s, heartbeat at 5 Hz) and the uploader's ack timeout is 0.3 s, so
+lossy links finish in seconds; the protocol paths exercised are the same as with the real
+timings.
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ from gcs_planner.mavlink import (
 from gcs_planner.mavlink.fake_autopilot import FaultyLink
 from gcs_planner.mavlink.link import Link, compare_items, mavlink
 
-FAST = Timing.of("ardupilot").scaled(0.2)
+FAST = Timing(rerequest_s=0.2, cancel_s=1.6, telemetry_s=0.2)
 OPT = UploadOptions(ack_timeout_s=0.3, retries=5, heartbeat_timeout_s=3.0)
 
 

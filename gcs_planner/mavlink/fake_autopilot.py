@@ -145,10 +145,9 @@ class FaultyLink(Link):
     """A :class:`Link` whose datagrams, in and out, go through :class:`Faults`."""
 
     def __init__(self, device: str, faults: Faults, **kwargs: Any) -> None:
-        super().__init__(device, **kwargs)
-        if faults.touches_datagrams and not self.is_udp:
-            self.close()
+        if faults.touches_datagrams and not device.startswith(("udp:", "udpin:", "udpout:")):
             raise GcsPlannerError(f"fault injection needs a UDP link, not {device!r}")
+        super().__init__(device, **kwargs)
         self.faults = faults
         self._rng = random.Random(faults.seed)
         self._queue: list[tuple[float, int, bool, bytes]] = []  # due, tie, outbound, data

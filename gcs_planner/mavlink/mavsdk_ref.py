@@ -1,0 +1,88 @@
+"""MAVSDK's ``mission_raw`` as a reference ground station (interop tests and the benchmark).
+
+MAVSDK (the native ``mavsdk`` >= 4 package, a ctypes binding of the C++ library) implements
+the mission protocol independently of pymavlink; uploading with it to the fake autopilot,
+and reading back with it what our uploader sent, checks both ends against a third party.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+from ..errors import LinkError
+from ..items import MissionItem
+from .link import deg_to_e7
+
+
+def mavsdk_url(device: str) -> str:
+    """pymavlink ``udpout:HOST:PORT`` / ``udpin:HOST:PORT`` -> MAVSDK ``udpout://HOST:PORT``."""
+    scheme, _, rest = device.partition(":")
+    if scheme not in ("udpin", "udpout", "tcp"):
+        raise LinkError(f"{device!r}: the MAVSDK reference client takes udpin:, udpout: or tcp:")
+    return f"{'tcpout' if scheme == 'tcp' else scheme}://{rest}"
+
+
+class MavsdkClient:
+    """A MAVSDK ground station connected to one vehicle; a context manager.
+
+    Parameters
+    ----------
+    device : str
+        pymavlink-style connection string of the vehicle (``udpout:127.0.0.1:14550``).
+    timeout_s : float
+        How long to wait for the autopilot to show up.
+    quiet : bool
+        Silence MAVSDK's own log lines on stdout.
+    """
+
+    def __init__(self, device: str, timeout_s: float = 5.0, quiet: bool = True) -> None:
+        from mavsdk import ComponentType, Configuration, Mavsdk, log_subscribe
+        from mavsdk.plugins.mission_raw import MissionRaw
+
+        if quiet:
+            log_subscribe(lambda *_: True)
+        self._mavsdk = Mavsdk(Configuration.create_with_component_type(
+            ComponentType.GROUND_STATION))
+        self._mavsdk.add_any_connection(mavsdk_url(device))
+        system = self._mavsdk.first_autopilot(timeout_s)
+        if system is None:
+            self.close()
+            raise LinkError(f"MAVSDK found no autopilot on {device} within {timeout_s:g} s")
+        self._system = system
+        self.mission_raw = MissionRaw(system)
+
+    def upload(self, items: Sequence[MissionItem]) -> None:
+        """``mission_raw.upload_mission`` (raises ``MissionRawError`` on failure)."""
+        self.mission_raw.upload_mission([to_mavsdk(it) for it in items])
+
+    def download(self) -> list[MissionItem]:
+        """``mission_raw.download_mission``."""
+        return [from_mavsdk(m) for m in self.mission_raw.download_mission()]
+
+    def close(self) -> None:
+        self._mavsdk.destroy()
+
+    def __enter__(self) -> MavsdkClient:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def to_mavsdk(it: MissionItem) -> Any:
+    """A MAVSDK ``mission_raw.MissionItem`` (MISSION_ITEM_INT fields)."""
+    from mavsdk.plugins.mission_raw import MissionItem as RawItem
+
+    return RawItem(seq=it.seq, frame=it.frame, command=it.command, current=it.current,
+                   autocontinue=it.autocontinue, param1=it.param1, param2=it.param2,
+                   param3=it.param3, param4=it.param4, x=deg_to_e7(it.lat_deg),
+                   y=deg_to_e7(it.lon_deg), z=it.alt_m, mission_type=0)
+
+
+def from_mavsdk(m: Any) -> MissionItem:
+    """Our :class:`MissionItem` from a MAVSDK ``mission_raw.MissionItem``."""
+    return MissionItem(seq=m.seq, frame=m.frame, command=m.command, lat_deg=m.x / 1e7,
+                       lon_deg=m.y / 1e7, alt_m=float(m.z), param1=float(m.param1),
+                       param2=float(m.param2), param3=float(m.param3),
+                       param4=float(m.param4), current=m.current, autocontinue=m.autocontinue)

@@ -1,0 +1,40 @@
+"""Third-party interop: MAVSDK's mission_raw against the fake autopilot and our uploader."""
+
+from __future__ import annotations
+
+import pytest
+
+from gcs_planner.mavlink import FakeAutopilot, Faults, Timing, UploadOptions, upload_mission
+from gcs_planner.mavlink.link import compare_items
+
+pytest.importorskip("mavsdk.plugins.mission_raw")
+
+from gcs_planner.mavlink.mavsdk_ref import MavsdkClient  # noqa: E402
+
+TIMING = Timing(rerequest_s=0.2, cancel_s=1.6, telemetry_s=0.2)
+
+
+def _same(sent, got, skip_home: bool) -> list[str | None]:
+    return [compare_items(a, b, skip_position=skip_home and a.seq == 0)
+            for a, b in zip(sent, got, strict=True)]
+
+
+def test_mavsdk_uploads_to_and_downloads_from_the_fake_autopilot(make_mission):
+    items = make_mission(25)
+    with FakeAutopilot(timing=TIMING) as v, MavsdkClient(v.gcs_url) as sdk:
+        sdk.upload(items)
+        assert v.uploads_completed == 1
+        assert _same(items, v.mission, skip_home=False) == [None] * len(items)
+        got = sdk.download()
+        assert got[0].lat_deg == pytest.approx(v.home_lat_deg, abs=1e-7)  # vehicle's home
+        assert _same(items, got, skip_home=True) == [None] * len(items)
+
+
+def test_mavsdk_reads_back_what_our_uploader_sent(make_mission):
+    items = make_mission(25)
+    opt = UploadOptions(ack_timeout_s=0.3, heartbeat_timeout_s=3)
+    with FakeAutopilot(timing=TIMING, faults=Faults(duplicate=0.2, reorder=0.2, seed=1)) as v:
+        assert upload_mission(v.gcs_url, items, options=opt).verified
+        with MavsdkClient(v.gcs_url) as sdk:
+            got = sdk.download()
+    assert _same(items, got, skip_home=True) == [None] * len(items)
