@@ -52,3 +52,44 @@ def make_mission():
         return route_items(wps, frame="relative", end="rtl", speed_mps=12.0)
 
     return make
+
+
+@pytest.fixture(scope="session")
+def mavsdk_plan_importer():
+    """``import_plan(path, autopilot="ardupilot"|"px4") -> MissionImportData`` via MAVSDK.
+
+    MAVSDK's ``import_qgroundcontrol_mission`` needs a System; one appears when MAVSDK sees
+    a heartbeat, which pymavlink encodes and we pass in over a ``raw://`` connection (no
+    socket, no vehicle).  For ArduPilot MAVSDK returns plannedHomePosition as item 0.
+    """
+    import time
+
+    mavsdk = pytest.importorskip("mavsdk")
+    from mavsdk.plugins.mission_raw import MissionRaw
+    from pymavlink.dialects.v20 import common as mav
+
+    autopilots = {"ardupilot": mav.MAV_AUTOPILOT_ARDUPILOTMEGA, "px4": mav.MAV_AUTOPILOT_PX4}
+    made: dict[str, tuple] = {}
+
+    def plugin(autopilot: str):
+        if autopilot not in made:
+            sdk = mavsdk.Mavsdk(mavsdk.Configuration.create_with_component_type(
+                mavsdk.ComponentType.GROUND_STATION))
+            sdk.add_any_connection("raw://")
+            enc = mav.MAVLink(None, srcSystem=1, srcComponent=1)
+            beat = enc.heartbeat_encode(mav.MAV_TYPE_QUADROTOR, autopilots[autopilot],
+                                        0, 0, 0).pack(enc)
+            deadline = time.monotonic() + 5.0
+            while not sdk.system_count() and time.monotonic() < deadline:
+                sdk.pass_received_raw_bytes(beat)
+                time.sleep(0.01)
+            assert sdk.system_count() == 1, "MAVSDK did not discover the fed heartbeat"
+            made[autopilot] = (sdk, MissionRaw(sdk.get_systems()[0]))
+        return made[autopilot][1]
+
+    def import_plan(path, autopilot: str = "ardupilot"):
+        return plugin(autopilot).import_qgroundcontrol_mission(str(path))
+
+    yield import_plan
+    for sdk, _ in made.values():
+        sdk.destroy()

@@ -8,7 +8,6 @@ loader (MAVProxy) for ``.waypoints`` and MAVSDK's ``import_qgroundcontrol_missio
 from __future__ import annotations
 
 import json
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -301,37 +300,6 @@ def test_plan_and_waypoints_readers_agree(tmp_path, frame):
 # --------------------------------------------------------------- MAVSDK plan importer
 
 
-@pytest.fixture(scope="module")
-def mavsdk_importer():
-    """A MAVSDK MissionRaw plugin with no vehicle: heartbeats fed through a raw:// link.
-
-    ``import_qgroundcontrol_mission`` needs a System; MAVSDK creates one when it sees a
-    heartbeat, which pymavlink encodes and we pass in as received bytes (no socket).
-    """
-    mavsdk = pytest.importorskip("mavsdk")
-    from mavsdk.plugins.mission_raw import MissionRaw
-    from pymavlink.dialects.v20 import common as mav
-
-    def importer(autopilot: int):
-        sdk = mavsdk.Mavsdk(mavsdk.Configuration.create_with_component_type(
-            mavsdk.ComponentType.GROUND_STATION))
-        sdk.add_any_connection("raw://")
-        enc = mav.MAVLink(None, srcSystem=1, srcComponent=1)
-        heartbeat = enc.heartbeat_encode(mav.MAV_TYPE_QUADROTOR, autopilot, 0, 0, 0).pack(enc)
-        deadline = time.monotonic() + 5.0
-        while not sdk.system_count() and time.monotonic() < deadline:
-            sdk.pass_received_raw_bytes(heartbeat)
-            time.sleep(0.01)
-        assert sdk.system_count() == 1, "MAVSDK did not discover the fed heartbeat"
-        made.append(sdk)
-        return MissionRaw(sdk.get_systems()[0])
-
-    made: list = []
-    yield importer, mav
-    for sdk in made:
-        sdk.destroy()
-
-
 def _assert_same(sdk_item, ours, *, home=False):
     assert (sdk_item.command, sdk_item.autocontinue) == (ours.command, ours.autocontinue)
     if home:
@@ -347,12 +315,11 @@ def _assert_same(sdk_item, ours, *, home=False):
 
 
 @pytest.mark.parametrize("frame", ["relative", "amsl", "terrain"])
-def test_mavsdk_imports_plan_for_ardupilot(tmp_path, mavsdk_importer, frame):
-    importer, mav = mavsdk_importer
+def test_mavsdk_imports_plan_for_ardupilot(tmp_path, mavsdk_plan_importer, frame):
     items = _items(frame=frame, speed_mps=12.0)
     zone = [(33.21, -98.16), (33.21, -98.15), (33.22, -98.15)]
     path = write_plan(tmp_path / "uav.plan", items, no_fly=[zone])
-    data = importer(mav.MAV_AUTOPILOT_ARDUPILOTMEGA).import_qgroundcontrol_mission(str(path))
+    data = mavsdk_plan_importer(path, "ardupilot")
     got = data.mission_items
     # For ArduPilot MAVSDK puts plannedHomePosition back as item 0, like our reader.
     assert [g.seq for g in got] == [it.seq for it in items]
@@ -365,11 +332,10 @@ def test_mavsdk_imports_plan_for_ardupilot(tmp_path, mavsdk_importer, frame):
         assert abs(lat - zlat) <= 1e-7 and abs(lon - zlon) <= 1e-7
 
 
-def test_mavsdk_imports_plan_for_px4(tmp_path, mavsdk_importer):
-    importer, mav = mavsdk_importer
+def test_mavsdk_imports_plan_for_px4(tmp_path, mavsdk_plan_importer):
     items = _items(frame="relative", end="land")
     path = write_plan(tmp_path / "uav.plan", items, firmware="px4")
-    got = importer(mav.MAV_AUTOPILOT_PX4).import_qgroundcontrol_mission(str(path)).mission_items
+    got = mavsdk_plan_importer(path, "px4").mission_items
     assert len(got) == len(items) - 1  # PX4 missions carry no home item
     for g, ours in zip(got, items[1:]):
         _assert_same(g, ours)
