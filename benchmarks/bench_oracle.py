@@ -109,14 +109,19 @@ def python_astar(adj: tuple[list[int], list[int], list[float]], cols: int, cell_
     return math.inf
 
 
-def timed(fn, repeats: int) -> tuple[float, object]:
-    """Median wall time of ``repeats`` calls and the last result."""
-    times, out = [], None
+def timed(fn, repeats: int) -> tuple[float, float, object]:
+    """Median wall time and median process CPU time (all threads) of ``repeats`` calls.
+
+    The CPU time is what the call costs whatever else runs on the machine; the wall time
+    is what a user waits, and on a shared machine it grows with the other load.
+    """
+    walls, cpus, out = [], [], None
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         out = fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), out
+        walls.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - c0)
+    return statistics.median(walls), statistics.median(cpus), out
 
 
 def run_case(space: ConfigSpace, n_tasks: int, *, repeats: int, scipy_repeats: int,
@@ -132,13 +137,13 @@ def run_case(space: ConfigSpace, n_tasks: int, *, repeats: int, scipy_repeats: i
             f.unlink()
         return compute_oracle(space, pts, names, progress=False)
 
-    t_cold, orc = timed(cold, repeats)
-    t_warm, hit = timed(lambda: compute_oracle(space, pts, names, progress=False), repeats)
+    t_cold, c_cold, orc = timed(cold, repeats)
+    t_warm, _, hit = timed(lambda: compute_oracle(space, pts, names, progress=False), repeats)
     assert hit.from_cache and np.array_equal(hit.dist, orc.dist)
 
     g = space.graph
-    t_scipy, (ref, _) = timed(lambda: dijkstra(g, indices=orc.cells, return_predecessors=True),
-                              scipy_repeats)
+    t_scipy, c_scipy, (ref, _) = timed(
+        lambda: dijkstra(g, indices=orc.cells, return_predecessors=True), scipy_repeats)
     legs = _legs(space, pts, orc.cells)
     grid = orc.dist - legs[:, None] - legs[None, :]
     off = ~np.eye(m, dtype=bool)
@@ -155,19 +160,22 @@ def run_case(space: ConfigSpace, n_tasks: int, *, repeats: int, scipy_repeats: i
     t_astar = (time.perf_counter() - t0) / len(pairs) * m * (m - 1) / 2
     rows, cols = space.shape
     return {"grid": f"{rows} x {cols} ({space.terrain.cell_m:.0f} m)", "conn": space.connectivity,
-            "N": n_tasks, "M": m, "cold": t_cold, "warm": t_warm, "scipy": t_scipy,
-            "astar": t_astar, "astar_pairs": len(pairs)}
+            "N": n_tasks, "M": m, "cold": t_cold, "cold_cpu": c_cold, "warm": t_warm,
+            "scipy": t_scipy, "scipy_cpu": c_scipy, "astar": t_astar, "astar_pairs": len(pairs)}
 
 
 def table(results: list[dict], header: str) -> str:
     lines = [header, "",
-             "| grid (cell) | conn. | N | oracle cold [s] | oracle warm (cache) [s] "
-             "| scipy dijkstra [s] | speed-up vs scipy | Python A* per pair [s] (pairs timed) |",
+             "| grid (cell) | conn. | N | oracle cold: wall / CPU [s] | oracle warm (cache) [s] "
+             "| scipy dijkstra: wall / CPU [s] | speed-up vs scipy: wall / CPU "
+             "| Python A* per pair [s] (pairs timed) |",
              "|---|---|---|---|---|---|---|---|"]
     for r in results:
-        lines.append(f"| {r['grid']} | {r['conn']} | {r['N']} | {r['cold']:.3f} | "
-                     f"{r['warm']:.4f} | {r['scipy']:.2f} | {r['scipy'] / r['cold']:.1f}x | "
-                     f"{r['astar']:.0f} ({r['astar_pairs']}) |")
+        lines.append(
+            f"| {r['grid']} | {r['conn']} | {r['N']} | {r['cold']:.2f} / {r['cold_cpu']:.2f} | "
+            f"{r['warm']:.3f} | {r['scipy']:.2f} / {r['scipy_cpu']:.2f} | "
+            f"{r['scipy'] / r['cold']:.1f}x / {r['scipy_cpu'] / r['cold_cpu']:.1f}x | "
+            f"{r['astar']:.0f} ({r['astar_pairs']}) |")
     return "\n".join(lines)
 
 
@@ -189,6 +197,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--write", action="store_true", help="update docs/benchmarks.md")
     args = parser.parse_args(argv)
+    load_start = os.getloadavg()[0]
 
     native, t_build = make_space(None, 8)
     cell = native.terrain.cell_m
@@ -222,8 +231,11 @@ def main(argv: list[str] | None = None) -> int:
         "one no-fly polygon; points uniform on flyable cells (seeded).",
         "",
         f"Oracle times are medians of {args.repeats} runs; scipy: median of "
-        f"{args.scipy_repeats}; Python A*: mean of the timed pairs x M (M - 1) / 2.  Every "
-        "oracle distance was checked equal (rtol 1e-9) to scipy's and to A*'s in the run.",
+        f"{args.scipy_repeats}; Python A*: mean of the timed pairs x M (M - 1) / 2.  CPU = "
+        "process CPU time over all threads (robust to the other load on this shared VM; "
+        f"load average {load_start:.1f} at the start, {os.getloadavg()[0]:.1f} at the end).  "
+        "Every oracle distance was "
+        "checked equal (rtol 1e-9) to scipy's and to A*'s in the run.",
         f"Space + graph build: {'; '.join(builds)}.  First oracle call of a process "
         f"(numba kernel loaded from its cache): {t_jit:.2f} s, not in the table.",
     ])

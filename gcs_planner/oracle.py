@@ -41,8 +41,15 @@ _CACHE_VERSION = "oracle-v1"
 
 
 @njit(cache=True, nogil=True)
-def _search(indptr, indices, weights, width, n_buckets, source, targets):  # pragma: no cover
+def _search(move_mask, step, horizontal_sq, altitude, width, n_buckets, max_entries, source,
+            targets):  # pragma: no cover (compiled)
     """Dijkstra from ``source`` until every node of ``targets`` is settled.
+
+    The graph is implicit, as :attr:`ConfigSpace.move_mask` (allowed moves per node) with
+    :attr:`ConfigSpace.move_steps` and the flight altitudes; an edge costs
+    ``sqrt(horizontal_sq[k] + dz^2)``, the same expression (bit for bit) as the CSR
+    :attr:`ConfigSpace.graph`.  A few bytes per node instead of a CSR's ~100 keep the search
+    in cache.
 
     The priority queue is a ring of buckets of ``width`` metres (Dial 1969), with ``width``
     no larger than the lightest edge.  Then every node in the lowest non-empty bucket
@@ -51,13 +58,14 @@ def _search(indptr, indices, weights, width, n_buckets, source, targets):  # pra
     Sanders 2003 with Delta = the minimum weight, where no bucket is ever re-relaxed).  The
     search is exact, and push and pop are O(1) instead of a heap's O(log V).  A node whose
     distance drops is pushed again; its stale entries are skipped once it is settled.
-    ``n_buckets`` must exceed ``max(weights) / width + 1`` so the ring never wraps onto
-    live entries.
+    ``n_buckets`` must exceed ``max(edge) / width + 1`` so the ring never wraps onto live
+    entries.
 
     Returns the distance to each target (inf if unreachable), the node sequences
     ``source .. target`` concatenated, and their offsets (an empty run if unreachable).
     """
-    n = indptr.size - 1
+    n = move_mask.size
+    n_moves = step.size
     dist = np.full(n, np.inf)
     pred = np.empty(n, dtype=np.int32)
     settled = np.zeros(n, dtype=np.bool_)
@@ -65,11 +73,11 @@ def _search(indptr, indices, weights, width, n_buckets, source, targets):  # pra
     for t in targets:
         wanted[t] += 1
     remaining = targets.size
-    # Bucket b is a singly linked list of entries; an edge is relaxed successfully at most
-    # once, so indices.size + 1 entries suffice.
+    # Bucket b is a singly linked list of entries.  Each edge is relaxed at most once (from
+    # its settled tail), so max_entries = number of edges + 1 suffices.
     head = np.full(n_buckets, -1, dtype=np.int32)
-    entry_node = np.empty(indices.size + 1, dtype=np.int32)
-    entry_next = np.empty(indices.size + 1, dtype=np.int32)
+    entry_node = np.empty(max_entries, dtype=np.int32)
+    entry_next = np.empty(max_entries, dtype=np.int32)
     dist[source] = 0.0
     pred[source] = -1
     entry_node[0] = source
@@ -90,9 +98,14 @@ def _search(indptr, indices, weights, width, n_buckets, source, targets):  # pra
             settled[u] = True
             remaining -= wanted[u]
             du = dist[u]
-            for a in range(indptr[u], indptr[u + 1]):
-                v = indices[a]
-                nd = du + weights[a]
+            zu = altitude[u]
+            moves_u = move_mask[u]
+            for a in range(n_moves):
+                if not (moves_u >> a) & 1:
+                    continue
+                v = u + step[a]
+                dz = altitude[v] - zu
+                nd = du + np.sqrt(horizontal_sq[a] + dz * dz)
                 if nd < dist[v]:
                     dist[v] = nd
                     pred[v] = u
@@ -223,14 +236,17 @@ def _snap(space: ConfigSpace, points_xy: np.ndarray, names: Sequence[str]) -> np
     return space.node(row, col)
 
 
-def _check_connected(space: ConfigSpace, cells: np.ndarray, names: Sequence[str]) -> None:
-    """PlanningError naming the points cut off from the others (or from the first start)."""
+def _unreachable(space: ConfigSpace, cells: np.ndarray, names: Sequence[str]) -> PlanningError:
+    """The error naming the points cut off from the main group of points.
+
+    Only called once a search has failed to reach a target, so the connected components
+    (which need the CSR graph) cost nothing on the way to a good plan.
+    """
     from scipy.sparse.csgraph import connected_components
 
     _, labels = connected_components(space.graph, directed=False)
     point_labels = labels[cells]
-    if (point_labels == point_labels[0]).all():
-        return
+    assert not (point_labels == point_labels[0]).all(), "a search missed a connected target"
     values, counts = np.unique(point_labels, return_counts=True)
     # The main group is the biggest one, ties going to the first point's.
     best = counts.max()
@@ -239,8 +255,8 @@ def _check_connected(space: ConfigSpace, cells: np.ndarray, names: Sequence[str]
     anchor = names[int(np.flatnonzero(point_labels == main)[0])]
     cut = [names[k] for k in np.flatnonzero(point_labels != main)]
     listed = ", ".join(cut[:5]) + (f" and {len(cut) - 5} more" if len(cut) > 5 else "")
-    raise PlanningError(f"{listed} unreachable from {anchor}: enclosed by no-fly zones / "
-                        "ceiling / nodata; move it or relax the constraints")
+    return PlanningError(f"{listed} unreachable from {anchor}: enclosed by no-fly zones / "
+                         "ceiling / nodata; move it or relax the constraints")
 
 
 def _load(path: Path, points_xy: np.ndarray) -> dict[str, np.ndarray] | None:
@@ -326,12 +342,16 @@ def compute_oracle(space: ConfigSpace, points_xy: np.ndarray, names: Sequence[st
                                   from_cache=True, **{k: v for k, v in hit.items()
                                                       if k != "points_xy"})
 
-    _check_connected(space, cells, names)
-    graph = space.graph
-    # Bucket width a hair under the lightest move, so that float rounding in d / width
-    # can never put two dependent nodes into one bucket.
-    width = float(graph.data.min()) * (1.0 - 1e-9) if graph.nnz else 1.0
-    n_buckets = int(graph.data.max() / width) + 2 if graph.nnz else 2
+    move_mask = space.move_mask.ravel()
+    step, horizontal_sq = space.move_steps
+    altitude = space.altitude_m.ravel()
+    # Every move is at least one cell long.  The bucket width is a hair under that so that
+    # float rounding in d / width can never put two dependent nodes into one bucket.
+    width = float(space.terrain.cell_m) * (1.0 - 1e-9)
+    free_alt = altitude[~space.blocked.ravel()]
+    rise = float(free_alt.max() - free_alt.min()) if free_alt.size else 0.0
+    n_buckets = int(np.sqrt(horizontal_sq.max() + rise * rise) / width) + 2
+    max_entries = int(np.bitwise_count(move_mask).sum()) + 1
     order = search_order(points_xy)
     rank = np.argsort(order)
     ranked_cells = cells[order]
@@ -342,8 +362,9 @@ def compute_oracle(space: ConfigSpace, points_xy: np.ndarray, names: Sequence[st
     with Progress(len(sources), "oracle", enabled=progress) as bar, \
             ThreadPoolExecutor(max_workers=workers or _workers()) as pool:
         # Submitted longest first, which also balances the threads.
-        futures = {pool.submit(_search, graph.indptr, graph.indices, graph.data, width,
-                               n_buckets, int(ranked_cells[q]), ranked_cells[q + 1:]): q
+        futures = {pool.submit(_search, move_mask, step, horizontal_sq, altitude, width,
+                               n_buckets, max_entries, int(ranked_cells[q]),
+                               ranked_cells[q + 1:]): q
                    for q in sources}
         for fut in as_completed(futures):
             q = futures[fut]
@@ -352,8 +373,8 @@ def compute_oracle(space: ConfigSpace, points_xy: np.ndarray, names: Sequence[st
             pieces[q] = nodes
             lengths[q] = np.diff(offsets)
             bar.update(1)
-    # _check_connected guarantees every target was reached.
-    assert np.isfinite(grid_dist).all()
+    if not np.isfinite(np.triu(grid_dist, 1)).all():
+        raise _unreachable(space, cells, names)
     ranked_legs = legs[order]
     dist = np.triu(grid_dist + ranked_legs[:, None] + ranked_legs[None, :], 1)
     dist += dist.T  # exactly symmetric, 0 on the diagonal

@@ -164,41 +164,56 @@ class ConfigSpace:
         return None
 
     @cached_property
-    def graph(self) -> scipy.sparse.csr_matrix:
-        """The move graph as a CSR matrix: entry (u, v) is the 3D length of move u -> v.
+    def move_steps(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per move k of :func:`moves`: the node offset and the squared horizontal length.
 
-        Built with whole-array shifts, one per move direction; symmetric because every
-        move, its reverse and their crossed cells coincide.
+        Returns ``(step, horizontal_sq_m2)``: move k goes from node u to ``u + step[k]`` and
+        costs ``sqrt(horizontal_sq_m2[k] + dz^2)``, the 3D length between flight altitudes.
+        """
+        cols = self.shape[1]
+        cell_m = float(self.terrain.cell_m)
+        move_list = moves(self.connectivity)
+        step = np.array([dr * cols + dc for dr, dc in move_list], dtype=np.int64)
+        horizontal_sq = np.array([(dr * dr + dc * dc) * cell_m * cell_m for dr, dc in move_list])
+        return step, horizontal_sq
+
+    @cached_property
+    def move_mask(self) -> np.ndarray:
+        """(rows, cols) uint16: bit k set where move k of :func:`moves` is allowed.
+
+        Allowed = start, end and every crossed cell free (so no corner of a blocked cell is
+        cut).  Built with whole-array shifts, one per move direction.  Symmetric: a move is
+        allowed exactly when its reverse is, because both cross the same cells.
         """
         rows, cols = self.shape
         pad = 2
         free = np.pad(~self.blocked, pad, constant_values=False)
-        alt = np.pad(np.where(self.blocked, 0.0, self.altitude_m), pad)
 
-        def shifted(a: np.ndarray, dr: int, dc: int) -> np.ndarray:
-            return a[pad + dr:pad + dr + rows, pad + dc:pad + dc + cols]
+        def shifted(dr: int, dc: int) -> np.ndarray:
+            return free[pad + dr:pad + dr + rows, pad + dc:pad + dc + cols]
 
-        here_free = shifted(free, 0, 0)
-        here_alt = shifted(alt, 0, 0)
-        cell_m = float(self.terrain.cell_m)
-        move_list = moves(self.connectivity)
-        ok = np.empty((rows, cols, len(move_list)), dtype=bool)
-        weight = np.empty((rows, cols, len(move_list)), dtype=np.float64)
-        for k, (dr, dc) in enumerate(move_list):
-            mask = here_free & shifted(free, dr, dc)
+        mask = np.zeros((rows, cols), dtype=np.uint16)
+        for k, (dr, dc) in enumerate(moves(self.connectivity)):
+            ok = shifted(0, 0) & shifted(dr, dc)
             for cr, cc in crossed_cells(dr, dc):
-                mask &= shifted(free, cr, cc)
-            ok[:, :, k] = mask
-            dz = shifted(alt, dr, dc) - here_alt
-            weight[:, :, k] = np.sqrt((dr * dr + dc * dc) * cell_m * cell_m + dz * dz)
-        step = np.array([dr * cols + dc for dr, dc in move_list], dtype=np.int64)
-        n = rows * cols
-        ok = ok.reshape(n, len(move_list))
-        target = (np.arange(n, dtype=np.int64)[:, None] + step[None, :])[ok].astype(np.int32)
+                ok &= shifted(cr, cc)
+            mask |= ok.astype(np.uint16) << np.uint16(k)
+        return mask
+
+    @cached_property
+    def graph(self) -> scipy.sparse.csr_matrix:
+        """The move graph as a CSR matrix: entry (u, v) is the 3D length of move u -> v."""
+        n = self.altitude_m.size
+        step, horizontal_sq = self.move_steps
+        bits = (self.move_mask.reshape(n, 1) >> np.arange(step.size, dtype=np.uint16)) & 1
+        source, move = np.nonzero(bits)  # row-major: grouped by source node, as CSR wants
+        target = source + step[move]
+        alt = self.altitude_m.ravel()
+        dz = alt[target] - alt[source]
+        data = np.sqrt(horizontal_sq[move] + dz * dz)
         indptr = np.zeros(n + 1, dtype=np.int32)
-        np.cumsum(ok.sum(axis=1), out=indptr[1:])
-        data = weight.reshape(n, len(move_list))[ok]
-        return scipy.sparse.csr_matrix((data, target, indptr), shape=(n, n))
+        np.cumsum(bits.sum(axis=1), out=indptr[1:])
+        return scipy.sparse.csr_matrix((data, target.astype(np.int32), indptr), shape=(n, n))
 
     @cached_property
     def fingerprint(self) -> str:
