@@ -236,6 +236,13 @@ def test_mavproxy_loader_reads_our_items(tmp_path, frame):
         assert w.z == pytest.approx(ours.alt_m, abs=1e-6)
 
 
+def test_params_keep_every_digit(tmp_path):
+    items = _items(speed_mps=12.345678901, hold_s=1e-9)
+    path = write_waypoints(tmp_path / "p.waypoints", items)
+    assert read_waypoints(path) == items
+    assert "\t1.000000\t12.345678901\t-1.000000\t" in path.read_text()
+
+
 def test_failed_write_keeps_previous_file(tmp_path):
     path = write_waypoints(tmp_path / "uav.waypoints", _items())
     before = path.read_bytes()

@@ -175,7 +175,7 @@ def home_problem(items: Sequence[MissionItem]) -> str | None:
                 "(seq 0, command 16 NAV_WAYPOINT, frame 0 AMSL)")
     home = items[0]
     if home.command != CMD_NAV_WAYPOINT:
-        cmd = SUPPORTED_COMMANDS.get(home.command, str(home.command))
+        cmd = SUPPORTED_COMMANDS.get(home.command, "")
         return (f"no home item: item 0 is command {home.command} {cmd}, expected "
                 "16 NAV_WAYPOINT at the launch position (ArduPilot/QGC put home at seq 0)")
     if home.frame not in AMSL_FRAMES:

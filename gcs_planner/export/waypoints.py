@@ -47,8 +47,13 @@ def _column(field: str) -> str:
 
 
 def _param(value: float) -> str:
-    # NaN is MAVLink's "use the default" for param1..4; MAVProxy writes it as "nan" too.
-    return "nan" if math.isnan(value) else f"{value:.6f}"
+    """``%.6f`` as MAVProxy writes it, unless that would lose digits (then the shortest
+    exact form), so that any item reads back identically.  NaN (MAVLink's "use the
+    default" in param1..4) is written "nan", as MAVProxy does."""
+    if math.isnan(value):
+        return "nan"
+    text = f"{value:.6f}"
+    return text if float(text) == value else repr(float(value))
 
 
 def format_waypoints(items: Sequence[MissionItem], where: str = "mission") -> str:
@@ -67,7 +72,7 @@ def format_waypoints(items: Sequence[MissionItem], where: str = "mission") -> st
             str(it.seq), str(it.current), str(it.frame), str(it.command),
             _param(it.param1), _param(it.param2), _param(it.param3), _param(it.param4),
             f"{it.lat_deg:.{LATLON_DECIMALS}f}", f"{it.lon_deg:.{LATLON_DECIMALS}f}",
-            f"{it.alt_m:.6f}", str(it.autocontinue))))
+            _param(it.alt_m), str(it.autocontinue))))
     return "\n".join(lines) + "\n"
 
 
