@@ -74,13 +74,14 @@ def run(args: argparse.Namespace) -> int:
                                "of metres (seconds for --time-step)")
     targets = [Path(t) for t in args.targets]
     if len(targets) == 1 and targets[0].is_dir():
-        files, dem, mission_path = _read_plan_json(targets[0])
+        # plan.json carries the start delays of `plan --deconflict delay`.
+        files, dem, mission_path, delays = _read_plan_json(targets[0])
     else:
         for t in targets:
             if t.is_dir():
                 raise MissionFileError(f"{t}: a directory among several targets; give one "
                                        "output directory, or mission files only")
-        files, dem, mission_path = [(t.stem, t) for t in targets], None, None
+        files, dem, mission_path, delays = [(t.stem, t) for t in targets], None, None, {}
     mission_path = args.mission or mission_path
     mission = load_mission(mission_path) if mission_path is not None else None
     dem = args.dem or dem or (mission.dem_path if mission is not None else None)
@@ -91,7 +92,7 @@ def run(args: argparse.Namespace) -> int:
             raise MissionError("--vehicle names the vehicle of a single mission file; "
                                f"{len(files)} were given")
         files = [(args.vehicle, files[0][1])]
-    missions = _read_missions(files, mission)
+    missions = _read_missions(files, mission, delays)
     terrain = load_terrain(dem)
     report = run_checks(missions, terrain, mission, min_clearance_m=args.min_clearance,
                         tolerance_m=args.tolerance, task_radius_m=args.task_radius,
@@ -104,8 +105,9 @@ def run(args: argparse.Namespace) -> int:
     return 0 if report.passed else 1
 
 
-def _read_plan_json(out_dir: Path) -> tuple[list[tuple[str, Path]], Path | None, Path | None]:
-    """(vehicle name, file) pairs, the DEM and the mission named by ``out_dir/plan.json``."""
+def _read_plan_json(out_dir: Path) -> tuple[list[tuple[str, Path]], Path | None, Path | None,
+                                             dict[str, float]]:
+    """(vehicle, file) pairs, DEM, mission and start delays named by ``out_dir/plan.json``."""
     index = out_dir / PLAN_JSON
     if not index.is_file():
         raise MissionFileError(f"{out_dir}: no {PLAN_JSON}; give a directory written by "
@@ -125,7 +127,7 @@ def _read_plan_json(out_dir: Path) -> tuple[list[tuple[str, Path]], Path | None,
         p = Path(value)
         return p if p.is_absolute() or not (out_dir / p).exists() else out_dir / p
 
-    files = []
+    files, delays = [], {}
     for i, v in enumerate(doc["vehicles"]):
         entry = {"name": v} if isinstance(v, str) else v
         if not isinstance(entry, dict) or not isinstance(entry.get("name"), str):
@@ -138,20 +140,33 @@ def _read_plan_json(out_dir: Path) -> tuple[list[tuple[str, Path]], Path | None,
             raise MissionFileError(f"{index}: vehicle {name} has no {name}.waypoints or "
                                    f"{name}.plan in {out_dir}; re-run gcs-planner plan")
         files.append((name, found))
-    return files, path_of(doc.get("dem"), "dem"), path_of(doc.get("mission"), "mission")
+        delay = entry.get("start_delay_s")
+        if delay is not None:
+            if not isinstance(delay, (int, float)) or not math.isfinite(delay) or delay < 0:
+                raise MissionFileError(f"{index}: vehicles[{i}].start_delay_s is {delay!r}, "
+                                       "expected seconds >= 0")
+            delays[name] = float(delay)
+    return files, path_of(doc.get("dem"), "dem"), path_of(doc.get("mission"), "mission"), delays
 
 
-def _read_missions(files: list[tuple[str, Path]], mission: Mission | None) -> list[VehicleMission]:
+def _read_missions(files: list[tuple[str, Path]], mission: Mission | None,
+                   delays: dict[str, float]) -> list[VehicleMission]:
+    from dataclasses import replace
+
     from .export import read_mission_file
     from .separation import VehicleMission
 
-    known = {v.name for v in mission.vehicles} if mission is not None else set()
+    known = {v.name: v for v in mission.vehicles} if mission is not None else {}
     missions = []
     for name, path in files:
-        if mission is not None and name not in known:
+        vehicle = known.get(name)
+        if mission is not None and vehicle is None:
             print(f"gcs-planner check: {path}: vehicle '{name}' is not in {mission.path}: "
                   "default speeds and no endurance limits (use --vehicle NAME)", file=sys.stderr)
-        missions.append(VehicleMission(name, read_mission_file(path), source=path))
+        if vehicle is not None and name in delays:
+            vehicle = replace(vehicle, start_delay_s=delays[name])
+        missions.append(VehicleMission(name, read_mission_file(path), vehicle=vehicle,
+                                       source=path))
     return missions
 
 
@@ -199,7 +214,7 @@ def _plot_profile(path: FlownPath, report: CheckReport, mission: Mission | None,
     dist_km = np.concatenate(([0.0], np.cumsum(step))) / 1000.0
     ground = path.ground_m
     floor = ground + report.min_clearance_m
-    fig, ax = plt.subplots(figsize=(11, 4.5), dpi=110)
+    fig, ax = plt.subplots(figsize=(12.5, 4.5), dpi=110)
     base = np.nanmin(ground) - 20 if np.isfinite(ground).any() else np.nanmin(path.z_m) - 20
     ax.fill_between(dist_km, base, ground, color="#b08d57", alpha=0.6, label="terrain (DEM)")
     ax.plot(dist_km, floor, "--", color="#d2691e", lw=1,
@@ -226,7 +241,7 @@ def _plot_profile(path: FlownPath, report: CheckReport, mission: Mission | None,
     ax.set_xlabel("distance flown over the ground (km)")
     ax.set_ylabel("altitude AMSL (m)")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="upper right")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.005, 1.0))
     fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png")

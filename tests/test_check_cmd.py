@@ -205,3 +205,30 @@ def test_nodata_hole_in_a_real_geotiff_fails_coverage(site, capsys):
     assert code == 1
     assert [line.split()[1] for line in out.splitlines() if line.startswith("FAIL ")] == ["coverage"]
     assert np.isnan(t.height(np.array([X0 + 1000]), np.array([Y0 - 1000])))[0]
+
+
+# -- the demo, planned and checked end to end ---------------------------------------------------
+
+@pytest.mark.slow
+@pytest.mark.parametrize("frame", ["relative", "terrain"])
+def test_demo_plan_passes_every_check(repo_root, tmp_path, capsys, frame):
+    from gcs_planner.cli import COMMANDS
+
+    if "plan" not in dict(COMMANDS):
+        pytest.skip("the plan command is not registered yet")
+    out = tmp_path / "out"
+    # lpt_balanced: the exchange framework's fast balanced variant keeps this test short.
+    code = main(["plan", str(repo_root / "missions" / "jacksboro_demo.yaml"), "--out", str(out),
+                 "--method", "lpt_balanced", "--frame", frame])
+    capsys.readouterr()
+    assert code == 0
+    code, text, err = run_cli(capsys, out, "--json")
+    assert code == 0, text + err
+    data = json.loads(text)
+    assert data["passed"] and len(data["vehicles"]) == 4
+    checks = {f["check"] for f in data["findings"]}
+    assert {"clearance", "no_fly", "coverage", "tasks", "endurance", "separation",
+            "ceiling", "max_agl", "sanity"} <= checks
+    assert sum(f["check"] == "tasks" and f["status"] == "pass" for f in data["findings"]) == 40
+    assert sorted(p.name for p in out.glob("*.profile.png")) == [
+        f"uav{i}.profile.png" for i in range(1, 5)]
