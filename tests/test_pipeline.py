@@ -1,0 +1,301 @@
+"""`gcs-planner plan` end to end on the shipped demo (missions/jacksboro_demo.yaml).
+
+The written files are re-read and re-flown here with a test-local sampler over the raw DEM
+grid, independently of the stitcher and of the pre-flight checker.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from matplotlib.path import Path as MplPath
+
+from gcs_planner import items as mi
+from gcs_planner.cli import main
+from gcs_planner.export import read_plan, read_waypoints
+from gcs_planner.mission import load_mission
+from gcs_planner.terrain import load_terrain
+
+ROOT = Path(__file__).resolve().parent.parent
+DEMO = ROOT / "missions" / "jacksboro_demo.yaml"
+VEHICLES = ("uav1", "uav2", "uav3", "uav4")
+
+
+@pytest.fixture(scope="module", autouse=True)
+def oracle_cache(tmp_path_factory):
+    """A private oracle cache shared by this module's runs (each plan reuses the oracle)."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("GCS_PLANNER_CACHE", str(tmp_path_factory.mktemp("cache")))
+        mp.setenv("GCS_PLANNER_PROGRESS", "0")
+        yield
+
+
+def plan(*args: str) -> tuple[int, str, str]:
+    """Run `gcs-planner plan ARGS`; returns (exit code, stdout, stderr)."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        rc = main(["plan", *args])
+    return rc, out.getvalue(), err.getvalue()
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    out = tmp_path_factory.mktemp("demo") / "out"
+    rc, stdout, stderr = plan(str(DEMO), "--out", str(out))
+    assert rc == 0, stderr
+    return out, stdout
+
+
+@pytest.fixture(scope="module")
+def mission():
+    return load_mission(DEMO)
+
+
+@pytest.fixture(scope="module")
+def terrain(mission):
+    return load_terrain(mission.dem_path)
+
+
+def mission_copy(tmp_path: Path, edit) -> Path:
+    """The demo mission with its DEM path made absolute and ``edit(doc)`` applied."""
+    doc = yaml.safe_load(DEMO.read_text())
+    doc["dem"] = str((DEMO.parent / doc["dem"]).resolve())
+    edit(doc)
+    path = tmp_path / "mission.yaml"
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return path
+
+
+def bilinear(terrain, x, y):
+    """Test-local bilinear height between cell centres of the raw grid (edges clamped)."""
+    t = terrain.transform
+    rows, cols = terrain.shape
+    fc = np.clip((x - t.c) / t.a - 0.5, 0, cols - 1)
+    fr = np.clip((t.f - y) / t.a - 0.5, 0, rows - 1)
+    c0 = np.minimum(fc.astype(int), cols - 2)
+    r0 = np.minimum(fr.astype(int), rows - 2)
+    u, v = fc - c0, fr - r0
+    e = terrain.elevation_m
+    return ((1 - u) * (1 - v) * e[r0, c0] + u * (1 - v) * e[r0, c0 + 1]
+            + (1 - u) * v * e[r0 + 1, c0] + u * v * e[r0 + 1, c0 + 1])
+
+
+def flown_legs(items, terrain):
+    """AMSL polyline (x, y, z) of the cruise: take-off point, then every NAV_WAYPOINT."""
+    home = items[0]
+    pts = []
+    for it in items[1:]:
+        if it.command not in (mi.CMD_NAV_TAKEOFF, mi.CMD_NAV_WAYPOINT):
+            continue
+        x, y = terrain.to_xy(np.array([it.lat_deg]), np.array([it.lon_deg]))
+        if it.frame in mi.RELATIVE_FRAMES:
+            z = it.alt_m + home.alt_m
+        elif it.frame in mi.TERRAIN_FRAMES:
+            z = it.alt_m + float(bilinear(terrain, x, y)[0])
+        else:
+            z = it.alt_m
+        pts.append((float(x[0]), float(y[0]), z))
+    return np.array(pts)
+
+
+def sample(legs, terrain):
+    """Points every quarter cell along each leg: (x, y, z, ground)."""
+    out = []
+    for a, b in zip(legs[:-1], legs[1:]):
+        n = max(2, int(np.ceil(np.hypot(*(b[:2] - a[:2])) / (terrain.cell_m / 4))) + 1)
+        t = np.linspace(0, 1, n)[:, None]
+        p = a + t * (b - a)
+        out.append(np.column_stack([p, bilinear(terrain, p[:, 0], p[:, 1])]))
+    return np.vstack(out)
+
+
+def test_demo_writes_every_output(demo):
+    out, stdout = demo
+    for v in VEHICLES:
+        assert (out / f"{v}.waypoints").read_text().startswith("QGC WPL 110")
+        assert json.loads((out / f"{v}.plan").read_text())["fileType"] == "Plan"
+        assert v in stdout
+    assert (out / "routes.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    geo = json.loads((out / "routes.geojson").read_text())
+    assert geo["type"] == "FeatureCollection"
+    assert "J =" in stdout and "makespan" in stdout
+    doc = json.loads((out / "plan.json").read_text())
+    assert (out / doc["mission"]).resolve() == DEMO.resolve()
+    assert (out / doc["dem"]).resolve().is_file()
+    assert doc["method"] == "exchange" and doc["checks"]["passed"] is True
+    assert [v["name"] for v in doc["vehicles"]] == list(VEHICLES)
+    assert doc["makespan_m"] == pytest.approx(max(v["planned_length_m"]
+                                                  for v in doc["vehicles"]), abs=0.05)
+    for v in doc["vehicles"]:
+        items = read_waypoints(out / v["waypoints"])
+        assert v["item_count"] == len(items)
+        # Tens of waypoints per vehicle, not one per grid cell.
+        assert 2 <= v["waypoint_count"] <= 120
+        assert v["min_clearance_m"] >= 39.0
+
+
+def test_each_task_in_exactly_one_file_at_its_position(demo, mission, terrain):
+    out, _ = demo
+    files = {v: read_waypoints(out / f"{v}.waypoints") for v in VEHICLES}
+    xy = {}
+    for v, its in files.items():
+        wps = [i for i in its if i.command == mi.CMD_NAV_WAYPOINT]
+        xy[v] = np.column_stack(terrain.to_xy(np.array([i.lat_deg for i in wps]),
+                                              np.array([i.lon_deg for i in wps])))
+    for task in mission.tasks:
+        tx, ty = terrain.to_xy(np.array([task.lat_deg]), np.array([task.lon_deg]))
+        holders = [v for v in VEHICLES
+                   if (np.hypot(xy[v][:, 0] - tx, xy[v][:, 1] - ty) < 0.5).any()]
+        assert len(holders) == 1, (task.name, holders)
+    # The .plan holds the same items as the .waypoints.
+    for v in VEHICLES:
+        assert read_plan(out / f"{v}.plan") == files[v]
+
+
+def test_every_leg_keeps_clearance_against_the_dem(demo, mission, terrain):
+    out, _ = demo
+    zones = []
+    for z in mission.no_fly:
+        lat, lon = np.array(z.polygon).T
+        zones.append(MplPath(np.column_stack(terrain.to_xy(lat, lon))))
+    for v in VEHICLES:
+        items = read_waypoints(out / f"{v}.waypoints")
+        assert items[-1].command == mi.CMD_NAV_RETURN_TO_LAUNCH
+        legs = flown_legs(items, terrain)
+        # RTL flies straight home: the last waypoint is home, so that leg is planned too.
+        home = legs[0]
+        assert np.hypot(*(legs[-1][:2] - home[:2])) < 0.5
+        s = sample(legs, terrain)
+        clearance = s[:, 2] - s[:, 3]
+        assert clearance.min() >= mission.safety_height_m - 1.0, v
+        assert clearance.max() <= mission.max_agl_m, v
+        assert s[:, 2].max() <= mission.ceiling_amsl_m
+        for zone in zones:
+            assert not zone.contains_points(s[:, :2]).any(), v
+
+
+def test_check_command_passes_the_written_plan(demo):
+    out, _ = demo
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf), contextlib.redirect_stderr(io.StringIO()):
+        rc = main(["check", str(out), "--no-plots"])
+    assert rc == 0, buf.getvalue()[-2000:]
+
+
+def test_frames_give_the_right_altitudes(demo, tmp_path, mission):
+    out, _ = demo
+    rc, _, err = plan(str(DEMO), "--out", str(tmp_path / "amsl"), "--frame", "amsl")
+    assert rc == 0, err
+    rc, _, err = plan(str(DEMO), "--out", str(tmp_path / "terr"), "--frame", "terrain",
+                      "--end", "land")
+    assert rc == 0, err
+    for v in VEHICLES:
+        rel = read_waypoints(out / f"{v}.waypoints")
+        amsl = read_waypoints(tmp_path / "amsl" / f"{v}.waypoints")
+        home_m = rel[0].alt_m
+        assert len(rel) == len(amsl)
+        for a, b in zip(rel[1:], amsl[1:]):
+            if a.command in (mi.CMD_NAV_WAYPOINT, mi.CMD_NAV_TAKEOFF):
+                assert (a.frame, b.frame) == (mi.FRAME_GLOBAL_RELATIVE_ALT, mi.FRAME_GLOBAL)
+                assert b.alt_m == pytest.approx(a.alt_m + home_m, abs=2e-3)
+                assert (a.lat_deg, a.lon_deg) == (b.lat_deg, b.lon_deg)
+        terr = read_waypoints(tmp_path / "terr" / f"{v}.waypoints")
+        wps = [i for i in terr if i.command == mi.CMD_NAV_WAYPOINT and i.seq > 0]
+        assert all(i.frame == mi.FRAME_GLOBAL_TERRAIN_ALT for i in wps)
+        assert all(i.alt_m == pytest.approx(mission.safety_height_m, abs=1e-3) for i in wps)
+        assert terr[-1].command == mi.CMD_NAV_LAND
+        # Terrain following needs waypoints only around obstacles, not over every crest.
+        assert len(wps) < len([i for i in rel if i.command == mi.CMD_NAV_WAYPOINT])
+
+
+def test_return_home_plans_closed_routes(tmp_path):
+    out = tmp_path / "closed"
+    rc, stdout, err = plan(str(DEMO), "--out", str(out), "--return-home", "--json")
+    assert rc == 0, err
+    doc = json.loads(stdout)
+    assert doc["closed"] is True and doc["home_leg"] == "planned"
+    saved = json.loads((out / "plan.json").read_text())
+    assert saved["J"] == doc["J"]
+    for v in doc["vehicles"]:
+        items = read_waypoints(out / v["waypoints"])
+        last = [i for i in items if i.command == mi.CMD_NAV_WAYPOINT][-1]
+        assert (last.lat_deg, last.lon_deg) == pytest.approx((items[0].lat_deg,
+                                                              items[0].lon_deg), abs=1e-7)
+        assert items[-1].command == mi.CMD_NAV_RETURN_TO_LAUNCH
+        # The planned length includes the flight home: within a few % of what is flown.
+        assert v["planned_length_m"] == pytest.approx(v["length_m"], rel=0.1)
+
+
+def ring_around(lat: float, lon: float) -> list[dict]:
+    """Four no-fly bars enclosing (lat, lon) without covering it."""
+    i, o = 0.004, 0.007                      # inner / outer half-size, degrees
+    bars = [(lat + i, lat + o, lon - o, lon + o), (lat - o, lat - i, lon - o, lon + o),
+            (lat - o, lat + o, lon - o, lon - i), (lat - o, lat + o, lon + i, lon + o)]
+    return [{"name": f"ring{k}", "polygon": [[a, c], [b, c], [b, d], [a, d]]}
+            for k, (a, b, c, d) in enumerate(bars)]
+
+
+def unreachable_mission(tmp_path: Path) -> Path:
+    def edit(doc):
+        task = next(t for t in doc["tasks"] if t["name"] == "t20")
+        doc["no_fly"] = list(doc.get("no_fly") or []) + ring_around(task["lat"], task["lon"])
+    return mission_copy(tmp_path, edit)
+
+
+def test_unreachable_task_exits_2_naming_it_and_writes_nothing(tmp_path):
+    out = tmp_path / "out"
+    rc, stdout, err = plan(str(unreachable_mission(tmp_path)), "--out", str(out))
+    assert rc == 2
+    assert "t20" in err and "Traceback" not in err
+    assert len([line for line in err.splitlines() if "error" in line]) == 1
+    assert not out.exists()
+    assert not list(tmp_path.glob(".out*"))         # no temporary left behind
+
+
+def test_failed_run_leaves_previous_output_untouched(demo, tmp_path):
+    previous = tmp_path / "out"
+    shutil.copytree(demo[0], previous)
+    before = {p.name: p.read_bytes() for p in previous.iterdir()}
+    rc, _, _ = plan(str(unreachable_mission(tmp_path)), "--out", str(previous))
+    assert rc == 2
+    assert {p.name: p.read_bytes() for p in previous.iterdir()} == before
+
+
+def test_refuses_to_replace_a_directory_it_did_not_write(tmp_path):
+    (tmp_path / "notes.txt").write_text("mine")
+    rc, _, err = plan(str(DEMO), "--out", str(tmp_path))
+    assert rc == 2 and "plan.json" in err
+    assert (tmp_path / "notes.txt").read_text() == "mine"
+
+
+def test_failing_check_refuses_unless_forced(tmp_path):
+    def edit(doc):
+        doc["vehicles"][0]["max_flight_time_s"] = 60
+
+    path = mission_copy(tmp_path, edit)
+    rc, stdout, err = plan(str(path), "--out", str(tmp_path / "out"))
+    assert rc == 1 and "endurance" in stdout and "--force" in err
+    assert not (tmp_path / "out").exists()
+    rc, stdout, err = plan(str(path), "--out", str(tmp_path / "out"), "--force")
+    assert rc == 1
+    doc = json.loads((tmp_path / "out" / "plan.json").read_text())
+    assert doc["checks"] == {"passed": False, "forced": True, "report": "checks.txt",
+                             "json": "checks.json"}
+    assert "endurance" in (tmp_path / "out" / "checks.txt").read_text()
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--alpha", "1.5"], "--alpha"),
+    (["--method", "nope"], "nope"),
+])
+def test_bad_options_exit_2(tmp_path, args, needle):
+    rc, _, err = plan(str(DEMO), "--out", str(tmp_path / "o"), *args)
+    assert rc == 2 and needle in err
+    assert not (tmp_path / "o").exists()
