@@ -32,8 +32,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from gcs_planner.atomic import write_text_atomic  # noqa: E402
-from gcs_planner.mission import load_mission, locate_points, no_fly_xy  # noqa: E402
-from gcs_planner.oracle import compute_oracle  # noqa: E402
+from gcs_planner.bench import load_dataset  # noqa: E402
 from gcs_planner.space import build_space  # noqa: E402
 from gcs_planner.terrain import Terrain, load_terrain  # noqa: E402
 
@@ -208,17 +207,14 @@ def generate(spec: Spec) -> str:
 
 
 def verify(path: Path) -> str:
-    """Load the written mission and compute its oracle; returns a one-line summary."""
-    mission = load_mission(path)
-    terrain = load_terrain(mission.dem_path, mission.resolution_m)
-    space = build_space(terrain, safety_height_m=mission.safety_height_m,
-                        no_fly=no_fly_xy(mission, terrain), ceiling_amsl_m=mission.ceiling_amsl_m)
-    points_xy, names = locate_points(mission, terrain, space)
-    oracle = compute_oracle(space, points_xy, names, cache=True, progress=False)
-    off = oracle.dist[np.triu_indices(len(names), 1)]
-    return (f"{path.name}: K={len(mission.vehicles)} N={len(mission.tasks)} grid {terrain.shape} "
-            f"of {terrain.cell_m:.0f} m, {space.blocked.mean():.0%} blocked, legs "
-            f"{off.min():.0f}..{off.max():.0f} m")
+    """Load the written mission as the benchmark does (oracle included); a one-line summary."""
+    ds = load_dataset(path)
+    mission, oracle = ds.context
+    space = oracle.space
+    off = ds.dist[np.triu_indices(len(ds.dist), 1)]
+    return (f"{path.name}: K={ds.n_vehicles} N={len(mission.tasks)} grid {space.shape} of "
+            f"{space.terrain.cell_m:.0f} m, no-fly {space.nofly.mean():.1%} / ceiling "
+            f"{space.above_ceiling.mean():.1%} of the cells, legs {off.min():.0f}..{off.max():.0f} m")
 
 
 def main(argv: list[str] | None = None) -> int:
