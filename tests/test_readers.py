@@ -12,6 +12,8 @@ import math
 from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from gcs_planner.errors import MissionFileError
 from gcs_planner.export import read_mission_file, read_plan, read_waypoints
@@ -348,6 +350,17 @@ def test_plan_bad_param_values(tmp_path, index, value, fragments):
         _plan_fails(tmp_path, doc, *fragments)
 
 
+@pytest.mark.parametrize("old, new, fragment", [
+    ("42.5]", "1" + "0" * 400 + "]", "params[6] (altitude): inf is not a finite number"),
+    ('"frame": 3', '"frame": 3' + "0" * 30, "frame: unknown or unsupported frame"),
+    ("42.5]", "1e400]", "params[6] (altitude): inf is not a finite number"),
+])
+def test_plan_huge_numbers(tmp_path, old, new, fragment):
+    text = json.dumps(_plan()).replace(old, new, 1)
+    assert new in text
+    _plan_fails(tmp_path, text, fragment)
+
+
 def test_plan_params_count(tmp_path):
     doc = _plan()
     doc["mission"]["items"][0]["params"] = [0, 0, 0, 33.2, -98.1, 40]
@@ -432,3 +445,52 @@ def test_dispatch_by_suffix_gives_that_format_errors(tmp_path):
     path = tmp_path / "broken.plan"
     path.write_text("QGC WPL 110\n")
     _fails(path, "invalid JSON", reader=read_mission_file)
+
+
+# ------------------------------------------------------------------- fuzzing: no traceback
+
+_TOKENS = st.sampled_from(["\t", "\n", "\r\n", " ", "0", "1", "16", "-", ".", "e", "nan",
+                           "inf", "91", "QGC WPL 110", "\x00", "\xff", "{", "}", "[", "]",
+                           '"', ":", ",", "null", "true", '"type"', '"SimpleItem"'])
+
+
+def _read_any(path: Path) -> None:
+    try:
+        read_mission_file(path)
+    except MissionFileError as exc:
+        assert "\n" not in str(exc) and str(path) in str(exc)
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.lists(_TOKENS, max_size=60), st.sampled_from(["f.waypoints", "f.plan", "f.txt"]))
+def test_fuzzed_text_raises_only_mission_file_errors(tmp_path_factory, tokens, name):
+    path = tmp_path_factory.mktemp("fuzz") / name
+    path.write_bytes("".join(tokens).encode("utf-8", "surrogateescape"))
+    _read_any(path)
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.integers(0, len("\n".join(GOOD)) - 1), st.text(max_size=3))
+def test_mutated_good_file_raises_only_mission_file_errors(tmp_path_factory, at, insert):
+    text = "\n".join(GOOD)
+    path = tmp_path_factory.mktemp("mut") / "m.waypoints"
+    path.write_text(text[:at] + insert + text[at + 1:], encoding="utf-8",
+                    errors="surrogatepass")
+    _read_any(path)
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.recursive(st.none() | st.booleans() | st.floats(allow_nan=False) | st.integers()
+                    | st.text(max_size=5),
+                    lambda kids: st.lists(kids, max_size=4)
+                    | st.dictionaries(st.sampled_from(["type", "command", "frame", "params",
+                                                       "autoContinue", "doJumpId",
+                                                       "Altitude", "AltitudeMode"]), kids,
+                                      max_size=4),
+                    max_leaves=12))
+def test_fuzzed_plan_items_raise_only_mission_file_errors(tmp_path_factory, value):
+    doc = _plan()
+    doc["mission"]["items"].append(value)
+    path = tmp_path_factory.mktemp("pl") / "m.plan"
+    path.write_text(json.dumps(doc))
+    _read_any(path)

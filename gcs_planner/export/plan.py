@@ -223,7 +223,7 @@ class _Reader:
     def integer(self, obj: dict[str, Any], key: str, where: str,
                 required: bool = True) -> int | None:
         value = self.get(obj, key, where, (int, float), required)
-        if value is not None and value != int(value):
+        if value is not None and not (math.isfinite(value) and value == int(value)):
             raise self.fail(f"{where}.{key}", f"{value} is not an integer")
         return None if value is None else int(value)
 
@@ -236,9 +236,15 @@ def _reject_constant(name: str) -> float:
     raise ValueError(f"{name} is not valid JSON (QGroundControl writes null for NaN)")
 
 
+def _parse_int(text: str) -> int | float:
+    # An integer literal beyond int64 is no MAVLink value: as a float it fails the range
+    # and finiteness checks with a message instead of overflowing float() later.
+    return int(text) if len(text) <= 19 else float(text)
+
+
 def _load_json(path: Path, text: str) -> Any:
     try:
-        return json.loads(text, parse_constant=_reject_constant)
+        return json.loads(text, parse_constant=_reject_constant, parse_int=_parse_int)
     except json.JSONDecodeError as exc:
         raise MissionFileError(f"{path}:{exc.lineno}: invalid JSON: {exc.msg} (column "
                                f"{exc.colno}); is this a QGroundControl .plan file?") from None
