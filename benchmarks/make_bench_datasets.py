@@ -64,26 +64,26 @@ J, T = "jacksboro.tif", "topobathy.tif"
 JW = (36.47, 36.71, -84.39, -84.10)  # jacksboro, away from the rotated margin
 SPECS = (
     Spec("ds01", "Cumberland ridges, one launch site, scattered survey points", J, 150, JW,
-         3, 20, 0, 1, 2, (600, 1200), 40, None, 15, 101),
+         3, 20, 0, 1, 2, (1200, 2500), 40, None, 15, 101),
     Spec("ds02", "four task clusters in the valleys, two launch sites, ridge tops closed by "
-         "the ceiling", J, 120, JW, 4, 30, 4, 2, 3, (500, 1000), 40, 1000, 15, 102),
+         "the ceiling", J, 120, JW, 4, 30, 4, 2, 3, (1000, 2000), 40, 1000, 15, 102),
     Spec("ds03", "northern half at 100 m, uniform points, 950 m ceiling", J, 100,
-         (36.58, 36.72, -84.39, -84.09), 5, 40, 0, 1, 3, (400, 900), 40, 950, 15, 103),
+         (36.58, 36.72, -84.39, -84.09), 5, 40, 0, 1, 3, (800, 1800), 40, 950, 15, 103),
     Spec("ds04", "coarse 200 m grid, five clusters, three launch sites", J, 200, JW,
-         6, 50, 5, 3, 4, (700, 1400), 50, None, 15, 104),
+         6, 50, 5, 3, 4, (1400, 2800), 50, None, 15, 104),
     Spec("ds05", "native resolution, eight vehicles from two sites, 60 points", J, None, JW,
-         8, 60, 0, 2, 5, (400, 900), 40, 1000, 15, 105),
+         8, 60, 0, 2, 5, (800, 1800), 40, 1000, 15, 105),
     Spec("ds06", "one depot for seven vehicles, three clusters, low 900 m ceiling", J, 150, JW,
-         7, 45, 3, 1, 2, (600, 1100), 40, 900, 15, 106),
-    Spec("ds07", "Olympic Peninsula and the Strait of Juan de Fuca, mountains over 1500 m "
-         "closed", T, None, (48.03, 48.45, -124.70, -122.70), 5, 40, 0, 2, 2,
-         (4000, 8000), 120, 1500, 25, 107),
+         7, 45, 3, 1, 2, (1200, 2200), 40, 900, 15, 106),
+    Spec("ds07", "Strait of Juan de Fuca between the Olympic Peninsula's north shore and "
+         "southern Vancouver Island, 1500 m ceiling", T, None, (48.03, 48.45, -124.70, -122.70), 5, 40, 0, 2, 2,
+         (7000, 14000), 120, 1500, 25, 107),
     Spec("ds08", "Puget Sound islands and shores, one launch site", T, None,
-         (48.05, 48.75, -123.10, -122.10), 3, 25, 0, 1, 3, (3000, 6000), 120, None, 25, 108),
+         (48.05, 48.75, -123.10, -122.10), 3, 25, 0, 1, 3, (5000, 10000), 120, None, 25, 108),
     Spec("ds09", "Strait of Georgia and eastern Vancouver Island, four clusters", T, None,
-         (48.90, 49.70, -124.90, -123.10), 6, 55, 4, 2, 3, (4000, 8000), 120, 1400, 25, 109),
+         (48.90, 49.70, -124.90, -123.10), 6, 55, 4, 2, 3, (7000, 14000), 120, 1400, 25, 109),
     Spec("ds10", "Vancouver Island ranges, eight vehicles from three sites, 1600 m ceiling",
-         T, None, (49.15, 49.90, -125.90, -124.40), 8, 35, 0, 3, 2, (4000, 7000), 120, 1600,
+         T, None, (49.15, 49.90, -125.90, -124.40), 8, 35, 0, 3, 2, (7000, 12000), 120, 1600,
          25, 110),
 )
 
