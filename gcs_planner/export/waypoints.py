@@ -158,10 +158,11 @@ _LINE_RE = re.compile("\t".join([_INT] * 4 + [_FLOAT] * 7 + [_INT]), re.IGNORECA
 def _check_fields(fields: list[str], where: str) -> None:
     """Raise for the first field that is not the number its column needs."""
     for (field, _), raw in zip(_COLUMNS, fields):
-        if field in _INT_FIELDS and not _INT_RE.fullmatch(raw):
-            raise MissionFileError(f"{where}: {_column(field)} is {raw!r}, expected an integer")
-        if field not in _INT_FIELDS and not _FLOAT_RE.fullmatch(raw):
-            raise MissionFileError(f"{where}: {_column(field)} is {raw!r}, expected a number")
+        is_int = field in _INT_FIELDS
+        if not (_INT_RE if is_int else _FLOAT_RE).fullmatch(raw):
+            shown = repr(raw) if len(raw) <= 40 else repr(raw[:40]) + "..."
+            raise MissionFileError(f"{where}: {_column(field)} is {shown}, expected "
+                                   f"{'an integer' if is_int else 'a number'}")
 
 
 def _item(f: list[str]) -> MissionItem:
