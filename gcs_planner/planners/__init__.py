@@ -77,7 +77,8 @@ _REGISTRY: dict[str, Planner] = {}
 # Modules whose import registers planners; imported lazily on first use so that importing
 # this package stays cheap (numba kernels compile on first use, not at import).
 _PLANNER_MODULES = (
-    ".exchange",
+    ".exchange",        # exchange, lpt_balanced
+    ".ortools_ref",     # ortools (OR-Tools from the bench extra, imported on use)
     ".baselines.hungarian_insertion",
     ".baselines.prioritized_mapf",
     ".baselines.christofides_clustering",

@@ -1,0 +1,370 @@
+"""The paper's Iterative Exchange planner (Algorithm 1, Section III) and its anytime extension.
+
+Registered methods:
+
+``"lpt_balanced"``
+    Stage A (LPT-style balanced assignment with the marginal-cost proxy) and Stage B
+    (nearest-neighbour order, then open-path 2-opt per route) alone.
+``"exchange"``
+    Stages A and B, then the improvement loop of Algorithm 1: up to ``I_max`` sweeps of the
+    five neighbourhoods (relocate from critical routes first, swap*, intra-route 2-opt,
+    cross-exchange, Kernighan-Lin boundary rebalancing; see :mod:`.moves`), best-improving,
+    a move accepted only on a strict decrease of J (ties: makespan, then total).
+    With ``time_limit`` set the planner goes on past the local optimum with an iterated local
+    search (beyond the paper): ruin-and-recreate in the style of SISR (Christiaens and Vanden
+    Berghe 2020: remove strings of tasks around a random task, reinsert them greedily with
+    blinks), the same descent, simulated-annealing acceptance, keeping the best plan, which
+    is therefore never worse than the plain local optimum.
+
+Without a time limit the result is deterministic; with one it is deterministic for a given
+seed and number of ILS iterations (the iterations that fit in the time vary with load).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+from numba import njit
+
+from . import PlannerResult, register
+from .moves import (RouteState, _nn_order, _two_opt_nodes, better, descent, load_routes,
+                    make_state, neighbour_lists, snapshot, zero_diagonal, rebuild, refresh, score, state_routes)
+
+#: Sweeps of the five neighbourhoods at most (I_max of Algorithm 1).
+MAX_SWEEPS = 1000
+#: Nearest-neighbour list length (candidate moves per task).
+NEIGHBOURS = 20
+#: Transfers in one Kernighan-Lin chain.
+KL_DEPTH = 6
+#: Initial SA temperature of the ILS, as a fraction of J / N.
+TEMPERATURE = 0.02
+_MOVE_NAMES = ("relocate", "swap", "two_opt", "cross", "kl")
+
+
+# --------------------------------------------------------------------------------------
+# Stage A and B
+# --------------------------------------------------------------------------------------
+
+@njit(cache=True)
+def _lpt_assign(D, K, alpha):
+    """Stage A: task -> route, LPT order by max_k of the marginal-cost proxy.
+
+    The proxy c_k(t) = min(D(s_k, t), min_{t' in sigma_k} D(t', t)) is the paper's; tasks
+    are taken in descending max_k c_k(t) (computed on the empty routes, i.e. the distance
+    from the farthest start) and each goes to the route whose estimated length (sum of the
+    proxies of its tasks) gives the smallest J, ties by makespan, total, then lowest k.
+    """
+    M = D.shape[0]
+    N = M - K
+    key = np.empty(N)
+    for t in range(K, M):
+        v = 0.0
+        for k in range(K):
+            v = max(v, D[k, t])
+        key[t - K] = -v
+    order = np.argsort(key, kind="mergesort")
+    c = D[:K, :].copy()
+    E = np.zeros(K)
+    assign = np.empty(N, np.int64)
+    for idx in order:
+        t = idx + K
+        tot = E.sum()
+        m1 = -1.0
+        m2 = -1.0
+        k1 = -1
+        for k in range(K):
+            if E[k] > m1:
+                m2 = m1
+                m1 = E[k]
+                k1 = k
+            elif E[k] > m2:
+                m2 = E[k]
+        bk = -1
+        bJ = 0.0
+        bm = 0.0
+        bt = 0.0
+        for k in range(K):
+            Ek = E[k] + c[k, t]
+            other = m2 if k == k1 else m1
+            m = max(Ek, other)
+            tt = tot + c[k, t]
+            J = alpha * tt + (1.0 - alpha) * m
+            if bk < 0 or better(J, m, tt, bJ, bm, bt):
+                bk, bJ, bm, bt = k, J, m, tt
+        assign[idx] = bk
+        E[bk] += c[bk, t]
+        for u in range(K, M):
+            if D[t, u] < c[bk, u]:
+                c[bk, u] = D[t, u]
+    return assign
+
+
+def _stage_ab(D: np.ndarray, K: int, alpha: float, closed: bool) -> list[list[int]]:
+    """Stages A and B of Algorithm 1: LPT assignment, then NN order + 2-opt per route."""
+    assign = _lpt_assign(D, K, alpha)
+    routes = []
+    for k in range(K):
+        nodes = np.concatenate(([k], np.flatnonzero(assign == k) + K)).astype(np.int64)
+        _nn_order(D, nodes)
+        _two_opt_nodes(D, nodes, closed)
+        routes.append([int(v) for v in nodes[1:]])
+    return routes
+
+
+# --------------------------------------------------------------------------------------
+# Iterated local search
+# --------------------------------------------------------------------------------------
+
+@njit(cache=True)
+def _seed(seed):
+    np.random.seed(seed)
+
+
+@njit(cache=True)
+def _ruin_recreate(D, st, nl, closed, alpha, max_remove, max_string, removed, mark, ruined):
+    """Remove strings of tasks around a random task, reinsert them greedily by J.
+
+    Up to ``max_remove`` tasks are removed as strings of at most ``max_string`` consecutive
+    tasks, at most one string per route, taken around the random task and its nearest
+    neighbours.  They are reinserted one by one (in random order, or farthest from every
+    start first) at the position giving the best (J, makespan, total), each position being
+    skipped with probability 0.01 ("blinks"), which diversifies the reinsertion.
+    """
+    K = st.L.shape[0]
+    M = D.shape[0]
+    target = np.random.randint(1, max_remove + 1)
+    t0 = np.random.randint(K, M)
+    ruined[:] = 0
+    cnt = 0
+    for h in range(-1, nl.shape[1]):
+        u = t0 if h < 0 else nl[t0, h]
+        if mark[u] == 1:
+            continue
+        r = st.rof[u]
+        if ruined[r] == 1:
+            continue
+        length = np.random.randint(1, min(max_string, st.n[r], target - cnt) + 1)
+        pu = st.pos[u]
+        lo = max(1, pu - length + 1)
+        hi = min(pu, st.n[r] - length + 1)
+        s = np.random.randint(lo, hi + 1)
+        for m in range(length):
+            v = st.R[r, s + m]
+            removed[cnt] = v
+            cnt += 1
+            mark[v] = 1
+        for m in range(s, st.n[r] - length + 1):
+            st.R[r, m] = st.R[r, m + length]
+        st.n[r] -= length
+        rebuild(D, st, r, closed)
+        ruined[r] = 1
+        if cnt >= target:
+            break
+    refresh(st, alpha)
+    todo = removed[:cnt]
+    if np.random.random() < 0.5:
+        np.random.shuffle(todo)
+    else:
+        far = np.empty(cnt)
+        for m in range(cnt):
+            v = np.inf
+            for k in range(K):
+                v = min(v, D[k, todo[m]])
+            far[m] = -v
+        todo = todo[np.argsort(far)]
+    for m in range(cnt):
+        t = todo[m]
+        bk = -1
+        bq = -1
+        bJ = 0.0
+        bm = 0.0
+        bt = 0.0
+        sc = snapshot(st, alpha)
+        for k in range(K):
+            for q in range(st.n[k] + 1):
+                if bk >= 0 and np.random.random() < 0.01:
+                    continue
+                x = st.R[k, q]
+                y = st.R[k, q + 1] if q < st.n[k] else (k if closed else -1)
+                c = D[x, t] + (D[t, y] - D[x, y] if y >= 0 else 0.0)
+                J, ms, tt = score(sc, st.L, k, st.L[k] + c, -1, 0.0)
+                if bk < 0 or better(J, ms, tt, bJ, bm, bt):
+                    bk, bq, bJ, bm, bt = k, q, J, ms, tt
+        for p in range(st.n[bk], bq, -1):
+            st.R[bk, p + 1] = st.R[bk, p]
+        st.R[bk, bq + 1] = t
+        st.n[bk] += 1
+        mark[t] = 0
+        rebuild(D, st, bk, closed)
+        refresh(st, alpha)
+
+
+@njit(cache=True)
+def _copy_routes(src_R, src_n, dst_R, dst_n):
+    dst_n[:] = src_n
+    for k in range(src_n.shape[0]):
+        dst_R[k, :src_n[k] + 1] = src_R[k, :src_n[k] + 1]
+
+
+@njit(cache=True)
+def _ils_batch(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts, n_iter, temp,
+               max_remove, max_string, cur_R, cur_n, cur_obj, best_R, best_n, best_obj):
+    """``n_iter`` iterations of ruin-and-recreate + descent with SA acceptance at ``temp``."""
+    K = st.L.shape[0]
+    M = D.shape[0]
+    removed = np.empty(M, np.int64)
+    mark = np.zeros(M, np.int64)
+    ruined = np.zeros(K, np.int64)
+    accepted = 0
+    for _ in range(n_iter):
+        _ruin_recreate(D, st, nl, closed, alpha, max_remove, max_string, removed, mark, ruined)
+        descent(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts)
+        o = st.obj
+        if (better(o[0], o[1], o[2], cur_obj[0], cur_obj[1], cur_obj[2])
+                or o[0] < cur_obj[0] - temp * np.log(np.random.random())):
+            accepted += 1
+            _copy_routes(st.R, st.n, cur_R, cur_n)
+            cur_obj[:] = o
+            if better(o[0], o[1], o[2], best_obj[0], best_obj[1], best_obj[2]):
+                _copy_routes(st.R, st.n, best_R, best_n)
+                best_obj[:] = o
+        else:
+            _copy_routes(cur_R, cur_n, st.R, st.n)
+            for k in range(K):
+                rebuild(D, st, k, closed)
+            refresh(st, alpha)
+    return accepted
+
+
+def _iterated_local_search(D: np.ndarray, st: RouteState, nl: np.ndarray, alpha: float,
+                           closed: bool, seed: int, deadline: float | None,
+                           max_iterations: int | None, max_sweeps: int, kl_depth: int,
+                           counts: np.ndarray) -> dict[str, Any]:
+    """Run the ILS on ``st`` (a local optimum) until ``deadline`` or ``max_iterations``.
+
+    The SA temperature falls geometrically from 2 % to 0.02 % of the mean route edge
+    (J / N) over the run; the state ends holding the best plan found.
+    """
+    K = st.L.shape[0]
+    N = D.shape[0] - K
+    _seed(seed)
+    cur_R, cur_n, cur_obj = st.R.copy(), st.n.copy(), st.obj.copy()
+    best_R, best_n, best_obj = st.R.copy(), st.n.copy(), st.obj.copy()
+    start_J = float(st.obj[0])
+    t_hot = TEMPERATURE * max(start_J, 1e-12) / N
+    t_cold = t_hot / 100.0
+    max_remove = min(N, max(5, min(30, N // 3)))
+    max_string = 10
+    t0 = time.perf_counter()
+    iters = 0
+    accepted = 0
+    batch = 1
+    while True:
+        frac = 0.0
+        if deadline is not None:
+            now = time.perf_counter()
+            if now >= deadline:
+                break
+            frac = (now - t0) / max(deadline - t0, 1e-9)
+        if max_iterations is not None:
+            if iters >= max_iterations:
+                break
+            frac = max(frac, iters / max_iterations)
+            batch = min(batch, max_iterations - iters)
+        temp = t_hot * (t_cold / t_hot) ** frac
+        tb = time.perf_counter()
+        accepted += _ils_batch(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts, batch,
+                               temp, max_remove, max_string, cur_R, cur_n, cur_obj,
+                               best_R, best_n, best_obj)
+        iters += batch
+        if deadline is not None:
+            # batches of ~20 ms keep the Python overhead negligible and the deadline close
+            dt = max(time.perf_counter() - tb, 1e-6)
+            left = deadline - time.perf_counter()
+            batch = max(1, min(int(batch * 0.02 / dt) + 1, 2 * batch,
+                               int(batch * max(left, 0.0) / dt)))
+    _copy_routes(best_R, best_n, st.R, st.n)
+    for k in range(K):
+        rebuild(D, st, k, closed)
+    refresh(st, alpha)
+    return {"ils_iterations": iters, "ils_accepted": accepted,
+            "local_optimum_J": start_J}
+
+
+# --------------------------------------------------------------------------------------
+# Planners
+# --------------------------------------------------------------------------------------
+
+def iterative_exchange(dist: np.ndarray, n_vehicles: int, alpha: float = 0.5,
+                       closed: bool = False, seed: int = 0, time_limit: float | None = None,
+                       *, max_sweeps: int = MAX_SWEEPS, neighbours: int = NEIGHBOURS,
+                       kl_depth: int = KL_DEPTH,
+                       ils_iterations: int | None = None) -> PlannerResult:
+    """The Iterative Exchange planner (Algorithm 1 of the paper), optionally anytime.
+
+    Parameters
+    ----------
+    dist : ndarray (K + N, K + N)
+        Distances; nodes 0..K-1 are the starts.  May be asymmetric.
+    n_vehicles : int
+        K.
+    alpha : float
+        Weight of the total length in J (the makespan gets 1 - alpha).
+    closed : bool
+        Routes return to their start.
+    seed : int
+        Seed of the iterated local search.
+    time_limit : float or None
+        Seconds for the whole call; past the local optimum the remaining time goes to the
+        iterated local search.  None: stop at the local optimum (the paper's algorithm).
+    max_sweeps : int
+        I_max, sweeps of the five neighbourhoods at most.
+    neighbours : int
+        Length of the nearest-neighbour candidate lists.
+    kl_depth : int
+        Transfers per Kernighan-Lin chain (0 disables the fifth neighbourhood).
+    ils_iterations : int or None
+        Stop the iterated local search after this many iterations (with or without a time
+        limit); makes an anytime run reproducible.
+
+    Returns
+    -------
+    PlannerResult
+        Routes, and stats: ``start_J`` (after Stage A + B), ``local_optimum_J``, ``sweeps``,
+        ``moves`` per family, ``ils_iterations``.
+    """
+    t_begin = time.perf_counter()
+    K = n_vehicles
+    N = dist.shape[0] - K
+    if N == 0:
+        return PlannerResult([[] for _ in range(K)], {"sweeps": 0, "moves": {}})
+    D, st = make_state(dist, K, [[] for _ in range(K)], alpha, closed)
+    load_routes(D, st, _stage_ab(D, K, alpha, closed), alpha, closed)
+    stats: dict[str, Any] = {"start_J": float(st.obj[0])}
+    nl = neighbour_lists(D, K, neighbours)
+    counts = np.zeros(5, np.int64)
+    stats["sweeps"] = int(descent(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts))
+    stats["local_optimum_J"] = float(st.obj[0])
+    if time_limit is not None or ils_iterations is not None:
+        deadline = None if time_limit is None else t_begin + time_limit
+        stats.update(_iterated_local_search(D, st, nl, alpha, closed, seed, deadline,
+                                            ils_iterations, max_sweeps, kl_depth, counts))
+    stats["moves"] = dict(zip(_MOVE_NAMES, (int(c) for c in counts)))
+    stats["iterations"] = stats["sweeps"] + stats.get("ils_iterations", 0)
+    return PlannerResult(state_routes(st), stats)
+
+
+@register("exchange")
+def exchange(dist: np.ndarray, n_vehicles: int, *, alpha: float, seed: int,
+             time_limit: float | None, closed: bool) -> PlannerResult:
+    """Registered ``"exchange"``: :func:`iterative_exchange` with its defaults."""
+    return iterative_exchange(dist, n_vehicles, alpha, closed, seed, time_limit)
+
+
+@register("lpt_balanced")
+def lpt_balanced(dist: np.ndarray, n_vehicles: int, *, alpha: float, seed: int,
+                 time_limit: float | None, closed: bool) -> PlannerResult:
+    """Registered ``"lpt_balanced"``: the paper's Stage A + B alone (deterministic)."""
+    return PlannerResult(_stage_ab(zero_diagonal(dist), n_vehicles, alpha, closed), {})

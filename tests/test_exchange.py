@@ -1,0 +1,143 @@
+"""The Iterative Exchange planner (planners/exchange.py) and the OR-Tools reference."""
+
+from __future__ import annotations
+
+import builtins
+import itertools
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from gcs_planner.errors import PlanningError
+from gcs_planner.planners import methods, solve
+from gcs_planner.planners.exchange import iterative_exchange
+from gcs_planner.planners.objective import evaluate, route_length
+
+
+def matrix(seed: int, M: int, asymmetric: bool = False, clustered: bool = False) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    if clustered:
+        centres = rng.random((3, 2)) * 100.0
+        P = centres[rng.integers(0, 3, M)] + rng.normal(0.0, 4.0, (M, 2))
+    else:
+        P = rng.random((M, 2)) * 100.0
+    D = np.linalg.norm(P[:, None] - P[None], axis=2)
+    if asymmetric:
+        D = D * rng.uniform(0.6, 1.6, size=D.shape)
+    np.fill_diagonal(D, 0.0)
+    return D
+
+
+def brute_force(D: np.ndarray, K: int, alpha: float, closed: bool) -> tuple[float, float, float]:
+    """Exact lexicographic min of (J, makespan, total) over every assignment and order.
+
+    For a fixed assignment the shortest order of each route minimises all three at once.
+    """
+    N = D.shape[0] - K
+    best_len: dict[tuple[int, frozenset], float] = {}
+
+    def route_best(k: int, tasks: frozenset) -> float:
+        key = (k, tasks)
+        if key not in best_len:
+            best_len[key] = min(route_length(D, k, list(p), closed)
+                                for p in itertools.permutations(tasks))
+        return best_len[key]
+
+    best = (np.inf, np.inf, np.inf)
+    for assign in itertools.product(range(K), repeat=N):
+        lengths = [route_best(k, frozenset(K + t for t in range(N) if assign[t] == k))
+                   for k in range(K)]
+        cand = (alpha * sum(lengths) + (1 - alpha) * max(lengths), max(lengths), sum(lengths))
+        if cand[0] < best[0] - 1e-9 or (cand[0] <= best[0] + 1e-9 and cand[1:] < best[1:]):
+            best = cand
+    return best
+
+
+def test_methods_are_registered():
+    assert {"exchange", "lpt_balanced", "ortools"} <= set(methods())
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(1, 6), st.integers(0, 14), st.booleans(),
+       st.booleans(), st.floats(0.0, 1.0))
+def test_every_task_once_and_exact_objective(seed, K, N, asym, closed, alpha):
+    D = matrix(seed, K + N, asym)
+    start = solve(D, K, alpha, "lpt_balanced", closed=closed)
+    sol = solve(D, K, alpha, "exchange", closed=closed)   # solve() checks coverage too
+    assert sorted(t for r in sol.routes for t in r) == list(range(K, K + N))
+    J, total, makespan, lengths = evaluate(D, sol.routes, alpha, closed)
+    assert sol.objective == pytest.approx(J, rel=1e-12, abs=1e-12)
+    assert sol.stats["local_optimum_J" if N else "sweeps"] is not None
+    if N:
+        assert sol.stats["start_J"] == pytest.approx(start.objective, rel=1e-9)
+        assert sol.stats["local_optimum_J"] == pytest.approx(J, rel=1e-9)
+    assert sol.objective <= start.objective + 1e-9 * max(1.0, start.objective)
+
+
+def test_more_vehicles_than_tasks_leaves_empty_routes():
+    D = matrix(1, 9 + 3)
+    for closed in (False, True):
+        sol = solve(D, 9, 0.5, "exchange", closed=closed)
+        assert len(sol.routes) == 9
+        assert sum(1 for r in sol.routes if not r) >= 6
+        assert sol.objective == pytest.approx(brute_force(D, 9, 0.5, closed)[0])
+
+
+@pytest.mark.parametrize("closed", [False, True])
+def test_single_vehicle_is_an_open_tsp(closed):
+    for seed in range(6):
+        D = matrix(seed, 8, asymmetric=seed % 2 == 1)
+        exact = min(route_length(D, 0, list(p), closed) for p in itertools.permutations(range(1, 8)))
+        sol = solve(D, 1, 0.5, "exchange", closed=closed)
+        assert sol.objective >= exact - 1e-9
+        anytime = iterative_exchange(D, 1, 0.5, closed, seed=seed, ils_iterations=100)
+        assert route_length(D, 0, anytime.routes[0], closed) == pytest.approx(exact)
+
+
+@pytest.mark.parametrize("alpha", [0.0, 1.0, 0.5])
+def test_pure_total_pure_makespan_and_mixed_match_brute_force(alpha):
+    hits = 0
+    for seed in range(5):
+        D = matrix(100 + seed, 3 + 6, asymmetric=seed == 4, clustered=seed % 2 == 0)
+        exact = brute_force(D, 3, alpha, closed=seed == 3)
+        res = iterative_exchange(D, 3, alpha, closed=seed == 3, seed=seed, ils_iterations=2000)
+        J, total, makespan, _ = evaluate(D, res.routes, alpha, closed=seed == 3)
+        assert J >= exact[0] - 1e-9
+        # ties are broken by makespan, then total: alpha = 0 must also fly the least total
+        hits += (J, makespan, total) == pytest.approx(exact, rel=1e-9)
+    assert hits == 5
+
+
+def test_same_seed_same_result_and_anytime_never_worse():
+    D = matrix(11, 4 + 40, clustered=True)
+    a = iterative_exchange(D, 4, 0.5, False, seed=3, ils_iterations=60)
+    b = iterative_exchange(D, 4, 0.5, False, seed=3, ils_iterations=60)
+    assert a.routes == b.routes
+    plain = solve(D, 4, 0.5, "exchange")
+    assert plain.routes == solve(D, 4, 0.5, "exchange", seed=9).routes
+    timed = solve(D, 4, 0.5, "exchange", time_limit=0.5, seed=1)
+    assert timed.stats["ils_iterations"] > 0
+    assert timed.objective <= plain.objective + 1e-9
+    assert evaluate(D, a.routes, 0.5)[0] <= plain.objective + 1e-9
+
+
+def test_ortools_reference_optimises_the_same_objective():
+    D = matrix(5, 2 + 6, asymmetric=True)
+    for closed, alpha in ((False, 0.5), (True, 0.5), (False, 1.0)):
+        sol = solve(D, 2, alpha, "ortools", time_limit=0.5, closed=closed)
+        assert sol.objective == pytest.approx(brute_force(D, 2, alpha, closed)[0], rel=1e-6)
+
+
+def test_ortools_missing_is_a_clear_error(monkeypatch):
+    real_import = builtins.__import__
+
+    def no_ortools(name, *args, **kwargs):
+        if name.startswith("ortools"):
+            raise ImportError(name)
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", no_ortools)
+    with pytest.raises(PlanningError, match=r"pip install \.\[bench\]"):
+        solve(matrix(0, 5), 2, 0.5, "ortools", time_limit=0.1)
