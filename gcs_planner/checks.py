@@ -57,6 +57,7 @@ from .separation import (
     deconflict,
     find_conflicts,
     fly_mission,
+    has_position,
     resolve_vehicle,
 )
 
@@ -273,7 +274,7 @@ def run_checks(missions: Sequence[VehicleMission], terrain: Terrain,
         _clearance(ctx, path, float(min_clearance_m))
         _low_agl(ctx, path)
         _ceiling_and_agl(ctx, path)
-        _no_fly(ctx, vm, path, zones)
+        _no_fly(ctx, path, zones)
         _coverage(ctx, path, holes)
         _endurance(ctx, path, vehicle)
     _tasks(ctx, [(vm, p) for vm, _, p in flown], task_radius_m)
@@ -289,7 +290,7 @@ def _sanity(ctx: _Context, vm: VehicleMission, vehicle: Vehicle) -> bool:
     name = vm.name
     bad = 0
     problem = home_problem(vm.items)
-    if problem is None and not _has_position(vm.items[0]):
+    if problem is None and not has_position(vm.items[0]):
         problem = "home item (seq 0) has no position (lat/lon 0, 0)"
     if problem is not None:
         ctx.add("sanity", "fail", name, f"{problem}; the checker cannot fly this mission",
@@ -306,12 +307,12 @@ def _sanity(ctx: _Context, vm: VehicleMission, vehicle: Vehicle) -> bool:
         elif i > 0 and it.command in GOTO_COMMANDS and it.frame not in ALTITUDE_FRAMES:
             issue = (f"item {i}: {SUPPORTED_COMMANDS[it.command]} in frame {it.frame} has no "
                      "altitude reference; use frame 0, 3 or 10")
-        elif i > 0 and it.command in GOTO_COMMANDS and not _has_position(it):
+        elif i > 0 and it.command in GOTO_COMMANDS and not has_position(it):
             issue = f"item {i}: {SUPPORTED_COMMANDS[it.command]} at lat/lon 0, 0 (no position)"
         if issue is not None:
             bad += 1
             ctx.add("sanity", "fail", name, issue, item=i,
-                    latlon=(it.lat_deg, it.lon_deg) if _has_position(it) else None)
+                    latlon=(it.lat_deg, it.lon_deg) if has_position(it) else None)
     capacity = getattr(vehicle, "capacity", None)
     if capacity is not None and len(vm.items) > capacity:
         bad += 1
@@ -326,16 +327,10 @@ def _sanity(ctx: _Context, vm: VehicleMission, vehicle: Vehicle) -> bool:
     return True
 
 
-def _has_position(it: mi.MissionItem) -> bool:
-    return (math.isfinite(it.lat_deg) and math.isfinite(it.lon_deg)
-            and -90 <= it.lat_deg <= 90 and -180 <= it.lon_deg <= 180
-            and not (it.lat_deg == 0 and it.lon_deg == 0))
-
-
 def _require_coverage(terrain: Terrain, vm: VehicleMission) -> None:
     """Bad input (exit 2) when a waypoint is off the DEM altogether."""
     pts = [it for it in vm.items if it.command in GOTO_COMMANDS | {mi.CMD_NAV_LAND}
-           and _has_position(it)]
+           and has_position(it)]
     lat = np.array([it.lat_deg for it in pts])
     lon = np.array([it.lon_deg for it in pts])
     x, y = terrain.to_xy(lat, lon)
@@ -546,8 +541,7 @@ def _crossings(a: np.ndarray, b: np.ndarray, poly: np.ndarray) -> list[np.ndarra
     return out
 
 
-def _no_fly(ctx: _Context, vm: VehicleMission, path: FlownPath,
-            zones: list[tuple[str, np.ndarray]]) -> None:
+def _no_fly(ctx: _Context, path: FlownPath, zones: list[tuple[str, np.ndarray]]) -> None:
     """No waypoint inside a no-fly zone and no leg crossing one (segment-polygon test)."""
     if ctx.mission is None:
         ctx.add("no_fly", "pass", path.name, "not checked: no mission file")
@@ -560,22 +554,25 @@ def _no_fly(ctx: _Context, vm: VehicleMission, path: FlownPath,
     b = np.column_stack([path.x_m[ends], path.y_m[ends]])
     length = np.hypot(*(b - a).T)
     bad = 0
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
     for name, poly in zones:
-        ts = _crossings(a, b, poly)
-        start_in = _inside(a[:, 0], a[:, 1], poly)
-        for g in range(a.shape[0]):
-            if not (ts[g].size or start_in[g]):
+        # Exact tests only for the legs whose bounding box meets the zone's.
+        near = np.flatnonzero(np.all((hi >= poly.min(axis=0)) & (lo <= poly.max(axis=0)), axis=1))
+        ts_near = _crossings(a[near], b[near], poly)
+        start_in = _inside(a[near, 0], a[near, 1], poly)
+        for g, ts_g, inside_start in zip(near, ts_near, start_in):
+            if not (ts_g.size or inside_start):
                 continue
             # Length inside: cut the segment at the crossings and test each piece's middle.
-            cuts = np.unique(np.concatenate(([0.0, 1.0], ts[g])))
+            cuts = np.unique(np.concatenate(([0.0, 1.0], ts_g)))
             mids = 0.5 * (cuts[:-1] + cuts[1:])
             pts = a[g] + mids[:, None] * (b[g] - a[g])
             pieces = _inside(pts[:, 0], pts[:, 1], poly) if mids.size else np.zeros(0, bool)
             inside_m = float(np.sum((cuts[1:] - cuts[:-1])[pieces]) * length[g])
-            entry = 0.0 if start_in[g] else float(ts[g].min())
+            entry = 0.0 if inside_start else float(ts_g.min())
             bad += 1
             what = ("is inside" if length[g] == 0 else
-                    f"enters ({inside_m:.0f} m inside)" if not start_in[g] else
+                    f"enters ({inside_m:.0f} m inside)" if not inside_start else
                     f"starts inside ({inside_m:.0f} m inside)")
             ctx.add("no_fly", "fail", path.name,
                     f"{_leg(path, g)} {what} no-fly zone '{name}': move or add waypoints "

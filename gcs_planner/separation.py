@@ -47,6 +47,7 @@ __all__ = [
     "deconflict",
     "find_conflicts",
     "fly_mission",
+    "has_position",
     "resolve_vehicle",
     "CRUISE", "CLIMB", "DESCENT", "HOLD",
 ]
@@ -175,7 +176,7 @@ def resolve_vehicle(vm: VehicleMission, mission: Mission | None) -> Vehicle:
                    lon_deg=home.lon_deg if home else 0.0)
 
 
-def _positional(item: mi.MissionItem) -> bool:
+def has_position(item: mi.MissionItem) -> bool:
     """True for an item with a usable position (finite, in range, not the 0/0 placeholder)."""
     lat, lon = item.lat_deg, item.lon_deg
     return (math.isfinite(lat) and math.isfinite(lon) and -90 <= lat <= 90 and -180 <= lon <= 180
@@ -209,14 +210,14 @@ def fly_mission(vm: VehicleMission, terrain: Terrain, vehicle: Vehicle,
         Item 0 has no usable position (no home to fly from).
     """
     items = list(vm.items)
-    if not items or not _positional(items[0]):
+    if not items or not has_position(items[0]):
         raise PlanningError(f"vehicle {vm.name}: item 0 is not a home position; "
                             "the mission file must start with the home item")
     step = float(step_m) if step_m else terrain.cell_m / 2.0
     speed = float(vehicle.speed_mps)
     climb = float(vehicle.climb_rate_mps)
-    lat = np.array([it.lat_deg if _positional(it) else items[0].lat_deg for it in items])
-    lon = np.array([it.lon_deg if _positional(it) else items[0].lon_deg for it in items])
+    lat = np.array([it.lat_deg if has_position(it) else items[0].lat_deg for it in items])
+    lon = np.array([it.lon_deg if has_position(it) else items[0].lon_deg for it in items])
     xs, ys = terrain.to_xy(lat, lon)
 
     def ground(x: float, y: float) -> float:
@@ -269,7 +270,7 @@ def fly_mission(vm: VehicleMission, terrain: Terrain, vehicle: Vehicle,
             continue
         if not math.isfinite(it.alt_m):
             continue
-        has_pos = _positional(it)
+        has_pos = has_position(it)
         tx, ty = (float(xs[idx]), float(ys[idx])) if has_pos else (cx, cy)
         if cmd == mi.CMD_NAV_TAKEOFF:
             # Copter takes off where it stands, whatever the item's lat/lon say.

@@ -120,9 +120,6 @@ def test_directory_without_plan_json_is_bad_input(site, capsys):
 
 # -- bad inputs: each is one line on stderr and exit 2 ------------------------------------------
 
-GOOD_LINES = None
-
-
 def _good_text(site: Path) -> list[str]:
     return write_waypoints(site / "good.waypoints", safe_items(site)).read_text().splitlines()
 
