@@ -4,9 +4,9 @@ The paper (Section III) computes ``D(., .)`` with A* over the terrain-aware conf
 space.  A*'s heuristic only pays off for one pair at a time; here every point needs its
 distance to every other one, so each point runs one Dijkstra search (Dijkstra 1959; exact,
 with an O(1) bucket queue, see :func:`_search`) over the move graph that stops as soon as
-all of its targets are settled.  Because the graph is symmetric, the search from point ``i``
-only targets the points ``j > i`` and the path ``j -> i`` is the path ``i -> j`` reversed: each
-pair is searched once and the last searches stop early.  The searches are compiled with
+all of its targets are settled.  Because the graph is symmetric, a search only targets the
+points after its own in the search order (:func:`search_order`), and the path ``j -> i`` is
+the path ``i -> j`` reversed: each pair is searched once and the last searches stop early.  The searches are compiled with
 numba, release the GIL and run on a thread per core.
 
 Each exact point snaps to the cell that contains it; ``D[i, j]`` is the 3D leg from point
@@ -224,10 +224,11 @@ def _cache_key(space: ConfigSpace, points_xy: np.ndarray) -> str:
 def _snap(space: ConfigSpace, points_xy: np.ndarray, names: Sequence[str]) -> np.ndarray:
     """Cell of each point; PlanningError naming every point that sits on a blocked cell."""
     problems = []
-    for (x, y), name in zip(points_xy, names):
+    lat, lon = space.terrain.to_latlon(points_xy[:, 0], points_xy[:, 1])
+    for (x, y), name, la, lo in zip(points_xy, names, lat, lon):
         why = space.why_blocked(float(x), float(y))
         if why is not None:
-            problems.append(f"{name} at x={x:.0f} m, y={y:.0f} m is {why}")
+            problems.append(f"{name} at lat {la:.5f}, lon {lo:.5f} is {why}")
     if problems:
         more = f"; and {len(problems) - 5} more" if len(problems) > 5 else ""
         raise PlanningError("; ".join(problems[:5]) + more
@@ -255,8 +256,9 @@ def _unreachable(space: ConfigSpace, cells: np.ndarray, names: Sequence[str]) ->
     anchor = names[int(np.flatnonzero(point_labels == main)[0])]
     cut = [names[k] for k in np.flatnonzero(point_labels != main)]
     listed = ", ".join(cut[:5]) + (f" and {len(cut) - 5} more" if len(cut) > 5 else "")
-    return PlanningError(f"{listed} unreachable from {anchor}: enclosed by no-fly zones / "
-                         "ceiling / nodata; move it or relax the constraints")
+    verb = "is" if len(cut) == 1 else "are"
+    return PlanningError(f"{listed} {verb} unreachable from {anchor}: enclosed by no-fly zones "
+                         "/ ceiling / nodata; move it or relax the constraints")
 
 
 def _load(path: Path, points_xy: np.ndarray) -> dict[str, np.ndarray] | None:

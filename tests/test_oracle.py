@@ -136,7 +136,7 @@ def test_a_diagonal_line_of_blocked_cells_is_a_wall() -> None:
     elev = np.full((12, 12), 200.0)
     np.fill_diagonal(elev, np.nan)
     space = build_space(terrain(elev), safety_height_m=40)
-    with pytest.raises(PlanningError, match=r"task t01 unreachable from task t00: enclosed"):
+    with pytest.raises(PlanningError, match=r"task t01 is unreachable from task t00: enclosed"):
         compute_oracle(space, points((2, 8), (8, 2)), names(2))
     elev[11, 11] = 200.0  # open the far corner: the detour goes round it
     space = build_space(terrain(elev), safety_height_m=40)
@@ -203,7 +203,7 @@ def test_blocked_point_is_an_error_naming_it(where, why) -> None:
     space = rugged_space()
     pts = np.vstack([free_points(space, 3, seed=2), points(where)])
     nm = ["vehicle uav1 start", "task t01", "task t02", "task t07"]
-    with pytest.raises(PlanningError, match=f"task t07 at x=.* is {why}"):
+    with pytest.raises(PlanningError, match=f"task t07 at lat .* is {why}"):
         compute_oracle(space, pts, nm)
 
 
@@ -221,7 +221,7 @@ def test_ceiling_nodata_and_enclosed_points_are_errors_naming_them() -> None:
         compute_oracle(space, np.array([at(2, 2), ok]), ["vehicle uav1 start", "task t01"])
     with pytest.raises(PlanningError, match="task t03 at .* is on a DEM nodata hole"):
         compute_oracle(space, np.array([ok, at(9, 2)]), ["vehicle uav1 start", "task t03"])
-    with pytest.raises(PlanningError, match="task t07 unreachable from vehicle uav1 start: "
+    with pytest.raises(PlanningError, match="task t07 is unreachable from vehicle uav1 start: "
                                             "enclosed by no-fly zones / ceiling / nodata"):
         compute_oracle(space, np.array([ok, at(0, 0), at(7, 7)]),
                        ["vehicle uav1 start", "task t01", "task t07"])
