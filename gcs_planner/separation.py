@@ -219,42 +219,39 @@ def fly_mission(vm: VehicleMission, terrain: Terrain, vehicle: Vehicle,
     lat = np.array([it.lat_deg if has_position(it) else items[0].lat_deg for it in items])
     lon = np.array([it.lon_deg if has_position(it) else items[0].lon_deg for it in items])
     xs, ys = terrain.to_xy(lat, lon)
-
-    def ground(x: float, y: float) -> float:
-        return float(terrain.height(np.array([x]), np.array([y]))[0])
+    # The vehicle is only ever at home or at an item's position: one height lookup for all.
+    gs = terrain.height(xs, ys)
 
     home = items[0]
-    home_ground = ground(xs[0], ys[0])
     if home.frame in mi.AMSL_FRAMES and math.isfinite(home.alt_m):
         home_amsl = float(home.alt_m)
     else:
-        home_amsl = home_ground if math.isfinite(home_ground) else 0.0
+        home_amsl = float(gs[0]) if math.isfinite(gs[0]) else 0.0
 
     # Segment table: kind, from, to, x0, y0, x1, y1, a0, a1, terrain_ref, z0, z1, speed, hold, extra.
     segs: list[tuple] = []
     notes: list[str] = []
-    cx, cy, cz = float(xs[0]), float(ys[0]), home_amsl
+    at, cz = 0, home_amsl          # index of the item whose position the vehicle is at, AMSL
     cur_seq = home.seq
     airborne = False
 
-    def target_alt(it: mi.MissionItem, x: float, y: float) -> tuple[float, bool, float]:
-        """(altitude in its reference, terrain-referenced?, AMSL at x, y)."""
+    def target_alt(it: mi.MissionItem, p: int) -> tuple[float, bool, float]:
+        """(altitude in its reference, terrain-referenced?, AMSL) of ``it`` at position ``p``."""
         if it.frame in mi.TERRAIN_FRAMES:
-            h = ground(x, y)
-            return float(it.alt_m), True, (h + it.alt_m) if math.isfinite(h) else cz
+            return float(it.alt_m), True, (gs[p] + it.alt_m) if math.isfinite(gs[p]) else cz
         if it.frame in mi.RELATIVE_FRAMES:
             return home_amsl + it.alt_m, False, home_amsl + it.alt_m
         return float(it.alt_m), False, float(it.alt_m)
 
-    def add(kind: int, to_seq: int, x1: float, y1: float, a0: float, a1: float, terrain_ref: bool,
+    def add(kind: int, to_seq: int, p: int, a0: float, a1: float, terrain_ref: bool,
             z1: float, hold: float = 0.0, extra: float = 0.0) -> None:
-        nonlocal cx, cy, cz, cur_seq
-        segs.append((kind, cur_seq, to_seq, cx, cy, x1, y1, a0, a1, terrain_ref, cz, z1,
-                     speed, hold, extra))
-        cx, cy, cz, cur_seq = x1, y1, z1, to_seq
+        nonlocal at, cz, cur_seq
+        segs.append((kind, cur_seq, to_seq, xs[at], ys[at], xs[p], ys[p], a0, a1, terrain_ref,
+                     cz, z1, speed, hold, extra))
+        at, cz, cur_seq = p, z1, to_seq
 
     def vertical(kind: int, to_seq: int, z1: float) -> None:
-        add(kind, to_seq, cx, cy, cz, z1, False, z1)
+        add(kind, to_seq, at, cz, z1, False, z1)
 
     order, jump_notes = _execution_order(items)
     notes += jump_notes
@@ -270,11 +267,10 @@ def fly_mission(vm: VehicleMission, terrain: Terrain, vehicle: Vehicle,
             continue
         if not math.isfinite(it.alt_m):
             continue
-        has_pos = has_position(it)
-        tx, ty = (float(xs[idx]), float(ys[idx])) if has_pos else (cx, cy)
+        target = idx if has_position(it) else at
         if cmd == mi.CMD_NAV_TAKEOFF:
             # Copter takes off where it stands, whatever the item's lat/lon say.
-            _, _, z = target_alt(it, cx, cy)
+            _, _, z = target_alt(it, at)
             if not airborne:
                 vertical(CLIMB, it.seq, z)
                 airborne = True
@@ -282,41 +278,39 @@ def fly_mission(vm: VehicleMission, terrain: Terrain, vehicle: Vehicle,
                 vertical(CRUISE, it.seq, z)
             continue
         if cmd in GOTO_COMMANDS:
-            if not has_pos:
+            if target != idx:
                 continue
-            a1, terrain_ref, z1 = target_alt(it, tx, ty)
+            a1, terrain_ref, z1 = target_alt(it, target)
             if not airborne:
-                _, _, zc = target_alt(it, cx, cy)
-                vertical(CLIMB, it.seq, zc)
+                vertical(CLIMB, it.seq, target_alt(it, at)[2])
                 airborne = True
             if terrain_ref:
-                h0 = ground(cx, cy)
-                a0 = cz - h0 if math.isfinite(h0) else a1
+                a0 = cz - gs[at] if math.isfinite(gs[at]) else a1
             else:
                 a0 = cz
-            add(CRUISE, it.seq, tx, ty, a0, a1, terrain_ref, z1)
+            add(CRUISE, it.seq, target, a0, a1, terrain_ref, z1)
             hold, extra = _hold(it, speed)
             if cmd == mi.CMD_NAV_LOITER_UNLIM:
                 notes.append(f"item {it.seq} loiters without limit: items after it are not flown")
                 break
             if hold > 0:
-                add(HOLD, it.seq, cx, cy, cz, cz, False, cz, hold=hold, extra=extra)
+                add(HOLD, it.seq, at, cz, cz, False, cz, hold=hold, extra=extra)
             continue
         # LAND or RTL: fly there at the current altitude, descend, and the mission ends.
         if not airborne:
             notes.append(f"item {it.seq} lands before any takeoff")
             break
-        if cmd == mi.CMD_NAV_RETURN_TO_LAUNCH:
-            tx, ty = float(xs[0]), float(ys[0])
-        if (tx, ty) != (cx, cy):
-            add(CRUISE, it.seq, tx, ty, cz, cz, False, cz)
-        h = ground(tx, ty)
-        z_ground = home_amsl if cmd == mi.CMD_NAV_RETURN_TO_LAUNCH or not math.isfinite(h) else h
-        vertical(DESCENT, it.seq, z_ground)
+        rtl = cmd == mi.CMD_NAV_RETURN_TO_LAUNCH
+        if rtl:
+            target = 0
+        if (xs[target], ys[target]) != (xs[at], ys[at]):
+            add(CRUISE, it.seq, target, cz, cz, False, cz)
+        h = gs[target]
+        vertical(DESCENT, it.seq, home_amsl if rtl or not math.isfinite(h) else float(h))
         airborne = False
         if pos + 1 < len(order):
-            notes.append(f"items after the {'RTL' if cmd == mi.CMD_NAV_RETURN_TO_LAUNCH else 'LAND'}"
-                         f" at item {it.seq} are never flown")
+            notes.append(f"items after the {'RTL' if rtl else 'LAND'} at item {it.seq} "
+                         "are never flown")
         break
 
     return _sample(vm.name, segs, terrain, step, climb, home_amsl, airborne, tuple(notes),
