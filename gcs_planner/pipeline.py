@@ -33,6 +33,7 @@ from .errors import CheckFailed, MissionError
 if TYPE_CHECKING:
     from .checks import CheckReport, VehicleMission
     from .mission import Mission
+    from .oracle import DistanceOracle
     from .planners import Solution
     from .space import ConfigSpace
     from .stitch import StitchedRoute
@@ -77,6 +78,7 @@ class PlanResult:
     mission: Mission
     terrain: Terrain                # what the legs were checked against (native DEM)
     space: ConfigSpace              # the planning grid
+    oracle: DistanceOracle
     solution: Solution
     routes: list[StitchedRoute]
     missions: list[VehicleMission]
@@ -179,7 +181,8 @@ def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | N
         missions, delays = deconflict(missions, native, mission, deconflict_mode)
         report = run_checks(missions, native, mission)
     lap("checks")
-    return PlanResult(mission=mission, terrain=native, space=space, solution=solution, routes=routes,
+    return PlanResult(mission=mission, terrain=native, space=space, oracle=oracle,
+                      solution=solution, routes=routes,
                       missions=missions, delays_s=delays, report=report, closed=closed,
                       fly_home=fly_home, timings_s=timings)
 

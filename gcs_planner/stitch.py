@@ -190,6 +190,7 @@ class FlightEnvelope:
             raise_agl_m = 0.5 * (self.safety_height_m + self.max_agl_m)
         self.raise_agl_m = min(float(raise_agl_m), self.max_agl_m)
         self.no_fly_xy = [np.asarray(p, dtype=np.float64) for p in no_fly_xy]
+        self._zone_boxes = [(p.min(axis=0), p.max(axis=0)) for p in self.no_fly_xy]
         # Cutting lines: half-cell lines of the height grid, cell edges of the blocked grid.
         t = self.terrain
         self._lines = [(float(t.transform.c), float(t.transform.f), t.cell_m / 2)]
@@ -215,8 +216,8 @@ class FlightEnvelope:
                 k = lo[:, None] + np.arange(width)[None, :]
                 with np.errstate(divide="ignore", invalid="ignore"):
                     t = (origin + sign * k * step - a[:, axis:axis + 1]) / d[:, axis:axis + 1]
-                t = np.where(np.arange(width)[None, :] < count[:, None], t, 1.0)
-                ts.append(np.nan_to_num(t, nan=1.0, posinf=1.0, neginf=1.0).clip(0.0, 1.0))
+                valid = (np.arange(width)[None, :] < count[:, None]) & np.isfinite(t)
+                ts.append(np.where(valid, t, 1.0).clip(0.0, 1.0))
         return np.sort(np.concatenate(ts, axis=1), axis=1)
 
     def profile(self, a_xy: np.ndarray, za: np.ndarray, b_xy: np.ndarray,
@@ -265,9 +266,13 @@ class FlightEnvelope:
         lowest = np.minimum(np.nanmin(gb, axis=1, initial=np.inf), np.min(lo, axis=1))
         nodata = np.isnan(gb).any(axis=1) | np.isnan(gm).any(axis=1)
         forbidden = nodata | self._blocked(a, d, tm, t)
-        if self.no_fly_xy:
-            for poly in self.no_fly_xy:
-                forbidden |= segments_cross_polygon(a, b, poly)
+        lo, hi = np.minimum(a, b), np.maximum(a, b)
+        for poly, (pmin, pmax) in zip(self.no_fly_xy, self._zone_boxes):
+            # The blocked cells already cover each zone; the exact test is for the legs
+            # that come near one (a corner touched between cell centres).
+            near = np.flatnonzero(((lo <= pmax) & (hi >= pmin)).all(axis=1) & ~forbidden)
+            if near.size:
+                forbidden[near] |= segments_cross_polygon(a[near], b[near], poly)
         return _Profile(clearance_m=-worst, clearance_t=cand_t[rows, arg], agl_m=-lowest,
                         forbidden=forbidden)
 
@@ -276,17 +281,18 @@ class FlightEnvelope:
         grid = self.space.terrain
         rows, cols = self.space.shape
         real = (t[:, 1:] - t[:, :-1]) > 0
+        fc = (a[:, 0:1] + tm * d[:, 0:1] - grid.transform.c) / grid.cell_m
+        fr = (grid.transform.f - (a[:, 1:2] + tm * d[:, 1:2])) / grid.cell_m
         # A piece running exactly along a cell edge belongs to both sides: probe both.
-        eps = 1e-6 * grid.cell_m
+        eps = 1e-6
         hit = np.zeros(len(a), dtype=bool)
-        for ox, oy in ((-eps, -eps), (-eps, eps), (eps, -eps), (eps, eps)):
-            x = a[:, 0:1] + tm * d[:, 0:1] + ox
-            y = a[:, 1:2] + tm * d[:, 1:2] + oy
-            r, c = grid.rowcol(x, y)
-            inside = (r >= 0) & (r < rows) & (c >= 0) & (c < cols)
-            bad = ~inside
-            bad[inside] = self.space.blocked[r[inside], c[inside]]
-            hit |= (bad & real).any(axis=1)
+        for r in (np.floor(fr - eps), np.floor(fr + eps)):
+            for c in (np.floor(fc - eps), np.floor(fc + eps)):
+                inside = (r >= 0) & (r < rows) & (c >= 0) & (c < cols)
+                bad = ~inside
+                bad[inside] = self.space.blocked[r[inside].astype(np.int64),
+                                                 c[inside].astype(np.int64)]
+                hit |= (bad & real).any(axis=1)
         return hit
 
     # -- feasibility with the end altitude free to rise ------------------------------------
@@ -466,16 +472,6 @@ def _simplify(env: FlightEnvelope, xy: np.ndarray, z: np.ndarray, ground: np.nda
     return keep, alts
 
 
-def _no_fly_xy(mission: Mission, terrain: Terrain) -> list[np.ndarray]:
-    """No-fly polygons of the mission in metres."""
-    out = []
-    for zone in mission.no_fly:
-        lat, lon = np.asarray(zone.polygon, dtype=np.float64).T
-        x, y = terrain.to_xy(lat, lon)
-        out.append(np.column_stack([x, y]))
-    return out
-
-
 def stitch_routes(oracle: DistanceOracle, space: ConfigSpace, solution: Solution,
                   mission: Mission, *, closed: bool, terrain: Terrain | None = None,
                   tolerance_m: float = CLEARANCE_TOLERANCE_M,
@@ -515,8 +511,11 @@ def stitch_routes(oracle: DistanceOracle, space: ConfigSpace, solution: Solution
     PlanningError
         A stretch of path admits no safe straight leg (terrain too steep for ``max_agl_m``).
     """
+    from .mission import no_fly_xy
+
+    zones = [poly for _, poly in no_fly_xy(mission, space.terrain)]
     env = FlightEnvelope(space, terrain=terrain, max_agl_m=mission.max_agl_m,
-                         tolerance_m=tolerance_m, no_fly_xy=_no_fly_xy(mission, space.terrain),
+                         tolerance_m=tolerance_m, no_fly_xy=zones,
                          raise_agl_m=raise_agl_m, follow_terrain=follow_terrain)
     K = len(mission.vehicles)
     names = [f"start of {v.name}" for v in mission.vehicles] + [t.name for t in mission.tasks]
