@@ -47,3 +47,17 @@ def test_atomic_directory_keeps_old_output_on_failure(tmp_path) -> None:
             raise RuntimeError("planner failed")
     assert (out / "a.txt").read_text() == "good"
     assert [p.name for p in tmp_path.iterdir()] == ["out"]
+
+
+def test_atomic_outputs_get_normal_permissions(tmp_path) -> None:
+    import os
+    import stat
+
+    mask = os.umask(0o022)
+    try:
+        with atomic_directory(tmp_path / "out") as d:
+            write_text_atomic(d / "a.txt", "x")
+    finally:
+        os.umask(mask)
+    assert stat.S_IMODE((tmp_path / "out" / "a.txt").stat().st_mode) == 0o644
+    assert stat.S_IMODE((tmp_path / "out").stat().st_mode) == 0o755
