@@ -315,3 +315,62 @@ def test_cli_fake_autopilot_receives_and_saves(tmp_path, capsys, make_mission):
     out = capsys.readouterr()
     assert "1 uploads received" in out.out and "mission received" in out.err
     assert len(read_waypoints(save)) == len(mission)
+
+
+def test_real_mavproxy_uploads_and_downloads(tmp_path, make_mission):
+    """MAVProxy's own console (``wp load``, ``wp list``) against the fake autopilot."""
+    import queue
+    import shutil
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    exe = Path(sys.executable).with_name("mavproxy.py")
+    if not exe.exists() and shutil.which("mavproxy.py") is None:
+        pytest.skip("MAVProxy is not installed (pip install MAVProxy)")
+    mission = make_mission(8)
+    wp = tmp_path / "m.waypoints"
+    write_waypoints(wp, mission)
+    with FakeAutopilot(timing=TIMING) as v:
+        proc = subprocess.Popen(
+            [sys.executable, str(exe) if exe.exists() else shutil.which("mavproxy.py"),
+             f"--master={v.gcs_url}", "--default-modules=wp"],
+            cwd=tmp_path, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT, text=True, bufsize=1)
+        lines: queue.Queue[str] = queue.Queue()
+        threading.Thread(target=lambda: [lines.put(x) for x in proc.stdout],
+                         daemon=True).start()
+
+        def wait_for(text: str, timeout_s: float = 8.0) -> None:
+            end = time.monotonic() + timeout_s
+            while time.monotonic() < end:
+                try:
+                    if text in lines.get(timeout=0.1):
+                        return
+                except queue.Empty:
+                    pass
+            raise AssertionError(f"MAVProxy never printed {text!r}")
+
+        try:
+            wait_for("online system 1")
+            time.sleep(1.5)  # let MAVProxy finish its own start-up requests
+            proc.stdin.write(f"wp load {wp}\n")
+            proc.stdin.flush()
+            wait_for("MISSION_ACK: TYPE_MISSION: ACCEPTED")
+            assert v.uploads_completed == 1
+            proc.stdin.write("wp list\n")
+            proc.stdin.flush()
+            wait_for(f"Saved {len(mission)} waypoints")
+        finally:
+            proc.stdin.close()
+            proc.terminate()
+            proc.wait(timeout=5)
+        stored = v.mission
+    assert [a.command for a in stored] == [b.command for b in mission]
+    # pymavlink's loader truncates degrees * 1e7 to an int (we round): within 1e-7 deg.
+    assert [a.lat_deg for a in stored] == pytest.approx([b.lat_deg for b in mission],
+                                                        abs=1.01e-7)
+    back = read_waypoints(tmp_path / "way.txt")  # what MAVProxy downloaded and saved
+    assert back[0].lat_deg == pytest.approx(v.home_lat_deg, abs=1e-6)
+    assert [b.alt_m for b in back[1:]] == pytest.approx([a.alt_m for a in mission[1:]],
+                                                         abs=1e-3)

@@ -21,7 +21,7 @@ import pytest
 
 from gcs_planner.cli import main
 from gcs_planner.errors import LinkError, MissionFileError
-from gcs_planner.export import write_waypoints
+from gcs_planner.export import read_waypoints, write_waypoints
 from gcs_planner.items import CMD_DO_JUMP, FRAME_MISSION, MissionItem
 from gcs_planner.mavlink import (
     FakeAutopilot,
@@ -380,3 +380,24 @@ def test_signing_key_file_formats(tmp_path):
     (tmp_path / "raw").write_bytes(raw)
     (tmp_path / "hex").write_text(raw.hex() + "\n")
     assert load_signing_key(tmp_path / "raw") == raw == load_signing_key(tmp_path / "hex")
+
+
+@pytest.mark.slow
+def test_demo_plan_uploads_to_four_vehicles_end_to_end(tmp_path, repo_root, capsys):
+    """plan the shipped demo, then upload out/ to 4 fake vehicles at once and read back."""
+    out = tmp_path / "out"
+    assert main(["plan", str(repo_root / "missions" / "jacksboro_demo.yaml"),
+                 "--out", str(out)]) == 0
+    names = [v["name"] for v in json.loads((out / "plan.json").read_text())["vehicles"]]
+    capsys.readouterr()
+    vehicles = [fake(sysid=i + 1) for i in range(len(names))]
+    with contextlib.ExitStack() as stack:
+        for v in vehicles:
+            stack.enter_context(v)
+        links = [a for n, v in zip(names, vehicles) for a in ("--link", f"{n}={v.gcs_url}")]
+        code = main(["upload", str(out), *links, "--ack-timeout", "0.3"])
+        lines = capsys.readouterr().out.strip().splitlines()
+        assert code == 0 and len(lines) == len(names)
+        for name, v, line in zip(names, vehicles, lines):
+            assert line.startswith(f"{name}: sysid {v.sysid}") and "verified" in line
+            assert_stored(v, read_waypoints(out / f"{name}.waypoints"))

@@ -127,6 +127,8 @@ class UploadResult:
     """What happened to one vehicle's upload.
 
     ``items`` counts the items the vehicle holds after the upload (PX4: without home);
+    ``elapsed_s`` is the whole job (heartbeat wait included), ``transfer_s`` the
+    MISSION_COUNT..MISSION_ACK transfer(s) and ``verify_s`` the download that checked it;
     ``error`` is the one-line reason when ``ok`` is False.
     """
 
@@ -136,6 +138,8 @@ class UploadResult:
     ok: bool
     items: int = 0
     elapsed_s: float = 0.0
+    transfer_s: float = 0.0
+    verify_s: float = 0.0
     verified: bool = False
     firmware: str = ""
     attempts: int = 0
@@ -150,7 +154,7 @@ class UploadResult:
         check = "verified" if self.verified else "not verified"
         note = "" if self.acked else " (final ACK lost, mission confirmed by download)"
         return (f"{head} {self.items} items uploaded to {self.firmware} in "
-                f"{self.elapsed_s:.2f} s, {check}{note}")
+                f"{self.elapsed_s:.2f} s (transfer {self.transfer_s:.2f} s), {check}{note}")
 
 
 def prepare_items(items: Sequence[MissionItem], firmware: str) -> list[MissionItem]:
@@ -545,6 +549,7 @@ class VehicleSession:
         if show is None:
             show = None if len(wire) >= PROGRESS_MIN_ITEMS else False
         acked, attempt = False, 0
+        t_transfer = time.monotonic()
         with Progress(total, self.name, enabled=show) as bar:
             self._bar = bar
             for attempt in range(1, self.opt.attempts + 1):
@@ -561,6 +566,7 @@ class VehicleSession:
                         f"(attempt {attempt + 1}/{self.opt.attempts})")
                     bar.done = 0
             verified = False
+            t_verify = time.monotonic()
             if self.opt.verify or not acked:
                 got = self.download()
                 diff = self.verify(wire, got)
@@ -569,13 +575,15 @@ class VehicleSession:
                     raise LinkError(f"{self._where()} holds a different mission after the "
                                     f"upload{why}: {diff}")
                 verified = True
+            t_end = time.monotonic()
             self._bar = None
         if self.opt.set_current:
             self.set_current(0)
         return UploadResult(
             vehicle=self.name, link=self.shared.device, sysid=self.sysid, ok=True,
-            items=len(wire), elapsed_s=time.monotonic() - t0, verified=verified,
-            firmware=self.firmware, attempts=attempt, acked=acked)
+            items=len(wire), elapsed_s=time.monotonic() - t0, transfer_s=t_verify - t_transfer,
+            verify_s=t_end - t_verify, verified=verified, firmware=self.firmware,
+            attempts=attempt, acked=acked)
 
 
 # -- public entry points ----------------------------------------------------------------------
