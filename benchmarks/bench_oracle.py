@@ -42,6 +42,17 @@ from gcs_planner.terrain import load_terrain  # noqa: E402
 
 DEM = ROOT / "dem" / "jacksboro.tif"
 SECTION = "## Distance oracle"
+METHOD = """\
+What is timed: `compute_oracle` builds the full D over K starts + N tasks *and* keeps every
+pair's path for the stitcher.  It runs M - 1 single-source searches in compiled numba code
+(nogil, one thread per core): exact Dijkstra with a bucket queue of width = the shortest
+move (every node of the lowest bucket is final, so no heap is needed), over the implicit
+grid graph (a 16-bit move mask per cell, edge = 3D length computed on the fly), each search
+stopping once its targets are settled; a search only targets the points after it in an
+outlying-points-first order, and the reverse paths are the same paths reversed.  The
+reference is the plain `scipy.sparse.csgraph.dijkstra(graph, indices=all M cells,
+return_predecessors=True)` on the CSR graph of the same moves, and one pure-Python A* per
+pair (heapq, straight-line heuristic)."""
 K = 4
 SAFETY_M = 40.0
 CEILING_M = 1000.0
@@ -160,7 +171,7 @@ def run_case(space: ConfigSpace, n_tasks: int, *, repeats: int, scipy_repeats: i
     t_astar = (time.perf_counter() - t0) / len(pairs) * m * (m - 1) / 2
     rows, cols = space.shape
     return {"grid": f"{rows} x {cols} ({space.terrain.cell_m:.0f} m)", "conn": space.connectivity,
-            "N": n_tasks, "M": m, "cold": t_cold, "cold_cpu": c_cold, "warm": t_warm,
+            "cells": rows * cols, "N": n_tasks, "M": m, "cold": t_cold, "cold_cpu": c_cold, "warm": t_warm,
             "scipy": t_scipy, "scipy_cpu": c_scipy, "astar": t_astar, "astar_pairs": len(pairs)}
 
 
@@ -177,6 +188,23 @@ def table(results: list[dict], header: str) -> str:
             f"{r['scipy'] / r['cold']:.1f}x / {r['scipy_cpu'] / r['cold_cpu']:.1f}x | "
             f"{r['astar']:.0f} ({r['astar_pairs']}) |")
     return "\n".join(lines)
+
+
+def growth(results: list[dict]) -> str:
+    """How the oracle's CPU time grows with M (native grid) and with the cell count (N = 40)."""
+    def steps(rows: list[dict], size) -> str:
+        return ", ".join(f"x{size(b) / size(a):.1f} -> CPU x{b['cold_cpu'] / a['cold_cpu']:.1f}"
+                         for a, b in zip(rows, rows[1:]))
+
+    native = results[0]["grid"]
+    by_m = sorted((r for r in results if r["grid"] == native and r["conn"] == 8),
+                  key=lambda r: r["M"])
+    by_cells = sorted((r for r in results if r["N"] == 40 and r["conn"] == 8),
+                      key=lambda r: r["cells"])
+    return (f"Growth of the oracle's CPU time: M {steps(by_m, lambda r: r['M'])} (native grid); "
+            f"cells {steps(by_cells, lambda r: r['cells'])} (N = 40).  Each search settles a "
+            "large part of the grid, so the time grows about as M x cells; the cache makes a "
+            "re-plan a load of milliseconds.")
 
 
 def write_section(text: str) -> None:
@@ -239,7 +267,7 @@ def main(argv: list[str] | None = None) -> int:
         f"Space + graph build: {'; '.join(builds)}.  First oracle call of a process "
         f"(numba kernel loaded from its cache): {t_jit:.2f} s, not in the table.",
     ])
-    text = table(results, header)
+    text = "\n\n".join([METHOD, table(results, header), growth(results)])
     print(text)
     if args.write:
         write_section(text)

@@ -176,6 +176,10 @@ class DistanceOracle:
     pair_offsets: np.ndarray = field(repr=False)  # (M (M - 1) / 2 + 1,) into pair_nodes
     from_cache: bool = False
 
+    def __repr__(self) -> str:
+        src = ", from the cache" if self.from_cache else ""
+        return f"DistanceOracle({len(self.names)} points on {self.space!r}{src})"
+
     def cell_path(self, i: int, j: int) -> np.ndarray:
         """Graph nodes from point ``i``'s cell to point ``j``'s cell, both included."""
         if i == j:

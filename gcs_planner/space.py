@@ -107,6 +107,11 @@ class ConfigSpace:
     def __post_init__(self) -> None:
         self.blocked = self.nofly | self.above_ceiling | self.nodata
 
+    def __repr__(self) -> str:
+        return (f"ConfigSpace({self.terrain!r}, H_safety {self.safety_height_m:g} m, "
+                f"{self.connectivity}-connected, {int(self.blocked.sum())} of "
+                f"{self.blocked.size} cells blocked)")
+
     @property
     def shape(self) -> tuple[int, int]:
         """(rows, cols) of the grid."""
