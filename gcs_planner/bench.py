@@ -177,6 +177,17 @@ def run_job(dist: np.ndarray, n_vehicles: int, alpha: float, closed: bool,
             "seconds": sol.stats["time_s"], "routes": sol.routes}
 
 
+def warm_up(methods: Sequence[str]) -> None:
+    """Run each method once on a tiny matrix, so that numba's compile-or-load of the kernels
+    happens before the clock of the first real solve starts (it would inflate its seconds)."""
+    from .planners import solve
+
+    xy = np.arange(16, dtype=float).reshape(8, 2) ** 1.5
+    dist = np.linalg.norm(xy[:, None] - xy[None], axis=2)
+    for m in methods:
+        solve(dist, 2, method=m, time_limit=0.1)
+
+
 def make_jobs(datasets: Sequence[Dataset], methods: Sequence[str], trials: int,
               ortools_time_s: float) -> list[Job]:
     """Every (dataset, method, trial), in the order the results are reported."""
@@ -190,6 +201,7 @@ def execute(datasets: Sequence[Dataset], jobs: Sequence[Job], *, workers: int = 
     from .progress import Progress
 
     by_name = {ds.name: ds for ds in datasets}
+    methods = sorted({job.method for job in jobs})
 
     def args(job: Job) -> tuple[Any, ...]:
         ds = by_name[job.dataset]
@@ -197,8 +209,9 @@ def execute(datasets: Sequence[Dataset], jobs: Sequence[Job], *, workers: int = 
 
     with Progress(len(jobs), "bench", enabled=progress) as bar:
         if scheduler is not None:
-            return _execute_dask(scheduler, by_name, jobs, bar)
+            return _execute_dask(scheduler, by_name, jobs, methods, bar)
         if workers <= 1:
+            warm_up(methods)
             results = []
             for job in jobs:
                 results.append(run_job(*args(job)))
@@ -208,7 +221,8 @@ def execute(datasets: Sequence[Dataset], jobs: Sequence[Job], *, workers: int = 
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
         # spawn: workers start clean (no inherited threads of the oracle's thread pool)
-        with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
+                                 initializer=warm_up, initargs=(methods,)) as pool:
             futures = {pool.submit(run_job, *args(job)): i for i, job in enumerate(jobs)}
             results: list[dict[str, Any] | None] = [None] * len(jobs)
             for fut in as_completed(futures):
@@ -218,7 +232,7 @@ def execute(datasets: Sequence[Dataset], jobs: Sequence[Job], *, workers: int = 
 
 
 def _execute_dask(address: str, by_name: dict[str, Dataset], jobs: Sequence[Job],
-                  bar: Any) -> list[dict[str, Any]]:
+                  methods: Sequence[str], bar: Any) -> list[dict[str, Any]]:
     try:
         from distributed import Client, as_completed
     except ImportError:
@@ -228,6 +242,7 @@ def _execute_dask(address: str, by_name: dict[str, Dataset], jobs: Sequence[Job]
     except (OSError, TimeoutError) as exc:
         raise GcsPlannerError(f"--scheduler {address}: cannot connect ({exc}); is the scheduler running?") from None
     with client:
+        client.run(warm_up, methods)
         # each matrix travels to the cluster once, not once per job
         dists = {name: client.scatter(ds.dist) for name, ds in by_name.items()}
         futures = [client.submit(run_job, dists[j.dataset], by_name[j.dataset].n_vehicles,
