@@ -36,7 +36,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from gcs_planner.atomic import write_text_atomic  # noqa: E402
-from gcs_planner.oracle import _legs, compute_oracle  # noqa: E402
+from gcs_planner.oracle import compute_oracle  # noqa: E402
 from gcs_planner.space import ConfigSpace, build_space  # noqa: E402
 from gcs_planner.terrain import load_terrain  # noqa: E402
 
@@ -155,7 +155,7 @@ def run_case(space: ConfigSpace, n_tasks: int, *, repeats: int, scipy_repeats: i
     g = space.graph
     t_scipy, c_scipy, (ref, _) = timed(
         lambda: dijkstra(g, indices=orc.cells, return_predecessors=True), scipy_repeats)
-    legs = _legs(space, pts, orc.cells)
+    legs = orc.legs_m
     grid = orc.dist - legs[:, None] - legs[None, :]
     off = ~np.eye(m, dtype=bool)
     assert np.allclose(grid[off], ref[:, orc.cells][off], rtol=1e-9), "oracle != scipy"

@@ -159,6 +159,10 @@ class DistanceOracle:
     space : ConfigSpace
     cells : ndarray (M,) of int64
         Graph node (cell) each point snaps to.
+    points_z_m : ndarray (M,)
+        Flight altitude AMSL at each exact point (:meth:`ConfigSpace.point_altitude_m`).
+    legs_m : ndarray (M,)
+        3D length from each exact point to its cell centre, part of every ``dist`` entry.
     rank : ndarray (M,) of int64
         Position of each point in the search order: the path of a pair is stored as found
         by the search from its lower-ranked point.
@@ -171,6 +175,8 @@ class DistanceOracle:
     dist: np.ndarray
     space: ConfigSpace
     cells: np.ndarray
+    points_z_m: np.ndarray
+    legs_m: np.ndarray
     rank: np.ndarray
     pair_nodes: np.ndarray = field(repr=False)    # node paths of rank pairs a < b, joined
     pair_offsets: np.ndarray = field(repr=False)  # (M (M - 1) / 2 + 1,) into pair_nodes
@@ -201,8 +207,7 @@ class DistanceOracle:
             For ``i == j`` a single row.
         """
         ends = np.array([i, j])
-        exact = np.column_stack([self.points_xy[ends],
-                                 self.space.point_altitude_m(*self.points_xy[ends].T)])
+        exact = np.column_stack([self.points_xy[ends], self.points_z_m[ends]])
         if i == j:
             return exact[:1]
         row, col = self.space.cell_of(self.cell_path(i, j))
@@ -338,15 +343,15 @@ def compute_oracle(space: ConfigSpace, points_xy: np.ndarray, names: Sequence[st
         raise ValueError(f"{len(names)} names for {len(points_xy)} points")
     m = len(points_xy)
     cells = _snap(space, points_xy, names)
-    legs = _legs(space, points_xy, cells)
+    points_z, legs = _ends(space, points_xy, cells)
 
     cache_path = cache_dir() / f"oracle-{_cache_key(space, points_xy)}.npz" if cache else None
     if cache_path is not None:
         hit = _load(cache_path, points_xy)
         if hit is not None:
             return DistanceOracle(names=names, points_xy=points_xy, space=space,
-                                  from_cache=True, **{k: v for k, v in hit.items()
-                                                      if k != "points_xy"})
+                                  points_z_m=points_z, legs_m=legs, from_cache=True,
+                                  **{k: v for k, v in hit.items() if k != "points_xy"})
 
     move_mask = space.move_mask.ravel()
     step, horizontal_sq = space.move_steps
@@ -392,7 +397,8 @@ def compute_oracle(space: ConfigSpace, points_xy: np.ndarray, names: Sequence[st
         _store(cache_path, dist=dist, cells=cells, rank=rank, pair_nodes=pair_nodes,
                pair_offsets=pair_offsets, points_xy=points_xy)
     return DistanceOracle(names=names, points_xy=points_xy, dist=dist, space=space, cells=cells,
-                          rank=rank, pair_nodes=pair_nodes, pair_offsets=pair_offsets)
+                          points_z_m=points_z, legs_m=legs, rank=rank, pair_nodes=pair_nodes,
+                          pair_offsets=pair_offsets)
 
 
 def search_order(points_xy: np.ndarray) -> np.ndarray:
@@ -407,9 +413,11 @@ def search_order(points_xy: np.ndarray) -> np.ndarray:
     return np.argsort(-spread, kind="stable")
 
 
-def _legs(space: ConfigSpace, points_xy: np.ndarray, cells: np.ndarray) -> np.ndarray:
-    """3D length from each exact point to the centre of its cell."""
+def _ends(space: ConfigSpace, points_xy: np.ndarray,
+          cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Flight altitude at each exact point and its 3D leg to the centre of its cell."""
     row, col = space.cell_of(cells)
     cx, cy = space.terrain.xy(row, col)
-    dz = space.point_altitude_m(points_xy[:, 0], points_xy[:, 1]) - space.altitude_m[row, col]
-    return np.sqrt((points_xy[:, 0] - cx) ** 2 + (points_xy[:, 1] - cy) ** 2 + dz ** 2)
+    z = space.point_altitude_m(points_xy[:, 0], points_xy[:, 1])
+    dz = z - space.altitude_m[row, col]
+    return z, np.sqrt((points_xy[:, 0] - cx) ** 2 + (points_xy[:, 1] - cy) ** 2 + dz ** 2)

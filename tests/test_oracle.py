@@ -106,6 +106,7 @@ def test_exact_points_add_their_legs_to_the_cell_centres() -> None:
     orc = compute_oracle(space, pts, names(3))
     c = points((1, 1), (8, 5), (8, 5))
     legs = np.linalg.norm(pts - c, axis=1)
+    assert np.allclose(orc.legs_m, legs)
     assert orc.dist[0, 1] == pytest.approx(legs[0] + octile(7, 4) + legs[1])
     assert orc.dist[1, 2] == pytest.approx(legs[1] + legs[2])  # through their common centre
     assert np.all(np.diag(orc.dist) == 0)
@@ -177,7 +178,7 @@ def test_rugged_terrain_matches_scipy_and_paths_are_flyable(connectivity: int) -
     orc = compute_oracle(space, pts, names(len(pts)), workers=2)
     assert np.array_equal(orc.dist, orc.dist.T)
     grid = dijkstra(space.graph, indices=orc.cells)[:, orc.cells]
-    leg = oracle_mod._legs(space, pts, orc.cells)
+    leg = orc.legs_m
     off = ~np.eye(len(pts), dtype=bool)
     assert np.allclose((orc.dist - leg[:, None] - leg[None, :])[off], grid[off], rtol=1e-12)
     for i in range(len(pts)):
