@@ -24,6 +24,7 @@ import math
 import os
 import sys
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -83,6 +84,7 @@ class PlanResult:
     routes: list[StitchedRoute]
     missions: list[VehicleMission]
     delays_s: dict[str, float]
+    layers_m: dict[str, float]      # altitude layer of each deconflicted vehicle
     report: CheckReport
     closed: bool
     fly_home: bool
@@ -166,25 +168,61 @@ def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | N
     # ending in RTL gets the terrain-safe home leg as waypoints even when the routes were
     # optimised open (it then just does not count in J).
     fly_home = closed or end == "rtl"
-    routes = stitch_routes(oracle, space, solution, mission, closed=fly_home, terrain=native,
-                           follow_terrain=frame == "terrain")
+
+    def stitched(layers_m: dict[str, float] | None = None) -> tuple[list, list]:
+        routes = stitch_routes(oracle, space, solution, mission, closed=fly_home,
+                               terrain=native, follow_terrain=frame == "terrain",
+                               layers_m=layers_m)
+        missions = [VehicleMission(name=r.vehicle.name, vehicle=r.vehicle,
+                                   items=route_items(r.waypoints, frame=frame, end=end,
+                                                     speed_mps=r.vehicle.speed_mps))
+                    for r in routes]
+        return routes, missions
+
+    routes, missions = stitched()
     lap("stitch")
-    missions = []
-    for route in routes:
-        v = route.vehicle
-        items = route_items(route.waypoints, frame=frame, end=end, speed_mps=v.speed_mps)
-        missions.append(VehicleMission(name=v.name, items=items, vehicle=v))
     report = run_checks(missions, native, mission)
     delays = {v.name: float(v.start_delay_s) for v in mission.vehicles}
+    layers: dict[str, float] = {}
     if deconflict_mode is not None and report.failed("separation"):
         _log(f"separation conflicts: deconflicting by {deconflict_mode}")
-        missions, delays = deconflict(missions, native, mission, deconflict_mode)
+        resolved, delays = deconflict(missions, native, mission, deconflict_mode)
+        if deconflict_mode == "layers":
+            # A layer shifts every altitude, which may break max_agl_m where the route was
+            # already high over a valley: re-stitch those vehicles on their layer instead.
+            layers = layer_offsets(missions, resolved)
+            routes, missions = stitched(layers)
+        else:
+            missions = resolved
         report = run_checks(missions, native, mission)
     lap("checks")
     return PlanResult(mission=mission, terrain=native, space=space, oracle=oracle,
                       solution=solution, routes=routes,
-                      missions=missions, delays_s=delays, report=report, closed=closed,
-                      fly_home=fly_home, timings_s=timings)
+                      missions=missions, delays_s=delays, layers_m=layers, report=report,
+                      closed=closed, fly_home=fly_home, timings_s=timings)
+
+
+def layer_offsets(before: Sequence[VehicleMission],
+                  after: Sequence[VehicleMission]) -> dict[str, float]:
+    """Altitude layer (m) that :func:`gcs_planner.checks.deconflict` gave each vehicle.
+
+    Read from the first go-to item (take-off or waypoint) after home, which ``layers``
+    raises like every flown altitude.
+    """
+    from . import items as mi
+
+    def first_alt(vm: VehicleMission) -> float | None:
+        for it in vm.items[1:]:
+            if it.command in (mi.CMD_NAV_TAKEOFF, mi.CMD_NAV_WAYPOINT):
+                return float(it.alt_m)
+        return None
+
+    out = {}
+    for old, new in zip(before, after):
+        a, b = first_alt(old), first_alt(new)
+        if a is not None and b is not None and abs(b - a) > 1e-3:
+            out[new.name] = round(b - a, 3)
+    return out
 
 
 def _summary(result: PlanResult, out: Path, *, method: str, seed: int, frame: str, end: str,
@@ -206,6 +244,7 @@ def _summary(result: PlanResult, out: Path, *, method: str, seed: int, frame: st
             "waypoint_count": len(route.waypoints), "item_count": len(vm.items),
             "min_clearance_m": _num(route.min_clearance_m), "max_agl_m": _num(route.max_agl_m),
             "start_delay_s": result.delays_s.get(v.name, 0.0),
+            "layer_m": result.layers_m.get(v.name, 0.0),
         })
     return {
         "format": PLAN_FORMAT, "version": PLAN_VERSION, "name": m.name,

@@ -45,7 +45,7 @@ only upward and never above ``max_agl_m``:
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -167,23 +167,26 @@ class FlightEnvelope:
         Legs are flown at a height above ground interpolated between the waypoints (MAVLink
         terrain frame): clearance and AGL hold by construction, only obstacles and the
         ceiling (``h + H_safety`` along the leg) constrain a leg.
+    layer_m : float
+        An altitude layer above ``H_safety`` (separation by altitude): the vehicle flies at
+        ``h + H_safety + layer_m`` and the floor rises with it; ``max_agl_m`` stays.
     """
 
     def __init__(self, space: ConfigSpace, *, terrain: Terrain | None = None,
                  max_agl_m: float = 120.0, tolerance_m: float = CLEARANCE_TOLERANCE_M,
                  no_fly_xy: Sequence[np.ndarray] = (), raise_agl_m: float | None = None,
-                 follow_terrain: bool = False) -> None:
+                 follow_terrain: bool = False, layer_m: float = 0.0) -> None:
         self.space = space
         self.follow_terrain = bool(follow_terrain)
         self.terrain = terrain if terrain is not None else space.terrain
-        self.safety_height_m = float(space.safety_height_m)
+        self.safety_height_m = float(space.safety_height_m) + float(layer_m)
         self.floor_m = self.safety_height_m - float(tolerance_m)
         self.max_agl_m = float(max_agl_m) - AGL_MARGIN_M
         if self.max_agl_m <= self.safety_height_m:
             raise PlanningError(
-                f"max_agl_m ({max_agl_m:g} m) must exceed safety_height_m "
-                f"({self.safety_height_m:g} m) by more than {AGL_MARGIN_M} m: raise max_agl_m "
-                "or lower safety_height_m in the mission file")
+                f"max_agl_m ({max_agl_m:g} m) must exceed the flight height "
+                f"({self.safety_height_m:g} m: safety_height_m plus any altitude layer) by "
+                f"more than {AGL_MARGIN_M} m: raise max_agl_m or lower safety_height_m")
         self.ceiling_amsl_m = (math.inf if space.ceiling_amsl_m is None
                                else float(space.ceiling_amsl_m))
         if raise_agl_m is None:
@@ -476,7 +479,8 @@ def stitch_routes(oracle: DistanceOracle, space: ConfigSpace, solution: Solution
                   mission: Mission, *, closed: bool, terrain: Terrain | None = None,
                   tolerance_m: float = CLEARANCE_TOLERANCE_M,
                   raise_agl_m: float | None = None,
-                  follow_terrain: bool = False) -> list[StitchedRoute]:
+                  follow_terrain: bool = False,
+                  layers_m: Mapping[str, float] | None = None) -> list[StitchedRoute]:
     """Turn a solution's routes into terrain-safe waypoints, one route per vehicle.
 
     Parameters
@@ -500,6 +504,9 @@ def stitch_routes(oracle: DistanceOracle, space: ConfigSpace, solution: Solution
         See :class:`FlightEnvelope`.  With ``follow_terrain`` (missions in the terrain
         frame) every waypoint is at ``h + H_safety`` and only obstacles and the ceiling
         bound a leg, so far fewer waypoints are needed.
+    layers_m : mapping of vehicle name to metres, optional
+        Altitude layers (deconfliction): that vehicle flies ``layer`` higher, its floor
+        raised with it, under the same ``max_agl_m``.
 
     Returns
     -------
@@ -514,9 +521,16 @@ def stitch_routes(oracle: DistanceOracle, space: ConfigSpace, solution: Solution
     from .mission import no_fly_xy
 
     zones = [poly for _, poly in no_fly_xy(mission, space.terrain)]
-    env = FlightEnvelope(space, terrain=terrain, max_agl_m=mission.max_agl_m,
-                         tolerance_m=tolerance_m, no_fly_xy=zones,
-                         raise_agl_m=raise_agl_m, follow_terrain=follow_terrain)
+    envelopes: dict[float, FlightEnvelope] = {}
+
+    def envelope(layer_m: float) -> FlightEnvelope:
+        if layer_m not in envelopes:
+            envelopes[layer_m] = FlightEnvelope(
+                space, terrain=terrain, max_agl_m=mission.max_agl_m, tolerance_m=tolerance_m,
+                no_fly_xy=zones, raise_agl_m=raise_agl_m, follow_terrain=follow_terrain,
+                layer_m=layer_m)
+        return envelopes[layer_m]
+
     K = len(mission.vehicles)
     names = [f"start of {v.name}" for v in mission.vehicles] + [t.name for t in mission.tasks]
     out = []
@@ -525,9 +539,11 @@ def stitch_routes(oracle: DistanceOracle, space: ConfigSpace, solution: Solution
         tasks = [names[t] for t in route]
         nodes = [k, *route, *([k] if closed and route else [])]
         label = f"vehicle '{vehicle.name}'"
+        layer_m = float((layers_m or {}).get(vehicle.name, 0.0))
+        env = envelope(layer_m)
         if len(nodes) < 2:
             xyz = np.asarray(oracle.points_xy[k:k + 1], dtype=np.float64)
-            z = space.point_altitude_m(xyz[:, 0], xyz[:, 1])
+            z = space.point_altitude_m(xyz[:, 0], xyz[:, 1]) + layer_m
             path = np.column_stack([xyz, z])
             keep, alts = [0], [float(z[0])]
             anchors = np.array([0])
@@ -535,7 +551,7 @@ def stitch_routes(oracle: DistanceOracle, space: ConfigSpace, solution: Solution
             path, anchors = _dense_route(oracle, nodes)
             ground = env.terrain.height(path[:, 0], path[:, 1])
             z = (ground + env.safety_height_m if follow_terrain
-                 else _lift(env, path[:, :2], path[:, 2]))
+                 else _lift(env, path[:, :2], path[:, 2] + layer_m))
             keep, alts = _simplify(env, path[:, :2], z, ground, anchors, label)
         out.append(_route(env, vehicle, tasks, path, keep, alts, anchors, nodes, names, K))
     return out

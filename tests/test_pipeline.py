@@ -299,3 +299,44 @@ def test_bad_options_exit_2(tmp_path, args, needle):
     rc, _, err = plan(str(DEMO), "--out", str(tmp_path / "o"), *args)
     assert rc == 2 and needle in err
     assert not (tmp_path / "o").exists()
+
+
+def converging_mission(tmp_path: Path) -> Path:
+    """Two vehicles 40 m apart flying 3 km north to tasks 20 m apart (alpha 0: one each)."""
+    def edit(doc):
+        a = doc["vehicles"][0]
+        dlon = 40.0 / (111_320.0 * float(np.cos(np.radians(a["lat"]))))
+        doc["alpha"] = 0.0
+        doc["vehicles"] = [a, {**a, "name": "uav2", "lon": a["lon"] + dlon, "sysid": 2}]
+        doc["tasks"] = [{"name": "west", "lat": a["lat"] + 0.027, "lon": a["lon"] + 0.25 * dlon},
+                        {"name": "east", "lat": a["lat"] + 0.027, "lon": a["lon"] + 0.75 * dlon}]
+        doc["no_fly"] = []
+    return mission_copy(tmp_path, edit)
+
+
+def test_deconflict_layers_restitches_the_raised_vehicle(tmp_path, mission):
+    path = converging_mission(tmp_path)
+    rc, stdout, _ = plan(str(path), "--out", str(tmp_path / "a"), "--end", "none")
+    assert rc == 1 and "separation" in stdout
+    out = tmp_path / "b"
+    rc, _, err = plan(str(path), "--out", str(out), "--end", "none", "--deconflict", "layers")
+    assert rc == 0, err
+    doc = json.loads((out / "plan.json").read_text())
+    layers = sorted(v["layer_m"] for v in doc["vehicles"])
+    assert layers[0] == 0 and layers[1] >= mission.min_vertical_m
+    raised = next(v for v in doc["vehicles"] if v["layer_m"] > 0)
+    assert raised["min_clearance_m"] >= mission.safety_height_m + layers[1] - 0.5
+    assert raised["max_agl_m"] <= mission.max_agl_m
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        assert main(["check", str(out), "--no-plots"]) == 0
+
+
+def test_layer_offsets_are_read_from_the_raised_items():
+    from gcs_planner.checks import VehicleMission
+    from gcs_planner.pipeline import layer_offsets
+
+    def vm(name, alt):
+        return VehicleMission(name, [mi.MissionItem(0, 0, mi.CMD_NAV_WAYPOINT, 36.6, -84.2, 500),
+                                     mi.MissionItem(1, 3, mi.CMD_NAV_TAKEOFF, 36.6, -84.2, alt)])
+
+    assert layer_offsets([vm("a", 40), vm("b", 40)], [vm("a", 40), vm("b", 60)]) == {"b": 20.0}

@@ -203,3 +203,15 @@ def test_too_low_agl_limit_is_a_planning_error():
     _, space, oracle, mission, sol = setup(elev, [(30, 5), (30, 75)], max_agl=40.2)
     with pytest.raises(PlanningError, match="max_agl_m"):
         stitch_routes(oracle, space, sol, mission, closed=False)
+
+
+def test_altitude_layer_raises_the_floor_under_the_same_agl_limit():
+    elev = ridge_terrain()
+    _, space, oracle, mission, sol = setup(elev, [(30, 5), (10, 75), (50, 70)])
+    (base,) = stitch_routes(oracle, space, sol, mission, closed=False)
+    (high,) = stitch_routes(oracle, space, sol, mission, closed=False, layers_m={"uav0": 20.0})
+    c = fly(elev, high)
+    clearance = c[:, 2] - c[:, 3]
+    assert clearance.min() >= H_M + 20.0 - CLEARANCE_TOLERANCE_M - 1e-6
+    assert clearance.max() <= 120.0
+    assert high.waypoints[-1].alt_amsl_m >= base.waypoints[-1].alt_amsl_m + 20.0 - 1e-6
