@@ -20,10 +20,12 @@ digest of the configuration space and the points, so re-planning the same missio
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import io
 import os
 import sys
+import zipfile
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass, field
@@ -38,6 +40,7 @@ from .progress import Progress
 from .space import ConfigSpace
 
 _CACHE_VERSION = "oracle-v1"
+CACHE_LIMIT_BYTES = 2 << 30  # oldest-used oracles are dropped beyond this
 
 
 @njit(cache=True, nogil=True)
@@ -271,25 +274,36 @@ def _unreachable(space: ConfigSpace, cells: np.ndarray, names: Sequence[str]) ->
 
 
 def _load(path: Path, points_xy: np.ndarray) -> dict[str, np.ndarray] | None:
+    """A cached oracle's arrays, or None when missing, damaged or for other points."""
     try:
         with np.load(path) as data:
             arrays = {k: data[k] for k in ("dist", "cells", "rank", "pair_nodes",
                                            "pair_offsets", "points_xy")}
-    except (OSError, ValueError, KeyError):
-        return None  # missing or damaged: recompute and overwrite
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
+        return None  # recompute and overwrite
     if arrays["points_xy"].shape != points_xy.shape or \
             not np.array_equal(arrays["points_xy"], points_xy):
         return None
+    with contextlib.suppress(OSError):  # mark it recently used (see _store)
+        os.utime(path)
     return arrays
 
 
 def _store(path: Path, **arrays: np.ndarray) -> None:
+    """Write one oracle atomically, then drop the least recently used beyond the limit."""
     buf = io.BytesIO()
     np.savez(buf, **arrays)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         write_bytes_atomic(path, buf.getvalue())
-    except OSError as exc:  # a read-only cache must not stop a plan
+        files = sorted(path.parent.glob("oracle-*.npz"), key=lambda f: f.stat().st_mtime,
+                       reverse=True)
+        total = 0
+        for f in files:
+            total += f.stat().st_size
+            if total > CACHE_LIMIT_BYTES and f != path:
+                f.unlink(missing_ok=True)
+    except OSError as exc:  # a read-only or full cache must not stop a plan
         print(f"gcs-planner: could not write oracle cache {path}: {exc}", file=sys.stderr)
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -283,3 +284,18 @@ def test_shipped_dem_end_to_end(repo_root: Path) -> None:
     for i, j in [(0, 3), (3, 0), (1, 2)]:
         assert_flyable_path(orc, i, j)
         assert (orc.path(i, j)[:, 2] <= 1000 + 1e-9).all()
+
+
+def test_cache_drops_the_least_recently_used_beyond_its_limit(monkeypatch, private_cache) -> None:
+    space = rugged_space()
+    sets = [free_points(space, 5, seed=s) for s in (10, 11, 12)]
+    compute_oracle(space, sets[0], names(5))
+    (first,) = private_cache.glob("oracle-*.npz")
+    monkeypatch.setattr(oracle_mod, "CACHE_LIMIT_BYTES", int(first.stat().st_size * 2.5))
+    compute_oracle(space, sets[1], names(5))
+    os.utime(first, (1, 1))  # long unused ...
+    compute_oracle(space, sets[1], names(5))  # ... while this hit marks the second as used
+    compute_oracle(space, sets[2], names(5))
+    assert len(list(private_cache.glob("oracle-*.npz"))) == 2 and not first.exists()
+    assert compute_oracle(space, sets[1], names(5)).from_cache
+    assert compute_oracle(space, sets[2], names(5)).from_cache
