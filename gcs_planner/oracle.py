@@ -347,13 +347,13 @@ def compute_oracle(space: ConfigSpace, points_xy: np.ndarray, names: Sequence[st
 
     Notes
     -----
-    M - 1 single-source Dijkstra searches (point ``i`` targets ``j > i``) with a bucket
-    queue, each stopped once its targets are settled: O(M (E + L / w)) for the longest
-    distance L and the lightest move w, in the worst case.
+    M - 1 single-source Dijkstra searches (each targets the points after it in
+    :func:`search_order`) with a bucket queue, each stopped once its targets are settled:
+    O(M (E + L / w)) for the longest distance L and the lightest move w, in the worst case.
     """
     points_xy = np.ascontiguousarray(points_xy, dtype=np.float64).reshape(-1, 2)
     names = list(names)
-    if len(names) != len(points_xy):
+    if len(names) != len(points_xy) or not names:
         raise ValueError(f"{len(names)} names for {len(points_xy)} points")
     m = len(points_xy)
     cells = _snap(space, points_xy, names)
@@ -375,7 +375,7 @@ def compute_oracle(space: ConfigSpace, points_xy: np.ndarray, names: Sequence[st
     width = float(space.terrain.cell_m) * (1.0 - 1e-9)
     free_alt = altitude[~space.blocked.ravel()]
     rise = float(free_alt.max() - free_alt.min()) if free_alt.size else 0.0
-    n_buckets = int(np.sqrt(horizontal_sq.max() + rise * rise) / width) + 2
+    n_buckets = int(np.sqrt(horizontal_sq.max() + rise * rise) / width) + 3  # 1 spare
     max_entries = int(np.bitwise_count(move_mask).sum()) + 1
     order = search_order(points_xy)
     rank = np.argsort(order)
