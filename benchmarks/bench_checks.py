@@ -68,7 +68,7 @@ def naive_conflict_pairs(paths, delays, sep, vert, step=0.5) -> set[tuple[str, s
                         float(np.interp(tt, p.t_s, p.z_m)), air))
         for i, j in combinations(range(len(paths)), 2):
             a, b = pos[i], pos[j]
-            if ((a[3] or b[3]) and math.hypot(a[0] - b[0], a[1] - b[1]) < sep
+            if (a[3] and b[3] and math.hypot(a[0] - b[0], a[1] - b[1]) < sep
                     and abs(a[2] - b[2]) < vert):
                 out.add((paths[i].name, paths[j].name))
         t += step

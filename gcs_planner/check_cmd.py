@@ -66,10 +66,10 @@ def run(args: argparse.Namespace) -> int:
     from .mission import load_mission
     from .terrain import load_terrain
 
-    for name in ("min_clearance", "tolerance", "task_radius", "time_step"):
+    for name, zero_ok in (("min_clearance", True), ("tolerance", True),
+                          ("task_radius", False), ("time_step", False)):
         value = getattr(args, name)
-        if value is not None and not (math.isfinite(value) and (value > 0 or name in (
-                "min_clearance", "tolerance") and value >= 0)):
+        if value is not None and not (math.isfinite(value) and (value > 0 or zero_ok and value == 0)):
             raise MissionError(f"--{name.replace('_', '-')} {value}: give a positive number "
                                "of metres (seconds for --time-step)")
     targets = [Path(t) for t in args.targets]

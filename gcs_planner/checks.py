@@ -186,8 +186,8 @@ def _cruise_min(path: FlownPath, values: np.ndarray) -> float:
 
 
 def _cruise_mask(path: FlownPath) -> np.ndarray:
-    """Samples on which clearance is held: everything but the takeoff climb and landing."""
-    return ~np.isin(path.seg_kind[path.seg], (CLIMB, DESCENT))
+    """Samples on which clearance is held: in the air, but not the takeoff climb or landing."""
+    return path.airborne & ~np.isin(path.seg_kind[path.seg], (CLIMB, DESCENT))
 
 
 class _Context:

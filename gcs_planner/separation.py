@@ -18,9 +18,10 @@ sampled densely in space and parameterised in time:
 
 Separation flies every vehicle on a common clock (each takes off at its start delay) and finds
 every pair closer than ``min_separation_m`` horizontally while closer than ``min_vertical_m``
-vertically, with at least one of them airborne.  Positions are sampled on a time grid
-(0.5 s by default) and, between two grid times, both vehicles move linearly, so the closest
-horizontal approach within each step is solved exactly rather than sampled.
+vertically while both are airborne (a vehicle parked on its pad, before its start delay or
+after landing, is no traffic: pad spacing is the launch crew's).  Positions are sampled on a
+time grid (0.5 s by default) and, between two grid times, both vehicles move linearly, so the
+closest horizontal approach within each step is solved exactly rather than sampled.
 """
 
 from __future__ import annotations
@@ -505,7 +506,7 @@ def _pair_conflicts(a: _State, b: _State, grid: np.ndarray, min_separation_m: fl
     s = np.clip(s, 0.0, 1.0)
     hmin = np.hypot(rx[:-1] + s * dx, ry[:-1] + s * dy)
     vmin = np.where(rz[:-1] * rz[1:] <= 0, 0.0, np.minimum(np.abs(rz[:-1]), np.abs(rz[1:])))
-    air = a.airborne[:-1] | a.airborne[1:] | b.airborne[:-1] | b.airborne[1:]
+    air = (a.airborne[:-1] | a.airborne[1:]) & (b.airborne[:-1] | b.airborne[1:])
     bad = (hmin < min_separation_m) & (vmin < min_vertical_m) & air
     if not bad.any():
         return []
@@ -539,7 +540,7 @@ def find_conflicts(paths: Sequence[FlownPath], delays_s: Sequence[float], *,
         Start delay of each vehicle (its takeoff begins at this time).
     min_separation_m, min_vertical_m : float
         A conflict is a horizontal distance below ``min_separation_m`` *and* a vertical one
-        below ``min_vertical_m``, with at least one of the two airborne.
+        below ``min_vertical_m``, with both airborne.
     time_step_s : float
         Grid step of the common clock.  Within a step both vehicles move linearly and the
         closest horizontal approach is solved in closed form, so fast crossings are not
@@ -667,21 +668,24 @@ def _delays(vms: list[VehicleMission], paths: list[FlownPath], base: list[float]
             vert: float, step_s: float, delay_step_s: float) -> list[float]:
     delays = list(base)
     for i in range(1, len(vms)):
-        others = paths[:i]
-        horizon = max(d + p.duration_s for p, d in zip(others, delays[:i])) + delay_step_s
+        others = list(zip(paths[:i], delays[:i]))
+        horizon = max(d + p.duration_s for p, d in others) + delay_step_s
         d = base[i]
         while True:
-            trial = delays[:i] + [d]
-            grid = _grid(paths[: i + 1], trial, step_s)
+            grid = _grid([p for p, _ in others] + [paths[i]], [dj for _, dj in others] + [d],
+                         step_s)
             me = _state(paths[i], d, grid)
-            if not any(_pair_conflicts(_state(p, dj, grid), me, grid, sep, vert)
-                       for p, dj in zip(others, delays[:i])):
+            found = [c for p, dj in others
+                     for c in _pair_conflicts(_state(p, dj, grid), me, grid, sep, vert)]
+            if not found:
                 break
             d += delay_step_s
             if d > horizon + base[i]:
+                c = found[0]
                 raise PlanningError(
                     f"vehicle {vms[i].name}: no start delay up to {horizon:.0f} s keeps it "
-                    "clear of the vehicles before it (one ends its mission airborne on its "
-                    "path?); try --deconflict layers")
+                    f"clear of {c.a}: they still meet {c.horizontal_m:.0f} m apart at "
+                    f"t = {c.t_closest_s:.0f} s ({c.a} flying to item {c.seq_a}, "
+                    f"{c.b} to item {c.seq_b}); move a start or try --deconflict layers")
         delays[i] = d
     return delays

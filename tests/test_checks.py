@@ -11,7 +11,7 @@ import pytest
 
 from gcs_planner import items as mi
 from gcs_planner.checks import VehicleMission, deconflict, run_checks
-from gcs_planner.errors import DemError, MissionError
+from gcs_planner.errors import DemError, MissionError, PlanningError
 from gcs_planner.mission import Mission, NoFlyZone, Task, Vehicle
 from gcs_planner.separation import find_conflicts, fly_mission
 from gcs_planner.terrain import Terrain
@@ -345,3 +345,27 @@ def test_report_text_and_json():
     assert data["vehicles"][0]["name"] == "uav1"
     bad = [f for f in data["findings"] if f["status"] == "fail"]
     assert bad[0]["check"] == "clearance" and bad[0]["item"] == 3
+
+
+def test_side_by_side_takeoff_needs_a_delay_not_a_layer():
+    t = terrain_of(flat())
+    a = mission_items(t, (1000, 1000), [(1000, 200, 40)])
+    b = mission_items(t, (1010, 1000), [(1010, 1800, 40)])
+    missions = [VehicleMission("a", a), VehicleMission("b", b)]
+    m = mission_of(vehicles=(Vehicle("a", 0, 0), Vehicle("b", 0, 0)))
+    fails = run_checks(missions, t, m).failed("separation")
+    assert fails and fails[0].time_s < 1.0          # both climbing side by side at t = 0
+    with pytest.raises(PlanningError, match="deconflict delay"):
+        deconflict(missions, t, m, mode="layers")
+    fixed, delays = deconflict(missions, t, m, mode="delay")
+    assert delays == {"a": 0.0, "b": 10.0}
+    assert run_checks(fixed, t, m).passed
+
+
+def test_a_parked_vehicle_is_no_traffic():
+    t = terrain_of(flat())
+    flying = mission_items(t, (1000, 1000), [(1000, 200, 40)])
+    parked = mission_items(t, (1010, 1000), [], end=None)[:1]     # home only: nothing to fly
+    m = mission_of(vehicles=(Vehicle("a", 0, 0), Vehicle("b", 0, 0)))
+    report = run_checks([VehicleMission("a", flying), VehicleMission("b", parked)], t, m)
+    assert report.passed, report.to_text()
