@@ -189,6 +189,21 @@ def test_rugged_terrain_matches_scipy_and_paths_are_flyable(connectivity: int) -
         assert np.array_equal(orc.path(i, 0), orc.path(0, i)[::-1])
 
 
+@pytest.mark.parametrize("connectivity", [8, 16])
+def test_steep_terrain_stays_exact(connectivity: int) -> None:
+    # Moves up to ~40x the lightest one: many buckets in flight, many re-pushed nodes.
+    rng = np.random.default_rng(connectivity)
+    space = build_space(terrain(rng.uniform(0, 2000, size=(30, 30))), safety_height_m=40,
+                        connectivity=connectivity)
+    pts = free_points(space, 10, seed=3)
+    orc = compute_oracle(space, pts, names(len(pts)), cache=False)
+    grid = dijkstra(space.graph, indices=orc.cells)[:, orc.cells]
+    off = ~np.eye(len(pts), dtype=bool)
+    want = grid + orc.legs_m[:, None] + orc.legs_m[None, :]
+    assert np.allclose(orc.dist[off], want[off], rtol=1e-12)
+    assert_flyable_path(orc, 0, len(pts) - 1)
+
+
 def test_single_worker_gives_the_same_result() -> None:
     space = rugged_space()
     pts = free_points(space, 8, seed=1)
