@@ -10,7 +10,8 @@ to), the position and the value against its limit:
 sanity     sequence numbers 0..n-1, supported commands and frames, finite values, lat/lon
            ranges, a home item, an altitude reference on every go-to item, the item count
            within the vehicle's ``capacity``
-home       item 0's altitude against the DEM under it (relative altitudes hang from it)
+home       item 0's altitude against the DEM under it (the autopilot measures relative
+           altitudes from where it arms: item 0 high above the ground fails)
 clearance  height above the terrain of every leg >= the minimum (default: the mission's
            H_safety minus a tolerance; paper Sec. III, z = h + H_safety); the takeoff climb
            and the landing descent are exempt
@@ -368,15 +369,28 @@ def _leg(path: FlownPath, g: int) -> str:
 
 
 def _home(ctx: _Context, vm: VehicleMission, path: FlownPath) -> None:
+    """Item 0's altitude against the DEM ground under it.
+
+    ArduPilot and PX4 measure relative altitudes from where the vehicle arms (its home is
+    reset then), i.e. from the ground at the launch point, not from item 0 of the file.  When
+    item 0 sits more than :data:`HOME_ALT_TOLERANCE_M` above the DEM ground, every
+    relative-frame item will be flown that much lower than the file (and the other checks)
+    assume: a failure.  Below the ground it will be flown higher: a warning (ceiling, max AGL).
+    """
     ground = path.ground_m[0]
     home = vm.items[0]
     where = (home.lat_deg, home.lon_deg)
     if not math.isfinite(ground):
         return  # coverage reports the hole under home
     diff = path.home_amsl_m - ground
-    status = "warn" if abs(diff) > HOME_ALT_TOLERANCE_M else "pass"
-    advice = ("; relative altitudes are measured from where the vehicle arms: check item 0"
-              if status == "warn" else "")
+    relative = any(it.frame in mi.RELATIVE_FRAMES for it in vm.items[1:])
+    status = "pass"
+    advice = ""
+    if relative and abs(diff) > HOME_ALT_TOLERANCE_M:
+        status = "fail" if diff > 0 else "warn"
+        advice = (f": relative altitudes are measured from where the vehicle arms, so it will "
+                  f"fly {abs(diff):.0f} m {'lower' if diff > 0 else 'higher'} than planned; set "
+                  "item 0 to the ground altitude of the launch point")
     ctx.add("home", status, vm.name, f"home altitude {path.home_amsl_m:.1f} m AMSL, DEM ground "
             f"{ground:.1f} m ({diff:+.1f} m){advice}", item=0, latlon=where, value=diff,
             limit=HOME_ALT_TOLERANCE_M)

@@ -127,6 +127,11 @@ def test_relative_altitudes_hang_from_the_home_item():
     assert report.paths["uav1"].z_m.max() == pytest.approx(300.0)
     assert [f.item for f in report.failed("clearance")] == [2]
     assert any(f.check == "home" and f.status == "warn" for f in report.findings)
+    # Item 0 above the ground: the vehicle arms on the ground and flies everything lower.
+    items[0] = replace(items[0], alt_m=320.0)
+    report = run_checks([VehicleMission("uav1", items)], t, mission_of())
+    assert [f.value for f in report.failed("home")] == [pytest.approx(20.0)]
+    assert "20 m lower" in report.failed("home")[0].message
 
 
 def test_low_waypoint_warns_ceiling_and_max_agl_fail():
