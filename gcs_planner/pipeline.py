@@ -144,6 +144,8 @@ def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | N
 
     if alpha is not None and not (math.isfinite(alpha) and 0.0 <= alpha <= 1.0):
         raise MissionError(f"--alpha {alpha}: must be a number in 0..1")
+    if time_limit is not None and not (math.isfinite(time_limit) and time_limit > 0):
+        raise MissionError(f"--time-limit {time_limit}: must be a positive number of seconds")
     alpha = mission.alpha if alpha is None else float(alpha)
     terrain = load_terrain(mission.dem_path, mission.resolution_m)
     # Legs are checked against the DEM at its native resolution, as `check` does.

@@ -420,6 +420,25 @@ def _lift(env: FlightEnvelope, xy: np.ndarray, z: np.ndarray) -> np.ndarray:
     return z + np.where(lift > 0, lift + 1e-3, 0.0)
 
 
+def _stuck(env: FlightEnvelope, a_xy: np.ndarray, za: float, b_xy: np.ndarray, zb: float,
+           label: str) -> str:
+    """Why not even one grid step of the path can be flown, as a one-line message."""
+    lat, lon = env.terrain.to_latlon(b_xy[0], b_xy[1])
+    where = f"{label}: no safe straight leg near lat {float(lat):.6f}, lon {float(lon):.6f}"
+    p = env.profile(a_xy[None], za, b_xy[None], zb)
+    if p.forbidden[0]:
+        why = "the path touches a blocked cell, a no-fly zone or a DEM hole there"
+    elif max(za, zb) > env.ceiling_amsl_m:
+        why = (f"holding {env.safety_height_m:g} m over the terrain there needs "
+               f"{max(za, zb):.0f} m AMSL, above the ceiling "
+               f"({env.ceiling_amsl_m:g} m); with resolution_m set, the planning grid may "
+               "smooth away peaks: plan at a finer resolution or raise the ceiling")
+    else:
+        why = (f"the terrain is steeper than max_agl_m ({env.max_agl_m + AGL_MARGIN_M:g} m) "
+               "allows with this safety height: raise max_agl_m or check the DEM")
+    return f"{where}: {why}"
+
+
 def _simplify(env: FlightEnvelope, xy: np.ndarray, z: np.ndarray, ground: np.ndarray,
               anchors: np.ndarray, label: str) -> tuple[list[int], list[float]]:
     """Greedy farthest-reach waypoint selection between consecutive anchors.
@@ -449,11 +468,7 @@ def _simplify(env: FlightEnvelope, xy: np.ndarray, z: np.ndarray, ground: np.nda
                     bad_j = int(js[n_ok])
                 k += _GALLOP_BATCH
             if best_j == a:
-                lat, lon = env.terrain.to_latlon(xy[a + 1, 0], xy[a + 1, 1])
-                raise PlanningError(
-                    f"{label}: no safe straight leg from the path near lat {float(lat):.6f}, "
-                    f"lon {float(lon):.6f}; the terrain there is steeper than max_agl_m allows "
-                    "with this safety_height_m: raise max_agl_m or check the DEM")
+                raise PlanningError(_stuck(env, xy[a], za, xy[a + 1], float(z[a + 1]), label))
             if bad_j is not None:
                 lo, hi = best_j, bad_j                     # lo feasible, hi not
                 while hi - lo > _WINDOW:                   # bisect down to a small window

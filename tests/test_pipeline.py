@@ -294,6 +294,7 @@ def test_failing_check_refuses_unless_forced(tmp_path):
 @pytest.mark.parametrize("args, needle", [
     (["--alpha", "1.5"], "--alpha"),
     (["--method", "nope"], "nope"),
+    (["--time-limit", "-1"], "--time-limit"),
 ])
 def test_bad_options_exit_2(tmp_path, args, needle):
     rc, _, err = plan(str(DEMO), "--out", str(tmp_path / "o"), *args)
