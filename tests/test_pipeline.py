@@ -341,3 +341,24 @@ def test_layer_offsets_are_read_from_the_raised_items():
                                      mi.MissionItem(1, 3, mi.CMD_NAV_TAKEOFF, 36.6, -84.2, alt)])
 
     assert layer_offsets([vm("a", 40), vm("b", 40)], [vm("a", 40), vm("b", 60)]) == {"b": 20.0}
+
+
+def test_files_load_in_mavproxy_and_mavsdk_as_planned(demo, mavsdk_plan_importer):
+    from pymavlink import mavwp
+
+    out, _ = demo
+    for v in VEHICLES:
+        ours = read_waypoints(out / f"{v}.waypoints")
+        loader = mavwp.MAVWPLoader()
+        assert loader.load(str(out / f"{v}.waypoints")) == len(ours)
+        for it, w in zip(ours, (loader.wp(i) for i in range(loader.count()))):
+            assert (w.seq, w.frame, w.command) == (it.seq, it.frame, it.command)
+            assert abs(w.x - it.lat_deg) <= 1e-8 and abs(w.y - it.lon_deg) <= 1e-8
+            assert w.z == pytest.approx(it.alt_m, abs=1e-6)
+        got = mavsdk_plan_importer(out / f"{v}.plan", "ardupilot").mission_items
+        # MAVSDK hands plannedHomePosition back as item 0 in the int frame (5).
+        assert [(g.seq, g.command) for g in got] == [(it.seq, it.command) for it in ours]
+        assert [g.frame for g in got[1:]] == [it.frame for it in ours[1:]]
+        for g, it in zip(got[1:], ours[1:]):
+            assert abs(g.x / 1e7 - it.lat_deg) <= 0.51e-7 and abs(g.y / 1e7 - it.lon_deg) <= 0.51e-7
+            assert g.z == pytest.approx(it.alt_m, abs=1e-3)
