@@ -229,3 +229,53 @@ def test_demo_plan_passes_every_check(repo_root, tmp_path, capsys, frame):
     assert sum(f["check"] == "tasks" and f["status"] == "pass" for f in data["findings"]) == 40
     assert sorted(p.name for p in out.glob("*.profile.png")) == [
         f"uav{i}.profile.png" for i in range(1, 5)]
+
+
+# -- a real geographic DEM (reprojected to UTM by load_terrain) --------------------------------
+
+def _fort_worth_copy(shared_dir: Path, dest: Path, fill: float) -> Path:
+    """The shared HydroSHEDS DEM with a 10 x 10 cell block around 32.672 N 97.332 W set to
+    ``fill`` (its nodata value, or 0 for a zero-filled void)."""
+    src = shared_dir / "dem" / "fort_worth_hydrosheds.tif"
+    with rasterio.open(src) as ds:
+        profile, elev = ds.profile, ds.read(1)
+        row, col = ds.index(-97.332, 32.672)
+    elev[row - 5:row + 5, col - 5:col + 5] = fill
+    with rasterio.open(dest, "w", **profile) as ds:
+        ds.write(elev, 1)
+    return dest
+
+
+def _fort_worth_leg(shared_dir: Path, tmp_path: Path) -> Path:
+    """Home at 32.672 N 97.40 W, a terrain-following leg (60 m) east across the block, LAND."""
+    t = load_terrain(shared_dir / "dem" / "fort_worth_hydrosheds.tif")
+    x, y = t.to_xy(np.array([32.672]), np.array([-97.40]))
+    ground = float(t.height(x, y)[0])
+    home = mi.MissionItem(0, mi.FRAME_GLOBAL, mi.CMD_NAV_WAYPOINT, 32.672, -97.40, ground,
+                          current=1)
+    agl = mi.FRAME_GLOBAL_TERRAIN_ALT
+    items = [home, mi.MissionItem(1, agl, mi.CMD_NAV_TAKEOFF, 0, 0, 60.0),
+             mi.MissionItem(2, agl, mi.CMD_NAV_WAYPOINT, 32.672, -97.26, 60.0),
+             mi.MissionItem(3, agl, mi.CMD_NAV_LAND)]
+    return write_waypoints(tmp_path / "uav1.waypoints", items)
+
+
+@pytest.mark.parametrize("fill", [-32768.0, 0.0])
+def test_holes_in_a_real_dem_fail_coverage(shared_dir, tmp_path, capsys, fill):
+    dem = _fort_worth_copy(shared_dir, tmp_path / "holey.tif", fill)
+    path = _fort_worth_leg(shared_dir, tmp_path)
+    code, out, _ = run_cli(capsys, path, "--dem", dem, "--min-clearance", 30, "--no-plots")
+    fails = [line.split()[1:4] for line in out.splitlines() if line.startswith("FAIL ")]
+    # Only the leg across the hole fails (the DEM around it is 147-298 m, never 0).
+    assert code == 1 and fails == [["coverage", "uav1", "2"]], out
+    intact = shared_dir / "dem" / "fort_worth_hydrosheds.tif"
+    code, out, _ = run_cli(capsys, path, "--dem", intact, "--min-clearance", 30, "--no-plots")
+    assert code == 0, out
+
+
+def test_real_dem_elsewhere_does_not_cover_the_mission(site, shared_dir, capsys):
+    path = write_waypoints(site / "uav1.waypoints", safe_items(site))   # Tennessee
+    code, _, err = run_cli(capsys, path, "--dem", shared_dir / "dem" / "fort_worth_hydrosheds.tif",
+                           "--min-clearance", 30)
+    assert code == 2 and len(err.splitlines()) == 1
+    assert "does not cover vehicle uav1 item 0" in err and "lat 32." in err
