@@ -160,7 +160,7 @@ def route_figure(mission: Any, oracle: Any, routes: Sequence[Sequence[int]],
         ax2.set_ylim(*view_y)
         fig.suptitle(title, fontsize=12)
         fig.tight_layout()
-        fig.savefig(path, dpi=110)
+        fig.savefig(path, dpi=90)
     finally:
         plt.close(fig)
     return Path(path)
