@@ -333,7 +333,7 @@ def run(args: argparse.Namespace) -> int:
     summary = _summary(result, out.resolve(), method=args.method, seed=args.seed,
                        frame=args.frame, end=args.end, forced=args.force and not passed)
     if not passed and not args.force:
-        sys.stdout.write(result.report.to_text())
+        sys.stdout.write(result.report.to_json() if args.json else result.report.to_text())
         n = len(result.report.failed())
         raise CheckFailed(f"{n} pre-flight check failure(s) (report above); nothing written "
                           f"to {out}; fix the mission, try --deconflict, or --force to write "
