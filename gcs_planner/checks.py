@@ -555,6 +555,19 @@ def _crossings(a: np.ndarray, b: np.ndarray, poly: np.ndarray) -> list[np.ndarra
     return out
 
 
+def _inside_length(a: np.ndarray, b: np.ndarray, ts: np.ndarray, poly: np.ndarray) -> float:
+    """Metres of the segment a->b inside the polygon, given its boundary crossings ``ts``.
+
+    The crossings cut the segment into pieces that are wholly inside or outside; the middle
+    of each piece says which.
+    """
+    cuts = np.unique(np.concatenate(([0.0, 1.0], ts)))
+    mids = 0.5 * (cuts[:-1] + cuts[1:])
+    pts = a + mids[:, None] * (b - a)
+    pieces = _inside(pts[:, 0], pts[:, 1], poly)
+    return float(np.sum((cuts[1:] - cuts[:-1])[pieces]) * np.hypot(*(b - a)))
+
+
 def _no_fly(ctx: _Context, path: FlownPath, zones: list[tuple[str, np.ndarray]]) -> None:
     """No waypoint inside a no-fly zone and no leg crossing one (segment-polygon test)."""
     if ctx.mission is None:
@@ -577,12 +590,7 @@ def _no_fly(ctx: _Context, path: FlownPath, zones: list[tuple[str, np.ndarray]])
         for g, ts_g, inside_start in zip(near, ts_near, start_in):
             if not (ts_g.size or inside_start):
                 continue
-            # Length inside: cut the segment at the crossings and test each piece's middle.
-            cuts = np.unique(np.concatenate(([0.0, 1.0], ts_g)))
-            mids = 0.5 * (cuts[:-1] + cuts[1:])
-            pts = a[g] + mids[:, None] * (b[g] - a[g])
-            pieces = _inside(pts[:, 0], pts[:, 1], poly) if mids.size else np.zeros(0, bool)
-            inside_m = float(np.sum((cuts[1:] - cuts[:-1])[pieces]) * length[g])
+            inside_m = _inside_length(a[g], b[g], ts_g, poly)
             entry = 0.0 if inside_start else float(ts_g.min())
             bad += 1
             what = ("is inside" if length[g] == 0 else

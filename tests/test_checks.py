@@ -374,3 +374,32 @@ def test_a_parked_vehicle_is_no_traffic():
     m = mission_of(vehicles=(Vehicle("a", 0, 0), Vehicle("b", 0, 0)))
     report = run_checks([VehicleMission("a", flying), VehicleMission("b", parked)], t, m)
     assert report.passed, report.to_text()
+
+
+# -- geometry of the no-fly test against dense sampling ----------------------------------------
+
+def test_segment_polygon_test_agrees_with_dense_sampling():
+    from gcs_planner.checks import _crossings, _inside, _inside_length
+
+    rng = np.random.default_rng(7)
+    s = np.linspace(0.0, 1.0, 4001)
+    hits = 0
+    for _ in range(300):
+        # A random star-shaped polygon (often concave) and a random segment near it.
+        angles = np.sort(rng.uniform(0, 2 * np.pi, rng.integers(3, 9)))
+        radii = rng.uniform(20, 100, angles.size)
+        poly = np.column_stack([radii * np.cos(angles), radii * np.sin(angles)])
+        a, b = rng.uniform(-150, 150, (2, 2))
+        ts = _crossings(a[None], b[None], poly)[0]
+        start_in = _inside(a[:1], a[1:], poly)[0]
+        pts = a + s[:, None] * (b - a)
+        inside = _inside(pts[:, 0], pts[:, 1], poly)
+        length = float(np.hypot(*(b - a)))
+        # Samples < 11 cm apart: the exact length inside matches theirs to a spacing per
+        # crossing, and whatever a sample sees inside, the exact test sees too.
+        exact = _inside_length(a, b, ts, poly) if (ts.size or start_in) else 0.0
+        spacing = length / 4000
+        assert exact == pytest.approx(inside.mean() * length, abs=(ts.size + 1) * spacing)
+        assert (ts.size > 0 or start_in) or not inside.any()
+        hits += inside.any()
+    assert 50 < hits < 250      # both cases are well represented
