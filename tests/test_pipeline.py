@@ -362,3 +362,29 @@ def test_files_load_in_mavproxy_and_mavsdk_as_planned(demo, mavsdk_plan_importer
         for g, it in zip(got[1:], ours[1:]):
             assert abs(g.x / 1e7 - it.lat_deg) <= 0.51e-7 and abs(g.y / 1e7 - it.lon_deg) <= 0.51e-7
             assert g.z == pytest.approx(it.alt_m, abs=1e-3)
+
+
+def test_draw_routes_on_a_given_axes():
+    """The bench figures reuse the map: bare polylines and zones on the caller's Axes."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from gcs_planner.plots import draw_routes
+    from gcs_planner.terrain import Terrain
+
+    elev = np.add.outer(np.arange(30.0), np.arange(40.0)) * 5.0
+    elev[3, 4] = np.nan
+    t = Terrain.from_array(elev, x0_m=500_000.0, y0_m=4_000_000.0, cell_m=100.0)
+    xy = np.array([[500_500.0, 3_998_000.0], [503_000.0, 3_999_000.0]])
+    zone = np.array([[501_000.0, 3_998_500.0], [501_500.0, 3_998_500.0],
+                     [501_500.0, 3_999_000.0]])
+    fig, (a, b) = plt.subplots(1, 2)
+    draw_routes(a, t, [("nearest", xy), ("exchange", xy[::-1])], no_fly_xy=[("z", zone)],
+                title="two methods")
+    draw_routes(b, t, [("only", xy)], legend=False)
+    assert len(a.lines) == 2 and len(a.patches) == 1 and a.get_title() == "two methods"
+    assert a.get_xlim() == (0.0, 4.0) and a.get_ylim() == (0.0, 3.0)   # km from the SW corner
+    assert a.get_legend() is not None and b.get_legend() is None
+    plt.close(fig)
