@@ -62,7 +62,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--frame", choices=("relative", "amsl", "terrain"), default="relative",
                         help="altitude frame of the mission items (default: relative to home)")
     parser.add_argument("--end", choices=("rtl", "land", "none"), default="rtl",
-                        help="last mission item: return to launch, land, or nothing")
+                        help="last mission item: return to launch (the flight home is then "
+                             "stitched as safe waypoints too), land, or nothing")
     parser.add_argument("--return-home", action="store_true",
                         help="plan closed routes: the flight home is planned like any leg")
     parser.add_argument("--deconflict", choices=("layers", "delay"), default=None,

@@ -215,3 +215,13 @@ def test_altitude_layer_raises_the_floor_under_the_same_agl_limit():
     assert clearance.min() >= H_M + 20.0 - CLEARANCE_TOLERANCE_M - 1e-6
     assert clearance.max() <= 120.0
     assert high.waypoints[-1].alt_amsl_m >= base.waypoints[-1].alt_amsl_m + 20.0 - 1e-6
+
+
+def test_a_dem_hole_is_never_crossed():
+    elev = np.full((40, 40), 120.0) + np.random.default_rng(2).normal(0, 2, (40, 40))
+    elev[8:32, 18:22] = np.nan                      # a void between start and task
+    _, space, oracle, mission, sol = setup(elev, [(20, 3), (20, 36)])
+    (route,) = stitch_routes(oracle, space, sol, mission, closed=False)
+    f = fly(np.where(np.isnan(elev), 1e9, elev), route, step_m=5.0)   # any hole sample shows
+    assert (f[:, 3] < 1e8).all()
+    assert route.min_clearance_m >= H_M - CLEARANCE_TOLERANCE_M
