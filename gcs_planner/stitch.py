@@ -25,7 +25,8 @@ than half a cell per axis, which also meets the usual "sample at half the DEM sp
 **Simplification** (greedy farthest reach, Imai-Iri style on a polyline with an envelope
 predicate): from the current waypoint, candidate end points ``a + 1, a + 2, a + 4, ...`` of
 the dense path are tested in one vectorised batch (galloping), then the boundary between the
-last feasible and first infeasible candidate is found by binary search.  Tasks (and the
+last feasible and first infeasible candidate is found by bisection down to a small window
+whose candidates are tested in one batch (the farthest feasible one wins).  Tasks (and the
 start, and the home point of a closed route) are anchors: every anchor is a waypoint at the
 exact task position.
 
@@ -40,6 +41,11 @@ only upward and never above ``max_agl_m``:
    ``H_safety`` and ``max_agl_m``).  The lowest such end altitude is found by Newton's method
    on the concave clearance function, then verified exactly.  Anchors (tasks) keep their
    altitude, so tasks are visited at ``h + H_safety`` (plus any lift).
+
+**Variants.**  ``follow_terrain`` (missions in MAV_FRAME 10: the autopilot holds the height
+above ground) keeps every waypoint at ``h + H_safety`` and only obstacles and the ceiling
+bound a leg.  ``layers_m`` (deconfliction by altitude layers) flies a vehicle ``layer``
+higher with the floor raised by as much, under the same ``max_agl_m``.
 """
 
 from __future__ import annotations
