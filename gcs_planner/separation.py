@@ -371,6 +371,70 @@ def _hold(it: mi.MissionItem, speed_mps: float) -> tuple[float, float]:
     return 0.0, 0.0
 
 
+def _ramp(lo: np.ndarray, count: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Flattened ``lo[i] + 0..count[i]-1`` for every i, with the owner index of each value."""
+    owner = np.repeat(np.arange(count.size), count)
+    start = np.repeat(np.cumsum(count) - count, count)
+    return owner, lo[owner] + (np.arange(owner.size) - start)
+
+
+def _leg_fractions(terrain: Terrain, cruise: np.ndarray, x0: np.ndarray, y0: np.ndarray,
+                   x1: np.ndarray, y1: np.ndarray, step_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Where to sample each segment: (segment index, fraction along it), sorted.
+
+    Every segment gets both ends; a cruise leg gets samples at most ``step_m`` apart, plus
+    every crossing of the lines through the DEM's cell centres and, between two such
+    crossings, the turning point of the terrain profile.  Between cell-centre lines the
+    bilinear DEM along a straight line is a quadratic, so the terrain's highest and lowest
+    points under the leg are samples: the clearance, AGL and ceiling extremes of a leg flown
+    at linearly interpolated altitude are exact, not merely sampled (a one-cell spike
+    between two half-cell samples is not missed).
+    """
+    g = x0.size
+    horiz = np.hypot(x1 - x0, y1 - y0)
+    n = np.where(cruise, np.maximum(np.ceil(horiz / step_m).astype(np.int64) + 1, 2), 2)
+    seg, k = _ramp(np.zeros(g, np.int64), n)
+    parts_seg, parts_frac = [seg], [k / (n[seg] - 1)]
+    cell = terrain.cell_m
+    for a, b, origin, sign in ((x0, x1, terrain.transform.c, 1.0),
+                               (y0, y1, terrain.transform.f, -1.0)):
+        # Cell-centre lines: origin + sign * (j + 0.5) * cell for integer j.
+        ja = sign * (a - origin) / cell - 0.5
+        jb = sign * (b - origin) / cell - 0.5
+        lo = np.ceil(np.minimum(ja, jb)).astype(np.int64)
+        count = np.where(cruise & (ja != jb),
+                         np.floor(np.maximum(ja, jb)).astype(np.int64) - lo + 1, 0).clip(0)
+        owner, j = _ramp(lo, count)
+        parts_seg.append(owner)
+        parts_frac.append((j - ja[owner]) / (jb - ja)[owner])
+    seg, frac = _sorted_unique(np.concatenate(parts_seg), np.concatenate(parts_frac))
+    # The terrain's turning point between consecutive samples (within one quadratic piece).
+    same = (seg[1:] == seg[:-1]) & cruise[seg[1:]] & (frac[1:] > frac[:-1])
+    i = np.flatnonzero(same)
+    s, f0, f1 = seg[i], frac[i], frac[i + 1]
+    fm = 0.5 * (f0 + f1)
+    dx, dy = (x1 - x0)[s], (y1 - y0)[s]
+    h = terrain.height(x0[s][None, :] + np.stack([f0, fm, f1]) * dx,
+                       y0[s][None, :] + np.stack([f0, fm, f1]) * dy)
+    quad = 2.0 * h[0] - 4.0 * h[1] + 2.0 * h[2]
+    lin = -3.0 * h[0] + 4.0 * h[1] - h[2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = np.where(np.abs(quad) > 1e-9, -lin / (2.0 * quad), -1.0)
+    turn = np.isfinite(u) & (u > 0.0) & (u < 1.0)
+    return _sorted_unique(np.concatenate([seg, s[turn]]),
+                          np.concatenate([frac, (f0 + u * (f1 - f0))[turn]]))
+
+
+def _sorted_unique(seg: np.ndarray, frac: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Samples ordered by segment then fraction, without repeats (fractions clipped to 0..1)."""
+    frac = np.clip(frac, 0.0, 1.0)
+    order = np.lexsort((frac, seg))
+    seg, frac = seg[order], frac[order]
+    keep = np.ones(seg.size, dtype=bool)
+    keep[1:] = (seg[1:] != seg[:-1]) | (frac[1:] - frac[:-1] > 1e-12)
+    return seg[keep], frac[keep]
+
+
 def _sample(name: str, segs: list[tuple], terrain: Terrain, step_m: float, climb_mps: float,
             home_amsl: float, end_airborne: bool, notes: tuple[str, ...],
             home_xy: tuple[float, float]) -> FlownPath:
@@ -382,11 +446,8 @@ def _sample(name: str, segs: list[tuple], terrain: Terrain, step_m: float, climb
     tab = np.array(segs, dtype=np.float64)
     kind, src, dst = tab[:, 0].astype(np.int64), tab[:, 1].astype(np.int64), tab[:, 2].astype(np.int64)
     x0, y0, x1, y1, a0, a1, tref, z0, z1, speed, hold, extra = tab[:, 3:].T
-    horiz = np.hypot(x1 - x0, y1 - y0)
-    n = np.where(kind == CRUISE, np.maximum(np.ceil(horiz / step_m).astype(np.int64) + 1, 2), 2)
-    seg = np.repeat(np.arange(len(segs)), n)
-    first = np.repeat(np.cumsum(n) - n, n)
-    frac = (np.arange(seg.size) - first) / np.repeat(n - 1, n)
+    seg, frac = _leg_fractions(terrain, kind == CRUISE, x0, y0, x1, y1, step_m)
+    n = np.bincount(seg, minlength=len(segs))
     x = x0[seg] + frac * (x1 - x0)[seg]
     y = y0[seg] + frac * (y1 - y0)[seg]
     ground_m = terrain.height(x, y)

@@ -105,6 +105,27 @@ def test_thin_ridge_between_waypoints_is_not_missed():
     assert [f.item for f in report.failed("clearance")] == [2]
 
 
+def test_leg_clearance_is_exact_not_sampled_on_rough_terrain():
+    # Rough random terrain (spikes, saddles): the lowest clearance of each leg reported by the
+    # flight model must match a 1 cm dense sampling of the leg over the bilinear DEM, and never
+    # be higher than it (half-cell samples alone miss up to a quarter of a one-cell spike).
+    rng = np.random.default_rng(3)
+    t = terrain_of(300.0 + rng.uniform(0, 150, (100, 100)))
+    pts = [(float(x), float(y), 500.0) for x, y in rng.uniform(100, 1900, (12, 2))]
+    items = mission_items(t, (1000, 1000), pts, frame=mi.FRAME_GLOBAL, takeoff_m=500.0, end=None)
+    path = fly_mission(VehicleMission("u", items), t, Vehicle("u", 0, 0))
+    for g in np.flatnonzero(path.seg_kind == 0):
+        on = path.seg == g
+        ours = float(np.min(path.agl_m[on]))
+        xa, xb = path.x_m[on][[0, -1]]
+        ya, yb = path.y_m[on][[0, -1]]
+        length = float(np.hypot(xb - xa, yb - ya))
+        f = np.linspace(0.0, 1.0, int(length / 0.01) + 2)
+        dense = float(np.min(500.0 - t.height(xa + f * (xb - xa), ya + f * (yb - ya))))
+        assert ours <= dense + 1e-6
+        assert dense - ours < 0.05
+
+
 def test_terrain_frame_follows_the_ground_over_the_ridge():
     t = ridge_terrain()
     items = mission_items(t, (100, 1000), [(1100, 1000, 45), (1900, 1000, 45)],
