@@ -2,7 +2,8 @@
 
 This is the flight model shared by every pre-flight check (:mod:`gcs_planner.checks`): a
 mission item list is turned into the path the autopilot flies (ArduPilot Copter semantics),
-sampled densely in space and parameterised in time:
+sampled in space (<= half a DEM cell apart, and at every terrain extreme under a leg) and
+parameterised in time:
 
 - the vehicle starts on the ground at home (item 0) and climbs vertically at its home
   position to its first altitude (a NAV_TAKEOFF, or the first waypoint's altitude when the
