@@ -139,3 +139,26 @@ def test_bad_input_is_one_line_exit_2(tiny_dataset: Path, tmp_path: Path, argv: 
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "o").exists()
+
+
+def test_shipped_datasets_are_valid_reachable_and_varied(repo_root: Path, tmp_path: Path,
+                                                         monkeypatch: pytest.MonkeyPatch) -> None:
+    from gcs_planner.bench import load_dataset, resolve_datasets
+
+    monkeypatch.setenv("GCS_PLANNER_CACHE", str(tmp_path / "cache"))
+    monkeypatch.chdir(repo_root)
+    paths = resolve_datasets(["missions/bench/*.yaml"])
+    assert len(paths) == 10
+    shapes, dems = set(), set()
+    for path in paths:
+        ds = load_dataset(path)  # raises if a point is blocked or unreachable
+        mission, oracle = ds.context
+        K, N = ds.n_vehicles, len(mission.tasks)
+        assert 3 <= K <= 8 and 20 <= N <= 60 and mission.no_fly, path
+        assert np.all(np.isfinite(ds.dist)) and ds.dist.shape == (K + N, K + N)
+        shapes.add((K, N))
+        dems.add(mission.dem_path.name)
+        if mission.ceiling_amsl_m is not None:
+            assert oracle.space.above_ceiling.any(), f"{path}: the ceiling blocks nothing"
+    assert len({k for k, _ in shapes}) >= 5 and len({n for _, n in shapes}) >= 8
+    assert dems == {"jacksboro.tif", "topobathy.tif"}
