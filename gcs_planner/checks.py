@@ -3,8 +3,9 @@
 Every check flies the mission items through the flight model of
 :mod:`gcs_planner.separation` (straight legs, altitude interpolated in the file's frame,
 vertical takeoff and landing, the vehicle's speeds) over the DEM, sampled at <= half the DEM
-cell, and reports each failure with the vehicle, the item (a leg is named by the item it flies
-to), the position and the value against its limit:
+cell and at every terrain extreme under a leg (so leg extremes are exact), and reports each
+failure with the vehicle, the item (a leg is named by the item it flies to), the position and
+the value against its limit:
 
 ========== ===========================================================================
 sanity     sequence numbers 0..n-1, supported commands and frames, finite values, lat/lon
