@@ -24,11 +24,11 @@ H_M = 40.0
 X0, Y0 = 500_000.0, 4_000_000.0
 
 
-def bilinear(elev: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+def bilinear(elev: np.ndarray, x: np.ndarray, y: np.ndarray, cell_m: float = CELL_M) -> np.ndarray:
     """Independent bilinear interpolation between cell centres (edges clamped)."""
     rows, cols = elev.shape
-    fc = np.clip((x - X0) / CELL_M - 0.5, 0, cols - 1)
-    fr = np.clip((Y0 - y) / CELL_M - 0.5, 0, rows - 1)
+    fc = np.clip((x - X0) / cell_m - 0.5, 0, cols - 1)
+    fr = np.clip((Y0 - y) / cell_m - 0.5, 0, rows - 1)
     c0 = np.minimum(fc.astype(int), cols - 2)
     r0 = np.minimum(fr.astype(int), rows - 2)
     u, v = fc - c0, fr - r0
@@ -36,7 +36,7 @@ def bilinear(elev: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
             + (1 - u) * v * elev[r0 + 1, c0] + u * v * elev[r0 + 1, c0 + 1])
 
 
-def fly(elev: np.ndarray, route, step_m: float = CELL_M / 8):
+def fly(elev: np.ndarray, route, step_m: float = CELL_M / 8, cell_m: float = CELL_M):
     """Sample every leg of a stitched route: (x, y, z, ground) along the whole flight."""
     pts = np.array([[w.x_m, w.y_m, w.alt_amsl_m] for w in route.waypoints])
     out = []
@@ -44,7 +44,7 @@ def fly(elev: np.ndarray, route, step_m: float = CELL_M / 8):
         n = max(2, int(np.ceil(np.hypot(*(b[:2] - a[:2])) / step_m)) + 1)
         t = np.linspace(0.0, 1.0, n)[:, None]
         p = a + t * (b - a)
-        out.append(np.column_stack([p, bilinear(elev, p[:, 0], p[:, 1])]))
+        out.append(np.column_stack([p, bilinear(elev, p[:, 0], p[:, 1], cell_m)]))
     return np.vstack(out)
 
 
@@ -225,3 +225,18 @@ def test_a_dem_hole_is_never_crossed():
     f = fly(np.where(np.isnan(elev), 1e9, elev), route, step_m=5.0)   # any hole sample shows
     assert (f[:, 3] < 1e8).all()
     assert route.min_clearance_m >= H_M - CLEARANCE_TOLERANCE_M
+
+
+def test_checked_against_a_finer_dem_than_the_planning_grid():
+    """Planning on a coarse grid must not hide a narrow peak of the real DEM."""
+    fine = np.full((80, 80), 200.0) + np.random.default_rng(4).normal(0, 1.0, (80, 80))
+    fine[39:41, 39:41] += 80.0                       # a 50 m knoll astride 4 coarse cells
+    coarse = fine.reshape(40, 2, 40, 2).mean(axis=(1, 3))
+    fine_t = Terrain.from_array(fine, x0_m=X0, y0_m=Y0, cell_m=CELL_M / 2)
+    _, space, oracle, mission, sol = setup(coarse, [(20, 2), (20, 37)])
+    (route,) = stitch_routes(oracle, space, sol, mission, closed=False, terrain=fine_t)
+    f = fly(fine, route, step_m=CELL_M / 16, cell_m=CELL_M / 2)
+    assert (f[:, 2] - f[:, 3]).min() >= H_M - CLEARANCE_TOLERANCE_M - 1e-6
+    (blind,) = stitch_routes(oracle, space, sol, mission, closed=False)
+    g = fly(fine, blind, step_m=CELL_M / 16, cell_m=CELL_M / 2)
+    assert (g[:, 2] - g[:, 3]).min() < H_M - 5.0      # the coarse grid alone would clip it
