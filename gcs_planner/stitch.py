@@ -275,11 +275,12 @@ class FlightEnvelope:
         lowest = np.minimum(np.nanmin(gb, axis=1, initial=np.inf), np.min(lo, axis=1))
         nodata = np.isnan(gb).any(axis=1) | np.isnan(gm).any(axis=1)
         forbidden = nodata | self._blocked(a, d, tm, t)
-        lo, hi = np.minimum(a, b), np.maximum(a, b)
+        box_lo, box_hi = np.minimum(a, b), np.maximum(a, b)
         for poly, (pmin, pmax) in zip(self.no_fly_xy, self._zone_boxes):
             # The blocked cells already cover each zone; the exact test is for the legs
             # that come near one (a corner touched between cell centres).
-            near = np.flatnonzero(((lo <= pmax) & (hi >= pmin)).all(axis=1) & ~forbidden)
+            near = np.flatnonzero(((box_lo <= pmax) & (box_hi >= pmin)).all(axis=1)
+                                  & ~forbidden)
             if near.size:
                 forbidden[near] |= segments_cross_polygon(a[near], b[near], poly)
         return _Profile(clearance_m=-worst, clearance_t=cand_t[rows, arg], agl_m=-lowest,
