@@ -29,6 +29,7 @@ from __future__ import annotations
 import argparse
 import csv
 import glob
+import importlib.util
 import io
 import os
 from collections.abc import Sequence
@@ -135,7 +136,10 @@ def resolve_methods(requested: Sequence[str] | None) -> list[str]:
 
     available = methods()
     if requested is None:
-        return [m for m in (*PAPER_METHODS, *REFERENCE_METHODS) if m in available]
+        # the reference needs the optional OR-Tools package (the bench extra)
+        have_ortools = importlib.util.find_spec("ortools") is not None
+        return [m for m in (*PAPER_METHODS, *(REFERENCE_METHODS if have_ortools else ()))
+                if m in available]
     unknown = [m for m in requested if m not in available]
     if unknown:
         raise GcsPlannerError(f"--methods: unknown method {unknown[0]!r}; choose from {', '.join(available)}")

@@ -162,3 +162,14 @@ def test_shipped_datasets_are_valid_reachable_and_varied(repo_root: Path, tmp_pa
             assert oracle.space.above_ceiling.any(), f"{path}: the ceiling blocks nothing"
     assert len({k for k, _ in shapes}) >= 5 and len({n for _, n in shapes}) >= 8
     assert dems == {"jacksboro.tif", "topobathy.tif"}
+
+
+def test_default_methods_are_table_one_and_ortools_only_when_installed(monkeypatch: pytest.MonkeyPatch) -> None:
+    import importlib.util
+
+    from gcs_planner.bench import PAPER_METHODS, resolve_methods
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "ortools" else real(name, *a))
+    assert resolve_methods(None) == list(PAPER_METHODS)
+    assert resolve_methods(["exchange", "round_robin", "exchange"]) == ["exchange", "round_robin"]
