@@ -262,13 +262,14 @@ def run_checks(missions: Sequence[VehicleMission], terrain: Terrain,
     ctx = _Context(terrain, mission)
     report = CheckReport(min_clearance_m=float(min_clearance_m))
     holes = _holes(terrain)
+    off = _off_footprint(terrain)
     zones = no_fly_xy(mission, terrain) if mission is not None else []
     flown: list[tuple[VehicleMission, Vehicle, FlownPath]] = []
     for vm in missions:
         vehicle = resolve_vehicle(vm, mission)
         if not _sanity(ctx, vm, vehicle):
             continue
-        _require_coverage(terrain, vm)
+        _require_coverage(terrain, off, vm)
         path = fly_mission(vm, terrain, vehicle)
         report.paths[vm.name] = path
         flown.append((vm, vehicle, path))
@@ -329,14 +330,27 @@ def _sanity(ctx: _Context, vm: VehicleMission, vehicle: Vehicle) -> bool:
     return True
 
 
-def _require_coverage(terrain: Terrain, vm: VehicleMission) -> None:
-    """Bad input (exit 2) when a waypoint is off the DEM altogether."""
+def _off_footprint(terrain: Terrain) -> np.ndarray:
+    """Nodata cells connected to the grid's border: outside the DEM's data, not holes in it.
+
+    A reprojected DEM has such margins (its old edges are slanted in the new grid).
+    """
+    labels, _ = scipy.ndimage.label(~terrain.valid)
+    border = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
+    return np.isin(labels, border[border > 0])
+
+
+def _require_coverage(terrain: Terrain, off: np.ndarray, vm: VehicleMission) -> None:
+    """Bad input (exit 2) when a waypoint lies off the DEM or outside its data footprint."""
     pts = [it for it in vm.items if it.command in GOTO_COMMANDS | {mi.CMD_NAV_LAND}
            and has_position(it)]
     lat = np.array([it.lat_deg for it in pts])
     lon = np.array([it.lon_deg for it in pts])
     x, y = terrain.to_xy(lat, lon)
-    outside = np.flatnonzero(~terrain.contains(x, y))
+    inside = terrain.contains(x, y)
+    row, col = terrain.rowcol(x, y)
+    inside[inside] = ~off[row[inside], col[inside]]
+    outside = np.flatnonzero(~inside)
     if outside.size:
         it = pts[outside[0]]
         dem = terrain.path or "the DEM"

@@ -235,6 +235,17 @@ def test_dem_not_covering_the_mission_is_bad_input():
         run_checks([VehicleMission("uav1", items)], t, mission_of())
 
 
+def test_waypoint_in_the_nodata_margin_of_the_dem_is_not_covered():
+    # The east edge of the grid holds no data (as after a reprojection): a waypoint there is
+    # off the DEM (bad input), unlike a hole inside the data (a coverage failure).
+    elev = flat()
+    elev[:, 80:] = np.nan
+    t = terrain_of(elev)
+    items = mission_items(t, (100, 1000), [(1700, 1000, 60)])
+    with pytest.raises(DemError, match="does not cover vehicle uav1 item 2"):
+        run_checks([VehicleMission("uav1", items)], t, mission_of())
+
+
 # -- tasks, endurance, sanity -------------------------------------------------------------------
 
 def test_every_task_visited():
