@@ -13,8 +13,9 @@ Registered methods:
     With ``time_limit`` set the planner goes on past the local optimum with an iterated local
     search (beyond the paper): ruin-and-recreate in the style of SISR (Christiaens and Vanden
     Berghe 2020: remove strings of tasks around a random task, reinsert them greedily with
-    blinks), the same descent, simulated-annealing acceptance, keeping the best plan, which
-    is therefore never worse than the plain local optimum.
+    blinks), simulated-annealing acceptance, the same exchange descent on every candidate
+    that matches or beats the best plan, keeping the best plan, which is therefore never
+    worse than the plain local optimum.
 
 Without a time limit the result is deterministic; with one it is deterministic for a given
 seed and number of ILS iterations (the iterations that fit in the time vary with load).
@@ -39,7 +40,10 @@ NEIGHBOURS = 20
 #: Transfers in one Kernighan-Lin chain.
 KL_DEPTH = 6
 #: Initial SA temperature of the ILS, as a fraction of J / N.
-TEMPERATURE = 0.02
+TEMPERATURE = 10.0
+#: The ILS runs the exchange descent on candidates within this factor of the best J
+#: (0: only on candidates that match or beat the best, which measured best at 2 s and 10 s).
+POLISH = 0.0
 _MOVE_NAMES = ("relocate", "swap", "two_opt", "cross", "kl")
 
 
@@ -210,8 +214,14 @@ def _copy_routes(src_R, src_n, dst_R, dst_n):
 
 @njit(cache=True)
 def _ils_batch(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts, n_iter, temp,
-               max_remove, max_string, cur_R, cur_n, cur_obj, best_R, best_n, best_obj):
-    """``n_iter`` iterations of ruin-and-recreate + descent with SA acceptance at ``temp``."""
+               polish, max_remove, max_string, cur_R, cur_n, cur_obj, best_R, best_n,
+               best_obj):
+    """``n_iter`` iterations of ruin-and-recreate with SA acceptance at ``temp``.
+
+    The exchange descent (the costly part) polishes only the promising candidates: those
+    within a factor ``1 + polish`` of the best J, so most iterations cost one
+    ruin-and-recreate and the search can afford tens of thousands of them.
+    """
     K = st.L.shape[0]
     M = D.shape[0]
     removed = np.empty(M, np.int64)
@@ -220,7 +230,8 @@ def _ils_batch(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts, n_iter, t
     accepted = 0
     for _ in range(n_iter):
         _ruin_recreate(D, st, nl, closed, alpha, max_remove, max_string, removed, mark, ruined)
-        descent(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts)
+        if st.obj[0] <= best_obj[0] * (1.0 + polish):
+            descent(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts)
         o = st.obj
         if (better(o[0], o[1], o[2], cur_obj[0], cur_obj[1], cur_obj[2])
                 or o[0] < cur_obj[0] - temp * np.log(np.random.random())):
@@ -244,8 +255,9 @@ def _iterated_local_search(D: np.ndarray, st: RouteState, nl: np.ndarray, alpha:
                            counts: np.ndarray) -> dict[str, Any]:
     """Run the ILS on ``st`` (a local optimum) until ``deadline`` or ``max_iterations``.
 
-    The SA temperature falls geometrically from 2 % to 0.02 % of the mean route edge
-    (J / N) over the run; the state ends holding the best plan found.
+    The SA temperature falls geometrically from ``TEMPERATURE * J / N`` to a hundredth of
+    it over the run (values tuned on the random benchmark suite, instances r04, r10, r19);
+    the state ends holding the best plan found.
     """
     K = st.L.shape[0]
     N = D.shape[0] - K
@@ -276,7 +288,7 @@ def _iterated_local_search(D: np.ndarray, st: RouteState, nl: np.ndarray, alpha:
         temp = t_hot * (t_cold / t_hot) ** frac
         tb = time.perf_counter()
         accepted += _ils_batch(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts, batch,
-                               temp, max_remove, max_string, cur_R, cur_n, cur_obj,
+                               temp, POLISH, max_remove, max_string, cur_R, cur_n, cur_obj,
                                best_R, best_n, best_obj)
         iters += batch
         if deadline is not None:

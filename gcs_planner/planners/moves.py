@@ -59,7 +59,7 @@ class RouteState(NamedTuple):
 # Primitives
 # --------------------------------------------------------------------------------------
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _dd(D, a, b):
     """D[a, b], or 0 when b is the missing successor (-1) of an open route's end."""
     if b < 0:
@@ -67,7 +67,7 @@ def _dd(D, a, b):
     return D[a, b]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _succ(R, n, k, p, closed):
     """Node after position p of route k: the next task, the start (closed) or -1 (open)."""
     if p < n[k]:
@@ -75,7 +75,7 @@ def _succ(R, n, k, p, closed):
     return k if closed else -1
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def better(j1, m1, t1, j2, m2, t2):
     """(J, makespan, total) lexicographic strict improvement, as :func:`objective.better`."""
     tol = _EPS * max(1.0, abs(j1), abs(j2))
@@ -139,14 +139,14 @@ def refresh(st, alpha):
     st.obj[2] = tot
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def snapshot(st, alpha):
     """Scalars :func:`score` needs: (alpha, total, (route, length) of the 3 longest)."""
     return (alpha, st.obj[2], st.topi[0], st.topv[0], st.topi[1], st.topv[1],
             st.topi[2], st.topv[2])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def score(sc, L, i, Li, j, Lj):
     """(J, makespan, total) if route i gets length Li and route j (-1: none) gets Lj.
 
@@ -189,7 +189,7 @@ def _insert(st, k, q, t):
     st.n[k] += 1
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _ins_cost(D, t, x, y):
     """Added length of flying x -> t -> y instead of x -> y."""
     return D[x, t] + _dd(D, t, y) - _dd(D, x, y)
@@ -213,7 +213,7 @@ def _best_insertion(D, R, n, k, t, closed):
 # Move kinds: new lengths (O(1)) and application
 # --------------------------------------------------------------------------------------
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def relocate_lengths(D, R, n, L, rof, pos, closed, t, x):
     """Relocate task t to just after node x (any route, x != t).
 
@@ -293,7 +293,7 @@ def build_insertion_table(D, st, k, closed):
     st.dirty[k] = False
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _swap_side(D, R, n, L, rof, pos, insc, insx, closed, out, inn):
     """New length of out's route when out leaves and inn enters at its cheapest position.
 
@@ -321,7 +321,7 @@ def _swap_side(D, R, n, L, rof, pos, insc, insx, closed, out, inn):
     return base + best, bx
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def swap_lengths(D, R, n, L, rof, pos, insc, insx, closed, ta, tb):
     """Swap tasks ta, tb of different routes, each reinserted at its cheapest position.
 
@@ -355,7 +355,7 @@ def swap_apply(D, st, closed, alpha, ta, tb, xi, xj):
     refresh(st, alpha)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def two_opt_length(D, R, n, pre, rpre, L, closed, k, p, q):
     """New length of route k after reversing positions p..q (1 <= p < q <= n_k)."""
     a = R[k, p - 1]
@@ -379,7 +379,7 @@ def two_opt_apply(D, st, closed, alpha, k, p, q):
     refresh(st, alpha)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _tail_cost(D, R, n, pre, closed, src, c, head, dst):
     """Length added by appending src's tail (positions c+1..) after node head on route dst."""
     m = n[src]
@@ -391,7 +391,7 @@ def _tail_cost(D, R, n, pre, closed, src, c, head, dst):
     return D[head, dst] if closed else 0.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def cross_lengths(D, R, n, pre, closed, i, p, j, q):
     """Tail swap (2-opt*): route i keeps 0..p and gets j's tail q+1..; j keeps 0..q, gets i's.
 
@@ -424,7 +424,7 @@ def cross_apply(D, st, closed, alpha, i, p, j, q, buf):
 # Neighbourhood scans (best improving move of one family)
 # --------------------------------------------------------------------------------------
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _is_critical(L, ms, k):
     return L[k] >= ms - _EPS * max(1.0, ms)
 
@@ -569,7 +569,7 @@ def scan_cross(D, st, nl, closed, alpha):
                 bi, bp, bj, bq = i, p, j, q
     return bi, bp, bj, bq
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _boundary(rof, nl, t, other):
     """Whether task t has a nearest neighbour in route ``other``."""
     for h in range(nl.shape[1]):

@@ -1,0 +1,373 @@
+"""Planner benchmark: Iterative Exchange against OR-Tools, published mTSP values and a MILP.
+
+Sections (all measured side by side in one run, markdown tables on stdout):
+
+* ``random``: 20 random instances (uniform / clustered, N = 50..200, K = 4..8, alpha = 0.5,
+  open routes): exchange with 2 s and 10 s against OR-Tools GLS with 30 s, and against the
+  best known J of each instance (``planner_best_known.json`` beside this script).
+* ``mtsplib``: TSPLIB mTSP instances (../shared/benchmarks/mtsplib), K depot copies,
+  closed routes, alpha = 0 (min-max), exchange 10 s and OR-Tools GLS 5 s against LKH-3's
+  best known values.
+* ``exact``: 20 instances with N <= 10 against the exact optimum of a MILP (HiGHS).
+* ``speed``: exchange without time limit (the paper's algorithm) for growing N, with
+  Stage A + B alone as the reference measured in the same run.
+
+``--long SECONDS`` instead runs exchange (seed 1, the timed runs use seed 0) and OR-Tools
+GLS for SECONDS each on every random instance and records the best J found so far in the
+best-known file (every random-section run also records its own results there).
+
+Usage::
+
+    python benchmarks/bench_planner.py --quick            # smoke run, ~1 minute
+    python benchmarks/bench_planner.py                    # everything (~20 minutes)
+    python benchmarks/bench_planner.py --sections random --instances 0-4
+    python benchmarks/bench_planner.py --long 120         # best-known generation
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from gcs_planner.atomic import write_text_atomic  # noqa: E402
+from gcs_planner.planners import solve  # noqa: E402
+from gcs_planner.progress import Progress  # noqa: E402
+
+BEST_KNOWN = Path(__file__).resolve().parent / "planner_best_known.json"
+MTSPLIB = ROOT.parent / "shared" / "benchmarks" / "mtsplib"
+MTSP_BEST = {  # (instance, m): best known MINMAX (LKH-3), from mtsplib/README.md
+    ("eil51", 3): 159, ("eil51", 5): 118, ("eil51", 10): 112, ("berlin52", 3): 3070,
+    ("berlin52", 5): 2440, ("eil76", 3): 193, ("eil76", 5): 142, ("eil76", 10): 126,
+}
+
+
+# --------------------------------------------------------------------------------------
+# Instances
+# --------------------------------------------------------------------------------------
+
+def random_instance(i: int) -> tuple[str, np.ndarray, int]:
+    """Instance i of the random suite: (name, D, K); even i uniform, odd i clustered."""
+    rng = np.random.default_rng(1000 + i)
+    N = 50 + round(150 * i / 19)
+    K = 4 + i % 5
+    side_m = 10_000.0
+    if i % 2 == 0:
+        kind = "uniform"
+        tasks = rng.random((N, 2)) * side_m
+    else:
+        kind = "clustered"
+        centres = rng.random((int(rng.integers(3, 7)), 2)) * side_m
+        tasks = centres[rng.integers(0, len(centres), N)] + rng.normal(0, 0.05 * side_m, (N, 2))
+    starts = rng.random((K, 2)) * side_m
+    P = np.vstack([starts, tasks])
+    return f"r{i:02d}-{kind}-N{N}-K{K}", np.linalg.norm(P[:, None] - P[None], axis=2), K
+
+
+def tsplib_matrix(path: Path) -> np.ndarray:
+    """EUC_2D distances of a TSPLIB file (rounded to the nearest integer, as TSPLIB)."""
+    coords = []
+    in_coords = False
+    for line in path.read_text().splitlines():
+        if line.strip().startswith("NODE_COORD_SECTION"):
+            in_coords = True
+            continue
+        if in_coords:
+            if line.strip() in ("EOF", ""):
+                break
+            _, x, y = line.split()[:3]
+            coords.append((float(x), float(y)))
+    P = np.asarray(coords)
+    return np.floor(np.linalg.norm(P[:, None] - P[None], axis=2) + 0.5)
+
+
+def mtsp_instance(name: str, m: int) -> np.ndarray:
+    """K = m copies of the depot (node 1) as starts, the other nodes as tasks."""
+    D = tsplib_matrix(MTSPLIB / f"{name}.tsp")
+    idx = np.concatenate([np.zeros(m, int), np.arange(1, D.shape[0])])
+    return D[np.ix_(idx, idx)]
+
+
+def small_instance(i: int) -> tuple[np.ndarray, int, float, bool]:
+    """Instance i of the exact suite: N = 6..10, K = 2..3, mixed alpha, open/closed."""
+    rng = np.random.default_rng(5000 + i)
+    N = 6 + i % 5
+    K = 2 + i % 2
+    alpha = (0.5, 0.0, 1.0, 0.25)[i % 4]
+    P = rng.random((K + N, 2)) * 1000.0
+    D = np.linalg.norm(P[:, None] - P[None], axis=2)
+    if i % 3 == 2:
+        D = D * rng.uniform(0.7, 1.4, D.shape)
+    return D, K, alpha, i % 5 == 3
+
+
+# --------------------------------------------------------------------------------------
+# Exact MILP (HiGHS)
+# --------------------------------------------------------------------------------------
+
+def milp_optimum(D: np.ndarray, K: int, alpha: float, closed: bool,
+                 time_limit: float = 300.0) -> float:
+    """Exact min J by a MILP solved with HiGHS (scipy.optimize.milp).
+
+    Arc variables x[k, i, j] per vehicle from its start or a task to a task or its end
+    (a virtual end for open routes, the start for closed ones), degree and flow
+    constraints, MTZ subtour elimination, z >= L_k, minimise alpha sum L_k + (1 - alpha) z.
+    """
+    from scipy.optimize import Bounds, LinearConstraint, milp
+    from scipy.sparse import coo_matrix
+
+    M = D.shape[0]
+    N = M - K
+    tasks = list(range(K, M))
+    arcs = []          # (k, i, j, cost); j == -1 is the end
+    for k in range(K):
+        for i in [k, *tasks]:
+            for j in [*tasks, -1]:
+                if i == j:
+                    continue
+                cost = 0.0 if j == -1 and (i == k or not closed) else D[i, k if j == -1 else j]
+                arcs.append((k, i, j, cost))
+    nx = len(arcs)
+    nu = N
+    nvar = nx + nu + 1       # arcs, MTZ orders, z
+    ri: list[int] = []
+    ci: list[int] = []
+    vals: list[float] = []
+    lo: list[float] = []
+    hi: list[float] = []
+
+    def row(coeffs: dict[int, float], low: float, high: float) -> None:
+        for c, v in coeffs.items():
+            ri.append(len(lo))
+            ci.append(c)
+            vals.append(v)
+        lo.append(low)
+        hi.append(high)
+
+    into: dict[tuple[int, int], list[int]] = {}
+    out: dict[tuple[int, int], list[int]] = {}
+    for a, (k, i, j, _) in enumerate(arcs):
+        into.setdefault((k, j), []).append(a)
+        out.setdefault((k, i), []).append(a)
+    for t in tasks:   # visited once
+        row({a: 1.0 for k in range(K) for a in into.get((k, t), [])}, 1, 1)
+    for k in range(K):
+        row({a: 1.0 for a in out[(k, k)]}, 1, 1)
+        row({a: 1.0 for a in into[(k, -1)]}, 1, 1)
+        for t in tasks:
+            c = {a: 1.0 for a in into.get((k, t), [])}
+            for a in out.get((k, t), []):
+                c[a] = c.get(a, 0.0) - 1.0
+            row(c, 0, 0)
+        c = {a: arcs[a][3] for a in range(nx) if arcs[a][0] == k}   # z >= L_k
+        c[nx + nu] = -1.0
+        row(c, -np.inf, 0)
+    for a, (k, i, j, _) in enumerate(arcs):   # MTZ: u_i - u_j + N x <= N - 1
+        if i >= K and j >= K:
+            ui, uj = nx + i - K, nx + j - K
+            row({ui: 1.0, uj: -1.0, a: float(N)}, -np.inf, N - 1)
+    A = coo_matrix((vals, (ri, ci)), shape=(len(lo), nvar)).tocsr()
+    cost = np.zeros(nvar)
+    cost[:nx] = [alpha * c for (_, _, _, c) in arcs]
+    cost[nx + nu] = 1.0 - alpha
+    integrality = np.zeros(nvar)
+    integrality[:nx] = 1
+    lb = np.zeros(nvar)
+    ub = np.ones(nvar)
+    lb[nx:nx + nu] = 1
+    ub[nx:nx + nu] = N
+    ub[nx + nu] = np.inf
+    res = milp(cost, constraints=LinearConstraint(A, lo, hi), integrality=integrality,
+               bounds=Bounds(lb, ub), options={"time_limit": time_limit, "mip_rel_gap": 1e-9})
+    if res.status != 0:
+        raise RuntimeError(f"MILP not solved to optimality: {res.message}")
+    return float(res.fun)
+
+
+# --------------------------------------------------------------------------------------
+# Sections
+# --------------------------------------------------------------------------------------
+
+def load_best() -> dict:
+    return json.loads(BEST_KNOWN.read_text()) if BEST_KNOWN.exists() else {}
+
+
+def record_best(best: dict, name: str, J: float, source: str) -> bool:
+    """Keep J as the best known of ``name`` if it improves it; returns whether it did."""
+    old = best.get(name)
+    if old is None or J < old["J"] - 1e-9 * abs(old["J"]):
+        best[name] = {"J": J, "source": source}
+        return True
+    return False
+
+
+def save_best(best: dict) -> None:
+    write_text_atomic(BEST_KNOWN, json.dumps(dict(sorted(best.items())), indent=1) + "\n")
+
+
+def section_random(ids: list[int], t_short: float, t_long: float, t_ref: float) -> list[str]:
+    best = load_best()
+    out = [f"| instance | exchange {t_short:g} s | exchange {t_long:g} s | OR-Tools GLS "
+           f"{t_ref:g} s | best known | {t_short:g} s / OR-Tools | {t_long:g} s / best |",
+           "|---|---|---|---|---|---|---|"]
+    r_ref, r_best = [], []
+    with Progress(len(ids), "random") as bar:
+        for i in ids:
+            name, D, K = random_instance(i)
+            a = solve(D, K, 0.5, "exchange", seed=0, time_limit=t_short).objective
+            b = solve(D, K, 0.5, "exchange", seed=0, time_limit=t_long).objective
+            c = solve(D, K, 0.5, "ortools", time_limit=t_ref).objective
+            for J, src in ((a, f"exchange {t_short:g}s"), (b, f"exchange {t_long:g}s"),
+                           (c, f"ortools {t_ref:g}s")):
+                record_best(best, name, J, src)
+            bk = best[name]["J"]
+            r_ref.append(a / c)
+            r_best.append(b / bk)
+            out.append(f"| {name} | {a:.1f} | {b:.1f} | {c:.1f} | {bk:.1f} | {a / c:.4f} "
+                       f"| {b / bk:.4f} |")
+            bar.update()
+    save_best(best)
+    out.append(f"| **mean** | | | | | **{np.mean(r_ref):.4f}** (max {max(r_ref):.4f}) "
+               f"| **{np.mean(r_best):.4f}** (max {max(r_best):.4f}) |")
+    return out
+
+
+def section_long(ids: list[int], seconds: float) -> list[str]:
+    best = load_best()
+    out = ["| instance | exchange (seed 1) | OR-Tools GLS | best known |", "|---|---|---|---|"]
+    with Progress(len(ids), "long") as bar:
+        for i in ids:
+            name, D, K = random_instance(i)
+            js = [solve(D, K, 0.5, "exchange", seed=1, time_limit=seconds).objective,
+                  solve(D, K, 0.5, "ortools", time_limit=seconds).objective]
+            for J, src in zip(js, ("exchange seed 1", "ortools")):
+                record_best(best, name, J, f"{src} {seconds:g}s")
+            save_best(best)
+            out.append(f"| {name} | {js[0]:.1f} | {js[1]:.1f} | "
+                       f"{best[name]['J']:.1f} ({best[name]['source']}) |")
+            bar.update()
+    return out
+
+
+def section_mtsplib(cases: list[tuple[str, int]], t_ex: float, t_ref: float) -> list[str]:
+    out = [f"| instance | m | best known | exchange {t_ex:g} s | gap | OR-Tools GLS {t_ref:g} s "
+           f"| gap |", "|---|---|---|---|---|---|---|"]
+    gaps = []
+    with Progress(len(cases), "mtsplib") as bar:
+        for name, m in cases:
+            D = mtsp_instance(name, m)
+            bk = MTSP_BEST[(name, m)]
+            a = solve(D, m, 0.0, "exchange", seed=0, time_limit=t_ex, closed=True).makespan
+            c = solve(D, m, 0.0, "ortools", time_limit=t_ref, closed=True).makespan
+            gaps.append(a / bk - 1)
+            out.append(f"| {name} | {m} | {bk} | {a:.0f} | {100 * (a / bk - 1):+.2f} % | "
+                       f"{c:.0f} | {100 * (c / bk - 1):+.2f} % |")
+            bar.update()
+    out.append(f"| **mean** | | | | **{100 * np.mean(gaps):+.2f} %** (max "
+               f"{100 * max(gaps):+.2f} %) | | |")
+    return out
+
+
+def section_exact(ids: list[int], t_ex: float) -> list[str]:
+    out = ["| # | N | K | alpha | closed | MILP optimum | exchange (paper) | "
+           f"exchange {t_ex:g} s | MILP time s |", "|---|---|---|---|---|---|---|---|---|"]
+    hits_plain = hits_timed = 0
+    with Progress(len(ids), "exact") as bar:
+        for i in ids:
+            D, K, alpha, closed = small_instance(i)
+            t0 = time.perf_counter()
+            opt = milp_optimum(D, K, alpha, closed)
+            t_milp = time.perf_counter() - t0
+            a = solve(D, K, alpha, "exchange", closed=closed).objective
+            b = solve(D, K, alpha, "exchange", seed=0, time_limit=t_ex, closed=closed).objective
+            ok_a = math.isclose(a, opt, rel_tol=1e-6, abs_tol=1e-6)
+            ok_b = math.isclose(b, opt, rel_tol=1e-6, abs_tol=1e-6)
+            hits_plain += ok_a
+            hits_timed += ok_b
+            out.append(f"| {i} | {D.shape[0] - K} | {K} | {alpha} | {closed} | {opt:.2f} | "
+                       f"{a:.2f}{'' if ok_a else ' ✗'} | {b:.2f}{'' if ok_b else ' ✗'} | "
+                       f"{t_milp:.1f} |")
+            bar.update()
+    out.append(f"| **optimal** | | | | | | **{hits_plain}/{len(ids)}** | "
+               f"**{hits_timed}/{len(ids)}** | |")
+    return out
+
+
+def section_speed(sizes: list[tuple[int, int]]) -> list[str]:
+    out = ["| N | K | Stage A+B s | exchange s | sweeps | J A+B | J exchange |",
+           "|---|---|---|---|---|---|---|"]
+    times = []
+    with Progress(len(sizes), "speed") as bar:
+        for N, K in sizes:
+            rng = np.random.default_rng(N)
+            P = rng.random((K + N, 2)) * 10_000.0
+            D = np.linalg.norm(P[:, None] - P[None], axis=2)
+            ab = solve(D, K, 0.5, "lpt_balanced")
+            ex = solve(D, K, 0.5, "exchange")
+            times.append(ex.stats["time_s"])
+            out.append(f"| {N} | {K} | {ab.stats['time_s']:.3f} | {ex.stats['time_s']:.3f} | "
+                       f"{ex.stats['sweeps']} | {ab.objective:.0f} | {ex.objective:.0f} |")
+            bar.update()
+    if len(sizes) >= 2:
+        n = np.log([s[0] for s in sizes])
+        slope = np.polyfit(n, np.log(times), 1)[0]
+        out.append(f"\nexchange time grows as N^{slope:.2f} over this range.")
+    return out
+
+
+def parse_ids(text: str, n: int) -> list[int]:
+    if text == "all":
+        return list(range(n))
+    ids: list[int] = []
+    for part in text.split(","):
+        lo, _, hi = part.partition("-")
+        ids.extend(range(int(lo), int(hi or lo) + 1))
+    return ids
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help="smoke run: few instances, short limits")
+    ap.add_argument("--sections", default="random,mtsplib,exact,speed")
+    ap.add_argument("--instances", default="all", help="random suite ids, e.g. 0-4,7")
+    ap.add_argument("--long", type=float, metavar="SECONDS",
+                    help="best-known generation: both solvers SECONDS per random instance")
+    args = ap.parse_args(argv)
+
+    # compile the numba kernels once so that the first timed run measures search, not JIT
+    solve(random_instance(0)[1], 4, 0.5, "exchange", time_limit=0.2)
+
+    if args.long:
+        print("\n".join(section_long(parse_ids(args.instances, 20), args.long)))
+        return 0
+    q = args.quick
+    for sec in args.sections.split(","):
+        print(f"\n### {sec}\n", flush=True)
+        if sec == "random":
+            ids = [0, 5, 19] if q else parse_ids(args.instances, 20)
+            lines = section_random(ids, *((0.5, 1.0, 2.0) if q else (2.0, 10.0, 30.0)))
+        elif sec == "mtsplib":
+            cases = [("eil51", 3)] if q else list(MTSP_BEST)
+            lines = section_mtsplib(cases, *((1.0, 1.0) if q else (10.0, 5.0)))
+        elif sec == "exact":
+            lines = section_exact(list(range(3 if q else 20)), 0.2 if q else 1.0)
+        elif sec == "speed":
+            sizes = [(100, 4), (200, 8)] if q else [(100, 4), (200, 8), (400, 8), (700, 14),
+                                                   (1000, 20)]
+            lines = section_speed(sizes)
+        else:
+            raise SystemExit(f"unknown section {sec!r}")
+        print("\n".join(lines), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
