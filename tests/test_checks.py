@@ -435,3 +435,40 @@ def test_segment_polygon_test_agrees_with_dense_sampling():
         assert (ts.size > 0 or start_in) or not inside.any()
         hits += inside.any()
     assert 50 < hits < 250      # both cases are well represented
+
+
+def test_separation_finds_every_pair_a_fine_clock_finds():
+    # Random straight-leg missions on flat ground at two altitudes: whatever a 0.05 s clock
+    # sees closer than (30 - 4) m horizontally and 15 m vertically, the 0.5 s check must find
+    # (the 4 m is the corner a turn inside a 0.5 s step can cut at 12 m/s).
+    t = terrain_of(flat())
+    rng = np.random.default_rng(11)
+    found = 0
+    for _ in range(5):
+        missions, vehicles = [], []
+        for k in range(5):
+            home = tuple(rng.uniform(200, 1800, 2))
+            pts = [(*rng.uniform(200, 1800, 2), float(rng.choice([40.0, 50.0]))) for _ in range(3)]
+            missions.append(VehicleMission(f"v{k}", mission_items(t, home, pts)))
+            vehicles.append(Vehicle(f"v{k}", 0, 0, start_delay_s=float(rng.uniform(0, 60))))
+        paths = [fly_mission(vm, t, v) for vm, v in zip(missions, vehicles)]
+        delays = [v.start_delay_s for v in vehicles]
+        ours = {(c.a, c.b) for c in find_conflicts(paths, delays, min_separation_m=30.0,
+                                                   min_vertical_m=15.0)}
+        clock = np.arange(0.0, max(d + p.duration_s for p, d in zip(paths, delays)), 0.05)
+        pos = []
+        for p, d in zip(paths, delays):
+            tt = clock - d
+            air = (tt > 0) & ((tt < p.duration_s) | p.ends_airborne)
+            pos.append([np.interp(tt, p.t_s, c) for c in (p.x_m, p.y_m, p.z_m)] + [air])
+        fine = set()
+        for i in range(5):
+            for j in range(i + 1, 5):
+                a, b = pos[i], pos[j]
+                close = ((np.hypot(a[0] - b[0], a[1] - b[1]) < 26.0)
+                         & (np.abs(a[2] - b[2]) < 15.0) & a[3] & b[3])
+                if close.any():
+                    fine.add((f"v{i}", f"v{j}"))
+        assert fine <= ours
+        found += len(fine)
+    assert found >= 3      # the random traffic does meet
