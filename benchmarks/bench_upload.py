@@ -6,8 +6,9 @@ after 8 s), once with our uploader (QGroundControl's 1.5 s / 5 retries, then ver
 download) and once with MAVSDK's ``mission_raw.upload_mission`` (MAVSDK 4, its defaults).
 The heartbeat wait and MAVSDK's connection set-up are not timed.
 
-The lossy runs are dominated by timers, not CPU, so they run concurrently (one vehicle each);
-the loss-free ones run one after another, ``--repeat`` times, and the median is shown.
+The lossy runs are dominated by timers, not CPU, so ours run concurrently (one vehicle each)
+while the MAVSDK ones run one at a time; the loss-free ones run one after another,
+``--repeat`` times, and the median is shown.
 Run from the project root::
 
     .venv/bin/python benchmarks/bench_upload.py                 # the full table (~8 min)
@@ -64,9 +65,14 @@ class Run:
     note: str = ""
 
 
+def _faults(loss: float, seed: int) -> Faults:
+    """Negative ``loss`` stands for the duplication row: 30 % of datagrams sent twice."""
+    return Faults(duplicate=0.3, seed=seed) if loss < 0 else Faults(loss=loss, seed=seed)
+
+
 def run_ours(n_items: int, loss: float, seed: int) -> Run:
     items = survey_mission(n_items)
-    with FakeAutopilot(faults=Faults(loss=loss, seed=seed)) as v:
+    with FakeAutopilot(faults=_faults(loss, seed)) as v:
         try:
             r = upload_mission(v.gcs_url, items, options=UploadOptions(), progress=False)
         except Exception as exc:  # noqa: BLE001 - a failed run is a result here
@@ -78,7 +84,7 @@ def run_ours(n_items: int, loss: float, seed: int) -> Run:
 
 def run_mavsdk(n_items: int, loss: float, seed: int) -> Run:
     items = survey_mission(n_items)
-    with FakeAutopilot(faults=Faults(loss=loss, seed=seed)) as v, \
+    with FakeAutopilot(faults=_faults(loss, seed)) as v, \
             MavsdkClient(v.gcs_url, timeout_s=10.0) as sdk:
         t0 = time.perf_counter()
         try:
@@ -107,13 +113,17 @@ def median_run(fn, n_items: int, loss: float, repeat: int) -> Run:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[100, 700])
-    ap.add_argument("--losses", type=float, nargs="+", default=[0.0, 0.2])
+    ap.add_argument("--losses", type=float, nargs="*", default=[0.0, 0.2])
     ap.add_argument("--repeat", type=int, default=3, help="runs per loss-free configuration")
+    ap.add_argument("--duplicates", action="store_true",
+                    help="also upload with 30 %% of datagrams duplicated (no loss)")
     args = ap.parse_args(argv)
+    if args.duplicates:
+        args.losses = [*args.losses, -1.0]
 
     runs: list[Run] = []
     for loss in args.losses:
-        if loss == 0.0:
+        if loss <= 0.0:
             for n in args.sizes:
                 runs.append(median_run(run_ours, n, loss, args.repeat))
                 runs.append(median_run(run_mavsdk, n, loss, args.repeat))
@@ -125,21 +135,24 @@ def main(argv: list[str] | None = None) -> int:
             with lock:
                 runs.append(r)
 
-        threads = [threading.Thread(target=one, args=(fn, n))
-                   for n in args.sizes for fn in (run_ours, run_mavsdk)]
+        # Ours on threads; MAVSDK (one native instance at a time) meanwhile on this one.
+        threads = [threading.Thread(target=one, args=(run_ours, n)) for n in args.sizes]
         for t in threads:
             t.start()
+        for n in args.sizes:
+            one(run_mavsdk, n)
         for t in threads:
             t.join()
 
     runs.sort(key=lambda r: (r.n_items, r.loss, r.client != "gcs-planner"))
-    print("| items | loss each way | client | upload s | verify s | result |")
+    print("| items | datagrams, each way | client | upload s | verify s | result |")
     print("|---:|---:|---|---:|---:|---|")
     for r in runs:
         verify = "" if math.isnan(r.verify_s) else f"{r.verify_s:.2f}"
         up = "" if math.isnan(r.transfer_s) else f"{r.transfer_s:.2f}"
         result = ("ok" if r.ok else "FAILED") + (f" ({r.note})" if r.note else "")
-        print(f"| {r.n_items} | {r.loss:.0%} | {r.client} | {up} | {verify} | {result} |")
+        link = "30% duplicated" if r.loss < 0 else f"{r.loss:.0%} lost"
+        print(f"| {r.n_items} | {link} | {r.client} | {up} | {verify} | {result} |")
     sys.stdout.flush()
     return 0
 

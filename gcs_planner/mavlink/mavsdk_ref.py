@@ -14,6 +14,8 @@ from ..errors import LinkError
 from ..items import MissionItem
 from .link import deg_to_e7
 
+_QUIET = False  # MAVSDK's log output silenced in this process
+
 
 def mavsdk_url(device: str) -> str:
     """pymavlink ``udpout:HOST:PORT`` / ``udpin:HOST:PORT`` -> MAVSDK ``udpout://HOST:PORT``."""
@@ -40,8 +42,12 @@ class MavsdkClient:
         from mavsdk import ComponentType, Configuration, Mavsdk, log_subscribe
         from mavsdk.plugins.mission_raw import MissionRaw
 
-        if quiet:
+        global _QUIET
+        if quiet and not _QUIET:
+            # Once per process: MAVSDK keeps one log callback, and replacing it while
+            # another instance logs from its thread frees a callback still in use.
             log_subscribe(lambda *_: True)
+            _QUIET = True
         self._mavsdk = Mavsdk(Configuration.create_with_component_type(
             ComponentType.GROUND_STATION))
         self._mavsdk.add_any_connection(mavsdk_url(device))
