@@ -250,7 +250,8 @@ def run_checks(missions: Sequence[VehicleMission], terrain: Terrain,
     Raises
     ------
     MissionError
-        Neither ``mission`` nor ``min_clearance_m`` gives a clearance floor.
+        Neither ``mission`` nor ``min_clearance_m`` gives a clearance floor, or two missions
+        have the same vehicle name.
     DemError
         A waypoint lies outside the DEM: the DEM does not cover the mission.
     """
@@ -259,6 +260,11 @@ def run_checks(missions: Sequence[VehicleMission], terrain: Terrain,
             raise MissionError("no minimum terrain clearance: give the mission file (its "
                                "safety_height_m) or a minimum clearance (--min-clearance)")
         min_clearance_m = float(mission.safety_height_m) - tolerance_m
+    names = [vm.name for vm in missions]
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise MissionError(f"vehicle {twice[0]} has more than one mission file; give one "
+                           ".waypoints or .plan per vehicle (or name them with --vehicle)")
     ctx = _Context(terrain, mission)
     report = CheckReport(min_clearance_m=float(min_clearance_m))
     holes = _holes(terrain)

@@ -113,6 +113,13 @@ def test_without_mission_or_minimum_clearance_is_bad_input(site, capsys):
     assert code == 2 and "--dem" in err
 
 
+def test_two_files_for_one_vehicle_is_bad_input(site, capsys):
+    wp = write_waypoints(site / "uav1.waypoints", safe_items(site))
+    plan = write_plan(site / "uav1.plan", safe_items(site))
+    code, _, err = run_cli(capsys, wp, plan, "--dem", site / "site.tif", "--min-clearance", 30)
+    assert code == 2 and "vehicle uav1 has more than one mission file" in err
+
+
 def test_directory_without_plan_json_is_bad_input(site, capsys):
     code, _, err = run_cli(capsys, site)
     assert code == 2 and "plan.json" in err
