@@ -459,15 +459,15 @@ def _ceiling_and_agl(ctx: _Context, path: FlownPath) -> None:
     # The tops of the takeoff climb and the landing descent are samples of the adjacent legs.
     cruise = _cruise_mask(path)
     limits = [("max_agl", path.agl_m, getattr(mission, "max_agl_m", DEFAULT_MAX_AGL_M),
-               "above the ground", "lower item {item}")]
+               "above the ground")]
     ceiling = getattr(mission, "ceiling_amsl_m", None)
     if ceiling is not None:
-        limits.append(("ceiling", path.z_m, ceiling, "AMSL", "lower item {item}"))
+        limits.append(("ceiling", path.z_m, ceiling, "AMSL"))
     else:
         ctx.add("ceiling", "pass", path.name,
                 "no ceiling_amsl_m in the mission" if mission is not None
                 else "not checked: no mission file")
-    for check, values, limit, what, advice in limits:
+    for check, values, limit, what in limits:
         worst, idx = _per_segment(path, values, cruise, "max")
         bad = np.flatnonzero(worst > limit)
         for g in bad:
@@ -475,7 +475,7 @@ def _ceiling_and_agl(ctx: _Context, path: FlownPath) -> None:
             item = int(path.seg_item[g])
             ctx.add(check, "fail", path.name,
                     f"{_leg(path, g)} reaches {worst[g]:.1f} m {what}, above the "
-                    f"{limit:.1f} m limit: {advice.format(item=item)}", item=item,
+                    f"{limit:.1f} m limit: lower item {item} or add a waypoint", item=item,
                     xy=(path.x_m[k], path.y_m[k]), value=worst[g], limit=limit)
         if not bad.size and np.isfinite(worst).any():
             g = int(np.argmax(worst))
