@@ -37,6 +37,7 @@ from gcs_planner.items import (
     FRAME_GLOBAL,
     FRAME_GLOBAL_RELATIVE_ALT,
     FRAME_MISSION,
+    MissionItem,
 )
 
 
@@ -375,3 +376,10 @@ def test_routes_geojson(tmp_path):
     assert [(f["properties"]["name"], f["properties"]["vehicle"]) for f in tasks] == [
         ("ridge-1", "uav1"), ("valley-2", "uav1")]
     assert tasks[1]["geometry"]["coordinates"][:2] == [ROUTE[4].lon_deg, ROUTE[4].lat_deg]
+
+
+def test_plan_round_trips_a_land_in_mission_frame(tmp_path):
+    # Plans made elsewhere (Mission Planner, QGC) may land "here" in frame 2: no altitude keys.
+    items = _items(frame="relative", end="none")
+    items.append(MissionItem(len(items), FRAME_MISSION, CMD_NAV_LAND))
+    assert read_plan(write_plan(tmp_path / "x.plan", items)) == items

@@ -65,6 +65,9 @@ _PARAM_FIELDS = ("param1", "param2", "param3", "param4", "lat_deg", "lon_deg", "
 _PARAM_NAMES = ("param1", "param2", "param3", "param4", "latitude", "longitude", "altitude")
 
 
+_ALTITUDE_FRAMES = RELATIVE_FRAMES | TERRAIN_FRAMES | AMSL_FRAMES
+
+
 def _alt_mode(frame: int) -> int:
     if frame in RELATIVE_FRAMES:
         return _ALT_MODE_RELATIVE
@@ -96,7 +99,9 @@ def _item_json(it: MissionItem) -> dict[str, Any]:
         "params": params + [it.lat_deg, it.lon_deg, it.alt_m],
         "type": "SimpleItem",
     }
-    if it.command in POSITIONAL_COMMANDS:
+    # A positional command in frame 2 (MISSION, e.g. LAND "here") has no altitude reference,
+    # so QGroundControl writes no altitude keys for it either.
+    if it.command in POSITIONAL_COMMANDS and it.frame in _ALTITUDE_FRAMES:
         obj.update({"AMSLAltAboveTerrain": None, "Altitude": it.alt_m,
                     "AltitudeMode": _alt_mode(it.frame)})
     return obj
