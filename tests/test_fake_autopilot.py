@@ -58,6 +58,14 @@ class RawGcs:
     def item(self, it: MissionItem) -> None:
         self.send(item_to_msg(it, *self.target))
 
+    def upload(self, its: list[MissionItem]) -> None:
+        """A whole loss-free upload, item by item as requested, ending with ACCEPTED."""
+        self.count(len(its))
+        for it in its:
+            assert self.expect("MISSION_REQUEST_INT", seq=it.seq)
+            self.item(it)
+        assert self.expect("MISSION_ACK", type=mavlink.MAV_MISSION_ACCEPTED)
+
     def close(self) -> None:
         self.link.close()
 
@@ -144,11 +152,7 @@ def test_second_gcs_is_denied_during_an_upload(vehicle, gcs):
 
 def test_download_returns_own_home_as_item_zero(vehicle, gcs):
     its = items(3)
-    gcs.count(3)
-    for it in its:
-        assert gcs.expect("MISSION_REQUEST_INT", seq=it.seq)
-        gcs.item(it)
-    assert gcs.expect("MISSION_ACK", type=mavlink.MAV_MISSION_ACCEPTED)
+    gcs.upload(its)
     gcs.send(mavlink.MAVLink_mission_request_list_message(1, 1, 0))
     assert gcs.expect("MISSION_COUNT", count=3)
     for seq in (2, 0, 1):  # ArduPilot answers in any order
@@ -182,12 +186,7 @@ def test_messages_for_another_system_are_ignored(vehicle, gcs):
 
 
 def test_clear_set_current_and_commands(vehicle, gcs):
-    its = items(4)
-    gcs.count(4)
-    for it in its:
-        assert gcs.expect("MISSION_REQUEST_INT", seq=it.seq)
-        gcs.item(it)
-    assert gcs.expect("MISSION_ACK", type=mavlink.MAV_MISSION_ACCEPTED)
+    gcs.upload(items(4))
     gcs.send(mavlink.MAVLink_mission_set_current_message(1, 1, 2))
     assert gcs.expect("MISSION_CURRENT", seq=2)
     gcs.send(mavlink.MAVLink_command_long_message(
@@ -240,11 +239,7 @@ def test_px4_mode_has_no_home_and_reacks_the_last_item():
             assert g.expect("HEARTBEAT").autopilot == mavlink.MAV_AUTOPILOT_PX4
             its = items(3)[1:]
             its = [it.with_seq(i) for i, it in enumerate(its)]
-            g.count(2)
-            for it in its:
-                assert g.expect("MISSION_REQUEST_INT", seq=it.seq)
-                g.item(it)
-            assert g.expect("MISSION_ACK", type=mavlink.MAV_MISSION_ACCEPTED)
+            g.upload(its)
             g.item(its[-1])
             assert g.expect("MISSION_ACK", type=mavlink.MAV_MISSION_ACCEPTED)
             g.send(mavlink.MAVLink_mission_request_list_message(1, 1, 0))

@@ -133,16 +133,6 @@ def test_three_vehicles_at_once_read_back_identical(make_mission):
     assert elapsed < 5.0  # concurrent: about one heartbeat wait, not three
 
 
-def test_twenty_percent_loss_still_succeeds(make_mission):
-    results, _ = _upload_k(make_mission, 3, Faults(loss=0.2), n_waypoints=12)
-    assert all(r.ok for r in results)
-
-
-def test_duplicated_and_reordered_packets(make_mission):
-    results, _ = _upload_k(make_mission, 3, Faults(duplicate=0.3, reorder=0.3))
-    assert all(r.ok for r in results)
-
-
 def test_over_capacity_is_a_clear_no_space_error(make_mission):
     items = make_mission(30)
     with fake(capacity=10) as v:
@@ -324,9 +314,8 @@ def test_faulty_link_drops_about_the_asked_fraction():
         for _ in range(20):  # in bursts the socket buffer holds
             for _ in range(50):
                 s.sendto(bytes(hb), a.local_address)
-            end = time.monotonic() + 0.1
-            while time.monotonic() < end:
-                got += len(a.read(0.02))
+            while n := len(a.read(0.02)):
+                got += n
     assert 740 <= got <= 860
 
 
@@ -382,22 +371,32 @@ def test_signing_key_file_formats(tmp_path):
     assert load_signing_key(tmp_path / "raw") == raw == load_signing_key(tmp_path / "hex")
 
 
-@pytest.mark.slow
-def test_demo_plan_uploads_to_four_vehicles_end_to_end(tmp_path, repo_root, capsys):
-    """plan the shipped demo, then upload out/ to 4 fake vehicles at once and read back."""
-    out = tmp_path / "out"
+@pytest.fixture(scope="module")
+def demo_out(repo_root, tmp_path_factory):
+    """``gcs-planner plan`` of the shipped demo mission (4 vehicles, 36-70 items each)."""
+    out = tmp_path_factory.mktemp("demo") / "out"
     assert main(["plan", str(repo_root / "missions" / "jacksboro_demo.yaml"),
                  "--out", str(out)]) == 0
-    names = [v["name"] for v in json.loads((out / "plan.json").read_text())["vehicles"]]
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("faults", [Faults(), Faults(loss=0.2), Faults(duplicate=0.3,
+                                                                       reorder=0.3)],
+                         ids=["clean", "20pct-loss", "duplicated-reordered"])
+def test_demo_plan_uploads_to_four_vehicles_at_once(demo_out, faults, capsys):
+    """Upload the planned demo to 4 fake vehicles at once through the CLI; read back."""
+    names = [v["name"] for v in json.loads((demo_out / "plan.json").read_text())["vehicles"]]
     capsys.readouterr()
-    vehicles = [fake(sysid=i + 1) for i in range(len(names))]
+    vehicles = [fake(sysid=i + 1, faults=Faults(**{**faults.__dict__, "seed": i}))
+                for i in range(len(names))]
     with contextlib.ExitStack() as stack:
         for v in vehicles:
             stack.enter_context(v)
         links = [a for n, v in zip(names, vehicles) for a in ("--link", f"{n}={v.gcs_url}")]
-        code = main(["upload", str(out), *links, "--ack-timeout", "0.3"])
+        code = main(["upload", str(demo_out), *links, "--ack-timeout", "0.3"])
         lines = capsys.readouterr().out.strip().splitlines()
         assert code == 0 and len(lines) == len(names)
         for name, v, line in zip(names, vehicles, lines):
             assert line.startswith(f"{name}: sysid {v.sysid}") and "verified" in line
-            assert_stored(v, read_waypoints(out / f"{name}.waypoints"))
+            assert_stored(v, read_waypoints(demo_out / f"{name}.waypoints"))

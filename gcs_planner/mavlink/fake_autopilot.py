@@ -44,25 +44,15 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import GcsPlannerError
-from ..items import (
-    FRAME_GLOBAL,
-    FRAME_GLOBAL_INT,
-    FRAME_GLOBAL_RELATIVE_ALT,
-    FRAME_GLOBAL_RELATIVE_ALT_INT,
-    FRAME_GLOBAL_TERRAIN_ALT,
-    FRAME_GLOBAL_TERRAIN_ALT_INT,
-    FRAME_MISSION,
-    MissionItem,
-)
+from ..export.items import SUPPORTED_FRAMES as FILE_FRAMES
+from ..items import FRAME_GLOBAL, FRAME_MISSION, MissionItem
 from .link import Link, item_from_msg, item_to_msg, mavlink
 
 FIRMWARES = ("ardupilot", "px4")
 
-# MAV_FRAMEs ArduPilot accepts in a mission (AP_Mission::mavlink_int_to_mission_cmd).
-SUPPORTED_FRAMES = frozenset({
-    FRAME_GLOBAL, FRAME_MISSION, FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_INT,
-    FRAME_GLOBAL_RELATIVE_ALT_INT, FRAME_GLOBAL_TERRAIN_ALT, FRAME_GLOBAL_TERRAIN_ALT_INT,
-})
+# MAV_FRAMEs ArduPilot accepts in a mission (AP_Mission::mavlink_int_to_mission_cmd): the
+# same global/mission frames the mission-file readers accept.
+SUPPORTED_FRAMES = frozenset(FILE_FRAMES)
 # The mission commands of ArduPilot's AP_Mission (a subset is enough for a test vehicle,
 # but it must include every command a real mission uses).
 SUPPORTED_COMMANDS = frozenset({
