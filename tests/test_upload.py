@@ -400,3 +400,37 @@ def test_demo_plan_uploads_to_four_vehicles_at_once(demo_out, faults, capsys):
         for name, v, line in zip(names, vehicles, lines):
             assert line.startswith(f"{name}: sysid {v.sysid}") and "verified" in line
             assert_stored(v, read_waypoints(demo_out / f"{name}.waypoints"))
+
+
+def test_cli_uploads_only_the_vehicles_given_a_link(tmp_path, make_mission, capsys):
+    out = tmp_path / "out"
+    out.mkdir()
+    for i in range(3):
+        write_waypoints(out / f"uav{i + 1}.waypoints", make_mission(4, vehicle=i))
+    with fake(sysid=2) as v:
+        code = main(["upload", str(out), "--link", f"uav2={v.gcs_url}", "--ack-timeout", "0.3",
+                     "--heartbeat-timeout", "3"])
+        captured = capsys.readouterr()
+        assert code == 0 and captured.out.startswith("uav2: sysid 2")
+        assert "not uploading uav1, uav3" in captured.err
+        assert len(v.mission) == len(make_mission(4, vehicle=1))
+    assert main(["upload", str(out), "--link", "uav9=udpout:127.0.0.1:9"]) == 2
+    assert "unknown vehicle(s) uav9" in capsys.readouterr().err
+
+
+def test_unopenable_link_fails_only_its_vehicle(make_mission):
+    items = make_mission(3)
+    with fake() as v:
+        results = upload_all([UploadJob("good", v.gcs_url, 1, tuple(items)),
+                              UploadJob("bad", "udpin:no-such-host.invalid:14550", 1,
+                                        tuple(items))], OPT, progress=False)
+    assert results[0].ok
+    assert not results[1].ok and "cannot open link" in results[1].error
+
+
+def test_progress_bar_per_vehicle_on_stderr(make_mission, capsys):
+    items = make_mission(60)
+    with fake() as v:
+        upload_mission(v.gcs_url, items, vehicle="uav7", options=OPT, progress=True)
+    err = capsys.readouterr().err
+    assert "uav7" in err and f"{2 * len(items)}/{2 * len(items)}" in err

@@ -218,7 +218,10 @@ class Link:
         chunks: list[bytes] = []
         while len(chunks) < 256:
             try:
-                data = self.conn.recv(UDP_MAX_DATAGRAM) if self.is_udp else self.conn.recv(4096)
+                # Under the send lock: a udpin recv adds the sender to the client set that
+                # a concurrent write iterates over.
+                with self._send_lock:
+                    data = self.conn.recv(UDP_MAX_DATAGRAM if self.is_udp else 4096)
             except OSError:
                 break
             if not data:

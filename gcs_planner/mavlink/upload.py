@@ -616,7 +616,8 @@ def upload_all(jobs: Sequence[UploadJob], options: UploadOptions = UploadOptions
     Raises
     ------
     GcsPlannerError
-        Two jobs for the same system id on the same link, or a link that cannot be opened.
+        Two jobs for the same system id on the same link.  (A link that cannot be opened
+        fails the vehicles on it, with the reason.)
     """
     seen: dict[tuple[str, int], str] = {}
     for job in jobs:
@@ -626,18 +627,23 @@ def upload_all(jobs: Sequence[UploadJob], options: UploadOptions = UploadOptions
                                   f"{job.sysid} on {job.link}; give each vehicle its own "
                                   "--sysid")
         seen[key] = job.vehicle
-    links: dict[str, SharedLink] = {}
+    links: dict[str, SharedLink | LinkError] = {}
     results: list[UploadResult | None] = [None] * len(jobs)
     try:
         for job in jobs:
             if job.link not in links:
-                links[job.link] = SharedLink(job.link, options)
+                try:
+                    links[job.link] = SharedLink(job.link, options)
+                except LinkError as exc:  # fails the vehicles on this link, not the others
+                    links[job.link] = exc
 
         def work(i: int, job: UploadJob) -> None:
             t0 = time.monotonic()
             try:
-                session = VehicleSession(links[job.link], job.sysid, job.vehicle, options,
-                                         progress)
+                shared = links[job.link]
+                if isinstance(shared, LinkError):
+                    raise shared
+                session = VehicleSession(shared, job.sysid, job.vehicle, options, progress)
                 results[i] = session.run(job.items, log)
             except GcsPlannerError as exc:
                 results[i] = UploadResult(
@@ -652,7 +658,8 @@ def upload_all(jobs: Sequence[UploadJob], options: UploadOptions = UploadOptions
             t.join()
     finally:
         for shared in links.values():
-            shared.close()
+            if isinstance(shared, SharedLink):
+                shared.close()
     return [r for r in results if r is not None]
 
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -88,8 +89,8 @@ def _parse_sysid(text: str, where: str) -> int:
     return value
 
 
-def _plan_vehicles(directory: Path) -> list[tuple[str, Path, int | None]]:
-    """Vehicles of a plan output directory: (name, mission file, sysid or None)."""
+def _plan_vehicles(directory: Path) -> list[tuple[str, Path, int]]:
+    """Vehicles of a plan output directory: (name, mission file, sysid)."""
     index = directory / "plan.json"
     if index.is_file():
         try:
@@ -133,14 +134,20 @@ def _vehicle_file(directory: Path, name: str, entry: dict[str, Any]) -> Path:
                            f"{name}.waypoints or {name}.plan beside it")
 
 
-def resolve_jobs(source: Path, links: list[str], sysids: list[str]) -> list[Any]:
+def resolve_jobs(source: Path, links: list[str],
+                 sysids: list[str]) -> tuple[list[Any], list[str]]:
     """The upload jobs for ``source`` and the ``--link`` / ``--sysid`` options.
+
+    Returns
+    -------
+    (jobs, skipped)
+        ``UploadJob`` per vehicle with a link, and the vehicles left out: when every
+        ``--link`` names a vehicle, only those vehicles are uploaded.
 
     Raises
     ------
     GcsPlannerError
-        A vehicle without a link, a link or sysid naming an unknown vehicle, or more than
-        one bare ``--link``.
+        A link or sysid naming an unknown vehicle, or more than one bare ``--link``.
     MissionFileError
         A mission file that cannot be read.
     """
@@ -171,17 +178,16 @@ def resolve_jobs(source: Path, links: list[str], sysids: list[str]) -> list[Any]
         if unknown:
             raise GcsPlannerError(f"{flag} names unknown vehicle(s) {', '.join(unknown)}; "
                                   f"the vehicles are {', '.join(sorted(names))}")
-    jobs = []
+    jobs, skipped = [], []
     for name, path, sysid in vehicles:
         link = named_links.get(name) or (bare_links[0] if bare_links else None)
-        if link is None:
-            if not bare_links and named_links:
-                continue  # only the vehicles given a link are uploaded
-            raise GcsPlannerError(f"vehicle {name} has no link; add --link {name}=CONN")
+        if link is None:  # every --link names a vehicle, and not this one
+            skipped.append(name)
+            continue
         if name in named_ids:
             sysid = _parse_sysid(named_ids[name], f"--sysid {name}")
-        jobs.append(UploadJob(name, link, int(sysid or 1), tuple(read_mission_file(path))))
-    return jobs
+        jobs.append(UploadJob(name, link, sysid, tuple(read_mission_file(path))))
+    return jobs, skipped
 
 
 def run(args: argparse.Namespace) -> int:
@@ -195,7 +201,10 @@ def run(args: argparse.Namespace) -> int:
         heartbeat_timeout_s=args.heartbeat_timeout, clear_first=args.clear,
         verify=args.verify, set_current=args.set_current, gcs_sysid=args.gcs_sysid,
         signing_key=key)
-    jobs = resolve_jobs(args.source, args.link, args.sysid)
+    jobs, skipped = resolve_jobs(args.source, args.link, args.sysid)
+    if skipped:
+        print(f"gcs-planner upload: not uploading {', '.join(skipped)} (no --link for them)",
+              file=sys.stderr)
     results = upload_all(jobs, options)
     if args.json:
         print(json.dumps([r.__dict__ for r in results], indent=2))
