@@ -3,8 +3,16 @@
 Section III of the paper flies every vehicle at ``z(x, y) = h(x, y) + H_safety`` and runs
 A* over a terrain-aware configuration space.  Here that space is the terrain's own grid:
 
-* a cell is *blocked* when a no-fly polygon touches it, when its flight altitude
-  ``h + H_safety`` is above the ceiling, or when the DEM has no data there;
+* a cell is *blocked* when a no-fly polygon touches it, when ``peak + H_safety`` is above the
+  ceiling, or when the DEM has no data there.  ``peak`` is :attr:`Terrain.peak_m`, the cell's
+  highest ground: its centre height at the DEM's own resolution, but on a coarser planning
+  grid (``resolution_m``) the highest point of the native DEM anywhere in the cell, which the
+  centre heights would hide.  So a free cell can be crossed anywhere at ``H_safety`` above
+  the native DEM without rising above the ceiling;
+* the flight altitude of a cell is ``h + H_safety`` at its centre.  Not the peak: the path
+  only crosses a cell, and the stitcher lifts it exactly over the native DEM under each leg,
+  whereas flying the centre over the cell's highest point breaks ``max_agl_m`` over the
+  valley cells of steep terrain (benchmark datasets ds01, ds04 at 150 / 200 m: measured);
 * moves go to the 8 neighbours (or 16: the 8 plus the knight moves) and cost the 3D length
   ``sqrt(dx^2 + dy^2 + dz^2)`` between the two cells' flight altitudes;
 * a move may not cut the corner of a blocked cell: every cell the straight move passes
@@ -84,7 +92,8 @@ class ConfigSpace:
     altitude_m : ndarray (rows, cols)
         Flight altitude AMSL ``h + H_safety`` of each cell centre, NaN on nodata.
     nofly, above_ceiling, nodata : ndarray of bool (rows, cols)
-        Why each cell is blocked (a cell may have several reasons).
+        Why each cell is blocked (a cell may have several reasons); ``above_ceiling``:
+        ``terrain.peak_m + H_safety > ceiling_amsl_m``.
     blocked : ndarray of bool (rows, cols)
         ``nofly | above_ceiling | nodata``.
     zone_index : ndarray of int16 (rows, cols)
@@ -136,7 +145,8 @@ class ConfigSpace:
 
         ``h`` is the terrain's bilinear height; where that is undefined (next to a nodata
         cell or the DEM edge) the containing cell's altitude is used instead.  Points off
-        the grid or on nodata give NaN.
+        the grid or on nodata give NaN.  (On a coarse grid the stitcher then lifts legs over
+        the native DEM where it is higher.)
         """
         x = np.atleast_1d(np.asarray(x, dtype=float))
         y = np.atleast_1d(np.asarray(y, dtype=float))
@@ -151,8 +161,8 @@ class ConfigSpace:
     def why_blocked(self, x: float, y: float) -> str | None:
         """Why a point cannot be flown to, as a human phrase, or None if it can.
 
-        Checks the containing cell (outside the DEM, nodata, no-fly zone, ceiling) and the
-        flight altitude at the exact point against the ceiling.
+        Checks the containing cell (outside the DEM, nodata, no-fly zone, ceiling over its
+        highest ground) and the flight altitude at the exact point against the ceiling.
         """
         row, col = (int(v) for v in np.ravel(self.terrain.rowcol(np.array([x]), np.array([y]))))
         if not self.inside(row, col):
@@ -162,10 +172,17 @@ class ConfigSpace:
         if self.nofly[row, col]:
             return f"in no-fly zone '{self.zone_names[self.zone_index[row, col]]}'"
         if self.ceiling_amsl_m is not None:
-            z = max(float(self.altitude_m[row, col]), float(self.point_altitude_m(x, y)[0]))
+            peak = float(self.terrain.peak_m[row, col])
+            over_peak = peak + self.safety_height_m
+            z = max(over_peak, float(self.point_altitude_m(x, y)[0]))
             if z > self.ceiling_amsl_m:
-                return (f"above the ceiling: flight altitude {z:.0f} m > ceiling "
-                        f"{self.ceiling_amsl_m:.0f} m")
+                why = (f"above the ceiling: flight altitude {z:.0f} m > ceiling "
+                       f"{self.ceiling_amsl_m:.0f} m")
+                if over_peak == z and peak > float(self.terrain.elevation_m[row, col]):
+                    why += (f" ({self.safety_height_m:g} m over {peak:.0f} m, the highest ground "
+                            f"of its {self.terrain.cell_m:g} m planning cell: a finer "
+                            "resolution_m may free it)")
+                return why
         return None
 
     @cached_property
@@ -233,6 +250,10 @@ class ConfigSpace:
                 self.connectivity, self.ceiling_amsl_m)
         h.update(repr(meta).encode())
         h.update(np.packbits(self.blocked).tobytes())
+        if self.terrain.peak_m is not self.terrain.elevation_m:
+            # A coarse grid has two height arrays; the terrain digest does not pin which one
+            # the altitudes come from, so hash them too (native digests stay as they were).
+            h.update(np.ascontiguousarray(self.altitude_m).tobytes())
         return h.hexdigest()
 
 
@@ -280,7 +301,8 @@ def build_space(terrain: Terrain, *, safety_height_m: float,
     no_fly : sequence of (name, ndarray (V, 2))
         No-fly polygons as x, y metre vertices in the terrain's CRS.
     ceiling_amsl_m : float, optional
-        Cells whose flight altitude exceeds it are blocked.
+        Cells whose highest ground (``terrain.peak_m``) plus ``H_safety`` exceeds it are
+        blocked.
     connectivity : {8, 16}
         8 neighbours, or 16 with the knight moves (closer to straight lines at any angle).
 
@@ -300,7 +322,8 @@ def build_space(terrain: Terrain, *, safety_height_m: float,
     zone_index = rasterize_zones(terrain, no_fly)
     above = np.zeros(elevation.shape, dtype=bool)
     if ceiling_amsl_m is not None:
-        above = ~nodata & (np.where(nodata, -np.inf, altitude) > ceiling_amsl_m)
+        peak = np.where(nodata, -np.inf, terrain.peak_m)
+        above = ~nodata & (peak + float(safety_height_m) > ceiling_amsl_m)
     return ConfigSpace(
         terrain=terrain, safety_height_m=float(safety_height_m), connectivity=connectivity,
         ceiling_amsl_m=None if ceiling_amsl_m is None else float(ceiling_amsl_m),

@@ -5,6 +5,12 @@ square cells in the UTM zone of the DEM centre, so that everything downstream wo
 east/north (paper, Section III: the flight altitude is ``z(x, y) = h(x, y) + H_safety``).
 Nodata is kept as a mask: it never leaks into interpolated values, and ``height`` returns NaN
 wherever a bilinear corner is nodata, so that a caller cannot mistake a hole for the ground.
+
+**Coarse planning grids.**  A cell's height is a point sample at its centre, so a planning grid
+coarser than the DEM (``resolution_m``) misses the peaks between centres.  Such a terrain also
+carries ``peak_m``, the highest ground anywhere in each cell: the exact maximum over the closed
+cell of the native-resolution terrain (what ``load_terrain`` gives without ``resolution_m``, and
+what the stitcher and ``gcs-planner check`` measure clearance against).  See :func:`_cell_peaks`.
 """
 
 from __future__ import annotations
@@ -73,6 +79,10 @@ class Terrain:
         True where the DEM has data.
     cell_m : float
         Side of a (square) cell in metres.
+    peak_m : ndarray (rows, cols) float64
+        Highest ground AMSL anywhere in each cell, NaN where nodata; ``>= elevation_m``.  On a
+        grid coarser than its DEM, the exact maximum of the native-resolution terrain over the
+        cell; otherwise ``elevation_m`` itself (the same array).
     """
 
     def __init__(
@@ -82,6 +92,7 @@ class Terrain:
         transform: Affine,
         crs: CRS | str,
         path: str | os.PathLike[str] | None = None,
+        peak_m: np.ndarray | None = None,
     ) -> None:
         elevation = np.array(elevation_m, dtype=np.float64)
         if elevation.ndim != 2 or min(elevation.shape) < 1:
@@ -93,6 +104,16 @@ class Terrain:
             raise ValueError(f"transform must be north-up with square cells, got {transform!r}")
         elevation[~valid] = np.nan
         self.elevation_m = elevation
+        if peak_m is None:
+            self.peak_m = elevation
+        else:
+            peak = np.asarray(peak_m, dtype=np.float64)
+            if peak.shape != elevation.shape:
+                raise ValueError("peak_m and elevation_m must have the same shape")
+            # fmax: a peak never below the cell's own height; NaN peaks fall back to it.
+            peak = np.where(valid, np.fmax(peak, elevation), np.nan)
+            same = np.array_equal(peak, elevation, equal_nan=True)
+            self.peak_m = elevation if same else peak  # same array: the native digest
         self.valid = valid
         self.transform = transform
         self.crs = CRS.from_user_input(crs)
@@ -111,6 +132,7 @@ class Terrain:
         cell_m: float,
         crs: CRS | str = "EPSG:32616",
         path: str | os.PathLike[str] | None = None,
+        peak_m: np.ndarray | None = None,
     ) -> Terrain:
         """A synthetic terrain (tests, examples); NaN cells are nodata.
 
@@ -126,12 +148,14 @@ class Terrain:
             A metric CRS (default UTM 16N, where the shipped DEM lies).
         path : path-like, optional
             Reported as the terrain's source.
+        peak_m : array (rows, cols), optional
+            Highest ground in each cell (default: ``elevation_m``).
         """
         if not cell_m > 0:
             raise ValueError(f"cell_m must be positive, got {cell_m}")
         elevation = np.asarray(elevation_m, dtype=np.float64)
         transform = Affine(float(cell_m), 0.0, float(x0_m), 0.0, -float(cell_m), float(y0_m))
-        return cls(elevation, np.isfinite(elevation), transform, crs, path)
+        return cls(elevation, np.isfinite(elevation), transform, crs, path, peak_m)
 
     # -- grid geometry -------------------------------------------------------------------
 
@@ -253,9 +277,12 @@ class Terrain:
         return f"lat {lat0:.5f}..{lat1:.5f}, lon {lon0:.5f}..{lon1:.5f}"
 
     def fingerprint(self) -> str:
-        """A hex digest of the grid (heights, mask, transform, CRS): a cache key part."""
+        """A hex digest of the grid (heights, peaks, mask, transform, CRS): a cache key part."""
         h = hashlib.blake2b(digest_size=16)
         h.update(np.ascontiguousarray(self.elevation_m).tobytes())
+        if self.peak_m is not self.elevation_m:  # native grids keep their earlier digests
+            h.update(b"peak")
+            h.update(np.ascontiguousarray(self.peak_m).tobytes())
         h.update(np.packbits(self.valid).tobytes())
         h.update(repr(tuple(self.transform)[:6]).encode())
         h.update(repr(self.shape).encode())
@@ -293,6 +320,9 @@ def load_terrain(path: str | os.PathLike[str], resolution_m: float | None = None
     Returns
     -------
     Terrain
+        Heights are point samples at cell centres.  When ``resolution_m`` is coarser than
+        the native cell, ``peak_m`` is each cell's exact highest point of the native grid
+        (:func:`_cell_peaks`); otherwise it is ``elevation_m``, at no extra cost.
 
     Raises
     ------
@@ -343,19 +373,86 @@ def load_terrain(path: str | os.PathLike[str], resolution_m: float | None = None
     )
     dst_crs = utm_crs(clat, clon)
 
+    source = (data, src_valid, src_transform, src_crs, dst_crs)
     try:
-        if _already_on_grid(src_crs, src_transform, dst_crs, resolution_m):
-            _check_size(rows, cols, src_transform.a)
-            elevation, valid, transform = data, src_valid, src_transform
-        else:
-            elevation, valid, transform = _reproject(
-                data, src_valid, src_transform, src_crs, dst_crs, resolution_m
-            )
+        elevation, valid, transform = _grid(*source, resolution_m)
+        peak = None
+        if resolution_m is not None and resolution_m > (
+                _native_cell_m(src_transform, src_crs, dst_crs, data.shape) * (1 + 1e-9)):
+            # Coarser than the DEM: the native grid (no size limit: it is the size of the
+            # source already in memory) is built only to find each planning cell's peak.
+            native = Terrain(*_grid(*source, None, check_size=False), dst_crs)
+            peak = _cell_peaks(native, transform, elevation.shape)
     except DemError as exc:
         raise DemError(f"{path}: {exc}") from None
     if not valid.any():
         raise DemError(f"{path}: no cell of the DEM holds data after reprojection to {dst_crs}")
-    return Terrain(elevation, valid, transform, dst_crs, path)
+    return Terrain(elevation, valid, transform, dst_crs, path, peak)
+
+
+def _native_cell_m(src_transform: Affine, src_crs: CRS, dst_crs: CRS,
+                   shape: tuple[int, int]) -> float:
+    """Cell side of the default grid: the source's own, or the square cell of the same area
+    as GDAL's suggested output (which keeps about the source cell count)."""
+    if _already_on_grid(src_crs, src_transform, dst_crs, None):
+        return float(src_transform.a)
+    rows, cols = shape
+    bounds = rasterio.transform.array_bounds(rows, cols, src_transform)
+    t, _, _ = rasterio.warp.calculate_default_transform(src_crs, dst_crs, cols, rows, *bounds)
+    return math.sqrt(abs(t.a * t.e))
+
+
+def _cell_peaks(native: Terrain, transform: Affine, shape: tuple[int, int]) -> np.ndarray:
+    """Exact maximum of ``native.height`` over each closed cell of a coarser grid.
+
+    ``native.height`` is bilinear on the rectangles between native cell-centre lines (and
+    constant beyond the outermost ones), so on each piece of a coarse cell cut by those lines
+    its maximum lies at a corner of the piece.  Those corners are the products of the coarse
+    cell edges and the native centre lines crossing the cell, in x and in y: evaluating the
+    native height on that rectilinear point set and taking the maximum per cell (a separable
+    segment maximum, rows then columns) gives the true highest point of the native terrain
+    anywhere in the cell -- no footprint approximation that could underlap, and nothing
+    added from outside the cell.  NaN (nodata) values are ignored; cells with none left are
+    NaN.  Evaluated in strips of coarse rows to bound memory.
+
+    Parameters
+    ----------
+    native : Terrain
+        The DEM at its native resolution, in the same CRS as the coarse grid.
+    transform : affine.Affine
+        The coarse grid (north-up, square cells).
+    shape : (rows, cols)
+        Of the coarse grid.
+    """
+    rows, cols = shape
+    cell = float(transform.a)
+    n = native.cell_m
+    nrows, ncols = native.shape
+    # x grows east, s = -y grows south: both ascending, like coarse col and row indices.
+    x_edges = transform.c + cell * np.arange(cols + 1)
+    s_edges = -transform.f + cell * np.arange(rows + 1)
+    x_lines = native.transform.c + n * (np.arange(ncols) + 0.5)
+    s_lines = -native.transform.f + n * (np.arange(nrows) + 0.5)
+    xs = np.union1d(x_edges, x_lines[(x_lines > x_edges[0]) & (x_lines < x_edges[-1])])
+    ss = np.union1d(s_edges, s_lines[(s_lines > s_edges[0]) & (s_lines < s_edges[-1])])
+    x_at = np.searchsorted(xs, x_edges)  # the edges themselves are in xs: exact indices
+    s_at = np.searchsorted(ss, s_edges)
+    peak = np.empty(shape)
+    strip = max(1, int(rows * 2**21 // max(len(ss) * len(xs), 1)))
+    for r0 in range(0, rows, strip):
+        r1 = min(r0 + strip, rows)
+        lo, hi = s_at[r0], s_at[r1]
+        h = native.height(xs[None, :], -ss[lo:hi + 1, None])
+        peak[r0:r1] = _segment_max(_segment_max(h, x_at, axis=1), s_at[r0:r1 + 1] - lo, axis=0)
+    return peak
+
+
+def _segment_max(values: np.ndarray, bounds: np.ndarray, axis: int) -> np.ndarray:
+    """NaN-ignoring max of ``values[bounds[k]:bounds[k + 1] + 1]`` along ``axis`` for each k
+    (closed segments: neighbours share their boundary)."""
+    with np.errstate(invalid="ignore"):
+        part = np.fmax.reduceat(values, bounds[:-1], axis=axis)
+        return np.fmax(part, np.take(values, bounds[1:], axis=axis))
 
 
 def _already_on_grid(src_crs: CRS, src_transform: Affine, dst_crs: CRS, resolution_m: float | None) -> bool:
@@ -366,26 +463,31 @@ def _already_on_grid(src_crs: CRS, src_transform: Affine, dst_crs: CRS, resoluti
     return square and same_res and src_crs == dst_crs
 
 
-def _reproject(
+def _grid(
     data: np.ndarray,
     src_valid: np.ndarray,
     src_transform: Affine,
     src_crs: CRS,
     dst_crs: CRS,
     resolution_m: float | None,
+    check_size: bool = True,
 ) -> tuple[np.ndarray, np.ndarray, Affine]:
-    """Warp heights (bilinear over valid cells) and the data mask (nearest) to ``dst_crs``."""
+    """Heights, mask and transform of the source on the square metric grid of ``resolution_m``:
+    the source itself if it is that grid, else its heights warped (bilinear over valid cells)
+    and its data mask (nearest) to ``dst_crs``."""
+    if _already_on_grid(src_crs, src_transform, dst_crs, resolution_m):
+        if check_size:
+            _check_size(*data.shape, src_transform.a)
+        return data, src_valid, src_transform
     rows, cols = data.shape
     bounds = rasterio.transform.array_bounds(rows, cols, src_transform)
     if resolution_m is None:
-        # GDAL's suggested output keeps about the source cell count; make its cells square
-        # with the same area.
-        t, _, _ = rasterio.warp.calculate_default_transform(src_crs, dst_crs, cols, rows, *bounds)
-        resolution_m = math.sqrt(abs(t.a * t.e))
+        resolution_m = _native_cell_m(src_transform, src_crs, dst_crs, data.shape)
     transform, width, height = rasterio.warp.calculate_default_transform(
         src_crs, dst_crs, cols, rows, *bounds, resolution=(resolution_m, resolution_m)
     )
-    _check_size(height, width, resolution_m)
+    if check_size:
+        _check_size(height, width, resolution_m)
     # XSCALE/YSCALE=1: sample the source bilinearly at each cell centre (a point height, as
     # h(x, y) promises) instead of GDAL's widened, averaging kernel when cells grow.
     elevation = np.full((height, width), np.nan)

@@ -93,3 +93,26 @@ def mavsdk_plan_importer():
     yield import_plan
     for sdk, _ in made.values():
         sdk.destroy()
+
+
+@pytest.fixture(scope="session")
+def spike_dem(tmp_path_factory):
+    """A GeoTIFF plain at 300 m (UTM 16N, 60 x 60 cells of 10 m) with one 10 m spike of 500 m.
+
+    On a 50 m planning grid the spike (native row 27, col 30) lies on the line between the
+    centres of coarse cells (5, 5) and (5, 6), which both sample 300 m: it is in cell (5, 6)
+    and its bilinear flank reaches 400 m on their shared edge.  Returns (path, x0, y0) with
+    (x0, y0) the north-west corner in metres.
+    """
+    import numpy as np
+    import rasterio
+    from rasterio.transform import from_origin
+
+    x0, y0 = 740_000.0, 4_060_000.0
+    z = np.full((60, 60), 300.0, dtype=np.float32)
+    z[27, 30] = 500.0
+    path = tmp_path_factory.mktemp("spike") / "spike.tif"
+    with rasterio.open(path, "w", driver="GTiff", width=60, height=60, count=1, dtype="float32",
+                       crs="EPSG:32616", transform=from_origin(x0, y0, 10.0, 10.0)) as ds:
+        ds.write(z, 1)
+    return path, x0, y0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -187,3 +188,65 @@ def test_shipped_dem_ceiling_blocks_the_ridges(repo_root: Path) -> None:
     # No edge touches a blocked cell, and most free cells keep all 8 moves.
     assert not np.diff(g.indptr)[~free].any()
     assert np.median(np.diff(g.indptr)[free]) == 8
+
+
+# -- planning grids coarser than the DEM ------------------------------------------------------
+
+def test_ceiling_is_tested_on_each_cells_highest_ground() -> None:
+    elev = np.full((3, 3), 300.0)
+    peak = elev.copy()
+    peak[1, 1] = 350.0  # a crest between the centres
+    space = build_space(Terrain.from_array(elev, x0_m=X0, y0_m=Y0, cell_m=CELL, peak_m=peak),
+                        safety_height_m=40, ceiling_amsl_m=380)
+    assert np.argwhere(space.blocked).tolist() == [[1, 1]]
+    np.testing.assert_array_equal(space.altitude_m, 340.0)  # flown at h + H_safety
+    assert space.why_blocked(*centre(1, 1)) == (
+        "above the ceiling: flight altitude 390 m > ceiling 380 m (40 m over 350 m, the highest "
+        "ground of its 50 m planning cell: a finer resolution_m may free it)")
+    assert space.why_blocked(*centre(0, 0)) is None
+    assert space.fingerprint != build_space(terrain(elev), safety_height_m=40,
+                                            ceiling_amsl_m=380).fingerprint
+    # On a coarse grid the altitudes are part of the cache key in their own right.
+    higher = dataclasses.replace(space, altitude_m=space.altitude_m + 1.0)
+    assert higher.fingerprint != space.fingerprint
+
+
+def test_coarse_grid_closes_the_cells_of_a_spike_between_centres(spike_dem) -> None:
+    path, _, _ = spike_dem
+    coarse = build_space(load_terrain(path, resolution_m=50), safety_height_m=40,
+                         ceiling_amsl_m=380)
+    # Centre heights alone (300 m) would leave every cell open under 380 m.
+    assert np.argwhere(coarse.above_ceiling).tolist() == [[5, 5], [5, 6]]
+    assert coarse.why_blocked(*coarse.terrain.xy(5, 6)).startswith(
+        "above the ceiling: flight altitude 540 m > ceiling 380 m (40 m over 500 m")
+    # At the DEM's resolution nothing changes: only the spike's own cell is closed.
+    native = build_space(load_terrain(path), safety_height_m=40, ceiling_amsl_m=380)
+    assert np.argwhere(native.above_ceiling).tolist() == [[27, 30]]
+    assert native.why_blocked(*native.terrain.xy(27, 30)) == \
+        "above the ceiling: flight altitude 540 m > ceiling 380 m"
+
+
+def test_plan_on_a_coarse_grid_goes_around_a_hidden_spike(spike_dem, tmp_path, monkeypatch) -> None:
+    """End to end: the straight route over the spike would need 540 m under a 380 m ceiling;
+    the coarse grid routes around it and the legs pass the checks on the native DEM."""
+    from gcs_planner.mission import load_mission
+    from gcs_planner.pipeline import plan_mission
+
+    monkeypatch.setenv("GCS_PLANNER_CACHE", str(tmp_path / "cache"))
+    path, _, _ = spike_dem
+    coarse = load_terrain(path, resolution_m=50)
+    (slat, slon), (tlat, tlon) = (coarse.to_latlon(*coarse.xy(5, c)) for c in (1, 10))
+    mission_path = tmp_path / "spike.yaml"
+    mission_path.write_text(
+        f"name: spike\ndem: {path}\nsafety_height_m: 40\nceiling_amsl_m: 380\nresolution_m: 50\n"
+        f"vehicles:\n  - {{name: uav1, lat: {slat:.8f}, lon: {slon:.8f}}}\n"
+        f"tasks:\n  - {{name: t1, lat: {tlat:.8f}, lon: {tlon:.8f}}}\n")
+    result = plan_mission(load_mission(mission_path), end="land")
+    assert result.report.passed, result.report.to_text()
+    assert result.terrain.cell_m == 10  # checked against the native DEM
+    (route,) = result.routes
+    assert route.min_clearance_m >= 40 - 0.5
+    wp = np.array([[w.x_m, w.y_m, w.alt_amsl_m] for w in route.waypoints])
+    assert wp[:, 2].max() <= 380
+    row, col = coarse.rowcol(route.path_xyz[:, 0], route.path_xyz[:, 1])
+    assert not result.space.blocked[row, col].any()

@@ -231,3 +231,65 @@ def test_oversized_grid_asks_for_a_coarser_resolution(repo_root) -> None:
     with pytest.raises(DemError, match=r"jacksboro.tif: a planning grid of .* cells of 5.0 m is too "
                                        r"large; set resolution_m to \d+ or more"):
         load_terrain(repo_root / "dem" / "jacksboro.tif", resolution_m=5.0)
+
+
+# -- coarse planning grids: the highest ground of each cell ---------------------------------
+
+def test_coarse_grid_keeps_the_peak_its_centre_heights_miss(spike_dem) -> None:
+    path, x0, y0 = spike_dem
+    native = load_terrain(path)
+    assert native.cell_m == 10 and native.peak_m is native.elevation_m
+    coarse = load_terrain(path, resolution_m=50)
+    assert coarse.shape == (12, 12) and coarse.transform.c == x0 and coarse.transform.f == y0
+    # Every centre samples the plain; h(x, y) stays that surface.
+    np.testing.assert_array_equal(coarse.elevation_m, 300.0)
+    assert coarse.height(x0 + 305.0, y0 - 275.0) == 300.0  # right over the spike
+    # The peaks do not miss it: its own cell holds it, the western neighbour the 400 m its
+    # flank reaches on their shared edge (a centre-in-footprint maximum would miss that).
+    expected = np.full((12, 12), 300.0)
+    expected[5, 6], expected[5, 5] = 500.0, 400.0
+    np.testing.assert_allclose(coarse.peak_m, expected, atol=1e-9)
+    assert coarse.fingerprint() != Terrain.from_array(
+        coarse.elevation_m, x0_m=x0, y0_m=y0, cell_m=50).fingerprint()
+
+
+def test_grid_not_coarser_than_the_dem_has_no_separate_peaks(spike_dem) -> None:
+    path, _, _ = spike_dem
+    for resolution in (10.0, 5.0):
+        t = load_terrain(path, resolution_m=resolution)
+        assert t.peak_m is t.elevation_m
+    flat = np.full((2, 2), 7.0)
+    t = Terrain.from_array(flat, x0_m=0, y0_m=0, cell_m=1, peak_m=flat.copy())
+    assert t.peak_m is t.elevation_m
+    assert t.fingerprint() == Terrain.from_array(flat, x0_m=0, y0_m=0, cell_m=1).fingerprint()
+
+
+def test_from_array_peaks_never_below_the_heights() -> None:
+    z = np.array([[100.0, 200.0], [np.nan, 300.0]])
+    t = Terrain.from_array(z, x0_m=0, y0_m=20, cell_m=10, peak_m=[[150.0, 150.0], [900.0, np.nan]])
+    np.testing.assert_array_equal(t.peak_m, [[150.0, 200.0], [np.nan, 300.0]])
+    with pytest.raises(ValueError, match="same shape"):
+        Terrain.from_array(z, x0_m=0, y0_m=20, cell_m=10, peak_m=np.zeros(3))
+
+
+def test_peaks_are_the_native_maximum_over_a_geographic_dems_cells(repo_root, jacksboro) -> None:
+    # 3 arc-second cells (74 m x 93 m) under a 150 m UTM grid: no source footprint lines up.
+    coarse = load_terrain(repo_root / "dem" / "jacksboro.tif", resolution_m=150)
+    assert coarse.crs == jacksboro.crs
+    rng = np.random.default_rng(3)
+    rows, cols = np.nonzero(coarse.valid)
+    pick = rng.choice(len(rows), 60, replace=False)
+    s = np.linspace(0.0, 1.0, 151)  # 1 m sampling of the closed cell, edges included
+    for r, c in zip(rows[pick], cols[pick]):
+        x = coarse.transform.c + (c + s) * coarse.cell_m
+        y = coarse.transform.f - (r + s) * coarse.cell_m
+        h = jacksboro.height(x[None, :], y[:, None])
+        if not np.isfinite(h).any():
+            continue
+        dense = np.nanmax(h)
+        peak = coarse.peak_m[r, c]
+        assert dense <= peak + 1e-9  # never under the native terrain anywhere in the cell
+        # ... and no higher than that, unless the cell's own centre sample is higher.
+        assert peak - dense < 1.0 or peak == coarse.elevation_m[r, c]
+    assert (coarse.peak_m >= coarse.elevation_m)[coarse.valid].all()
+    assert np.nanmedian(coarse.peak_m - coarse.elevation_m) > 10.0  # rugged: peaks matter
