@@ -249,6 +249,11 @@ def test_signed_vehicle_accepts_signed_uploader_and_refuses_others(make_mission)
         r = upload_mission(v.gcs_url, items, options=UploadOptions(**quick, signing_key=key))
         assert r.ok and r.verified
         assert_stored(v, items)
+    # A signing uploader does not trust an unsigned vehicle either.
+    with fake() as v:
+        with pytest.raises(LinkError, match="same key"):
+            upload_mission(v.gcs_url, items, options=UploadOptions(
+                **{**quick, "heartbeat_timeout_s": 1.0}, signing_key=key))
 
 
 # -- garbage --------------------------------------------------------------------------------
@@ -395,8 +400,9 @@ def test_demo_plan_uploads_to_four_vehicles_at_once(demo_out, faults, capsys):
             stack.enter_context(v)
         links = [a for n, v in zip(names, vehicles) for a in ("--link", f"{n}={v.gcs_url}")]
         code = main(["upload", str(demo_out), *links, "--ack-timeout", "0.3"])
-        lines = capsys.readouterr().out.strip().splitlines()
-        assert code == 0 and len(lines) == len(names)
+        captured = capsys.readouterr()
+        lines = captured.out.strip().splitlines()
+        assert code == 0 and len(lines) == len(names), captured.out + captured.err
         for name, v, line in zip(names, vehicles, lines):
             assert line.startswith(f"{name}: sysid {v.sysid}") and "verified" in line
             assert_stored(v, read_waypoints(demo_out / f"{name}.waypoints"))

@@ -234,13 +234,20 @@ class Link:
     def _parse(self, chunk: bytes) -> list[Any]:
         mav = self.mav
         out: list[Any] = []
-        m = mav.parse_char(chunk)
-        while m is not None:
-            if m.get_type() == "BAD_DATA":
-                self.bad_frames += 1
-            else:
-                out.append(m)
-            m = mav.parse_char(b"")
+        try:
+            m = mav.parse_char(chunk)
+            while m is not None:
+                if m.get_type() == "BAD_DATA":
+                    self.bad_frames += 1
+                else:
+                    out.append(m)
+                m = mav.parse_char(b"")
+        except (mavlink.MAVError, struct.error, ValueError, IndexError, TypeError):
+            # robust_parsing turns bad frames into BAD_DATA; this is for what slips through.
+            self.bad_frames += 1
+            mav.buf, mav.buf_index = bytearray(), 0
+            mav.expected_length = mavlink.HEADER_LEN_V1 + 2
+            return out
         if self.is_udp:
             # A datagram carries whole frames; leftovers are garbage, not a frame's start.
             if mav.buf_len():

@@ -207,9 +207,11 @@ class SharedLink:
     """A :class:`Link` read by one thread that routes each message to its sender's queue."""
 
     def __init__(self, device: str, options: UploadOptions) -> None:
+        # With a key, unsigned input is dropped too: a signed vehicle signs all it sends, and
+        # an unsigned MISSION_ACK or MISSION_REQUEST could come from anyone.
         self.link = Link(device, source_system=options.gcs_sysid,
                          source_component=options.gcs_compid,
-                         signing_key=options.signing_key, require_signed=False)
+                         signing_key=options.signing_key, require_signed=True)
         self.device = device
         self._queues: dict[int, queue.Queue[Any]] = {}
         self._seen: dict[int, int] = {}  # sysid -> MAV_AUTOPILOT of its heartbeats
@@ -339,6 +341,9 @@ class VehicleSession:
                          "(check --sysid)" if others else
                          "; check the connection string, that the vehicle is on and, for "
                          "udpout:, that the address and port are the vehicle's")
+                if self.opt.signing_key is not None:
+                    heard += ("; with a signing key, unsigned or wrongly signed messages are "
+                              "dropped: check that the vehicle signs with the same key")
                 raise LinkError(f"no HEARTBEAT from {self._where()} within "
                                 f"{self.opt.heartbeat_timeout_s:g} s{heard}")
             if msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID:  # not a GCS or a gimbal
@@ -478,7 +483,11 @@ class VehicleSession:
         window = opt.download_window if self.firmware == "ardupilot" else 1
         got: dict[int, MissionItem] = {}
         pending: dict[int, float] = {}  # seq -> when requested
-        next_seq, misses = 0, 0
+        next_seq = 0
+        # Give up when no item at all has come for retries + 1 timeouts: a lossy link that
+        # still delivers goes on (a per-item limit would fail most long downloads at 20 %).
+        stall_s = (opt.retries + 1) * opt.ack_timeout_s
+        last_progress = time.monotonic()
         wanted = frozenset({"MISSION_ITEM_INT", "MISSION_ITEM"})
         while len(got) < count:
             now = time.monotonic()
@@ -488,11 +497,11 @@ class VehicleSession:
                 next_seq += 1
             msg = self._recv(min(pending.values()) + opt.ack_timeout_s, wanted)
             if msg is None:
-                misses += 1
-                if misses > opt.retries:
-                    raise LinkError(f"download from {self._where()} stalled at item "
-                                    f"{min(pending)} of {count} after {opt.retries + 1} tries")
                 now = time.monotonic()
+                if now - last_progress > stall_s:
+                    raise LinkError(f"download from {self._where()} stalled at item "
+                                    f"{min(pending)} of {count}: nothing for {stall_s:g} s "
+                                    f"({opt.retries + 1} timeouts)")
                 for seq, t in list(pending.items()):
                     if now - t >= opt.ack_timeout_s:
                         self._request_item(seq)
@@ -501,7 +510,7 @@ class VehicleSession:
             if msg.seq in pending:
                 got[msg.seq] = item_from_msg(msg)
                 del pending[msg.seq]
-                misses = 0
+                last_progress = time.monotonic()
                 self._tick()
         self._send(mavlink.MAVLink_mission_ack_message(
             self.sysid, self.compid, mavlink.MAV_MISSION_ACCEPTED, _MISSION))
@@ -526,11 +535,13 @@ class VehicleSession:
     def set_current(self, seq: int = 0) -> None:
         """MISSION_SET_CURRENT and wait for MISSION_CURRENT to report it."""
         msg = mavlink.MAVLink_mission_set_current_message(self.sysid, self.compid, seq)
+        # ArduPilot's item 0 is home, not a command it runs: asked for 0 it may report 1.
+        accepted = {0, 1} if seq == 0 and self.firmware == "ardupilot" else {seq}
         for _ in range(self.opt.retries + 1):
             self._send(msg)
             deadline = time.monotonic() + self.opt.ack_timeout_s
             while (cur := self._recv(deadline, frozenset({"MISSION_CURRENT"}))) is not None:
-                if cur.seq == seq:
+                if cur.seq in accepted:
                     return
         raise LinkError(f"{self._where()} did not report current item {seq} after "
                         f"{self.opt.retries + 1} MISSION_SET_CURRENT tries")
