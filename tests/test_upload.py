@@ -143,14 +143,15 @@ def test_over_capacity_is_a_clear_no_space_error(make_mission):
     assert v.mission == []
 
 
-def _free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+def _free_port(kind: int = socket.SOCK_DGRAM) -> int:
+    """A port the OS just handed out (and took back) on 127.0.0.1."""
+    with socket.socket(socket.AF_INET, kind) as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
 
 
 def test_dead_link_times_out_in_the_configured_time(make_mission):
-    link = f"udpout:127.0.0.1:{_free_udp_port()}"
+    link = f"udpout:127.0.0.1:{_free_port()}"
     opt = UploadOptions(heartbeat_timeout_s=0.8)
     t0 = time.monotonic()
     with pytest.raises(LinkError) as err:
@@ -211,7 +212,7 @@ def test_clear_and_set_current(make_mission):
 
 def test_shared_link_reaches_only_the_named_sysid(make_mission):
     """Two vehicles behind one GCS port (as behind MAVProxy): each gets only its mission."""
-    port = _free_udp_port()
+    port = _free_port()
     link = f"udpin:127.0.0.1:{port}"
     m1, m2 = make_mission(5, vehicle=0), make_mission(7, vehicle=1)
     v1 = FakeAutopilot(f"udpout:127.0.0.1:{port}", sysid=1, timing=FAST)
@@ -290,7 +291,7 @@ def test_random_datagrams_leave_both_sides_working(make_mission):
             time.sleep(0.2)
         assert v.bad_frames > 500
         # 1,000 at an uploader listening with udpin, while it uploads to a vehicle.
-        port = _free_udp_port()
+        port = _free_port()
         v2 = FakeAutopilot(f"udpout:127.0.0.1:{port}", sysid=2, timing=FAST)
         with v2, socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
             def spray() -> None:
@@ -440,3 +441,16 @@ def test_progress_bar_per_vehicle_on_stderr(make_mission, capsys):
         upload_mission(v.gcs_url, items, vehicle="uav7", options=OPT, progress=True)
     err = capsys.readouterr().err
     assert "uav7" in err and f"{2 * len(items)}/{2 * len(items)}" in err
+
+
+@pytest.mark.parametrize("scheme", ["udp", "tcp"])
+def test_sitl_style_connection_strings(scheme, make_mission):
+    """``udp:HOST:PORT`` (listen, as for MAVProxy/SITL --out) and ``tcp:`` (SITL's 5760)."""
+    port = _free_port(socket.SOCK_DGRAM if scheme == "udp" else socket.SOCK_STREAM)
+    items = make_mission(10)
+    vehicle_side = (f"udpout:127.0.0.1:{port}" if scheme == "udp"
+                    else f"tcpin:127.0.0.1:{port}")
+    with FakeAutopilot(vehicle_side, timing=FAST) as v:
+        r = upload_mission(f"{scheme}:127.0.0.1:{port}", items, options=OPT)
+        assert r.ok and r.verified
+        assert_stored(v, items)
