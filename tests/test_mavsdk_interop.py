@@ -38,3 +38,16 @@ def test_mavsdk_reads_back_what_our_uploader_sent(make_mission):
         with MavsdkClient(v.gcs_url) as sdk:
             got = sdk.download()
     assert _same(items, got, skip_home=True) == [None] * len(items)
+
+
+def test_mavsdk_sees_px4_missions_without_home(make_mission):
+    """Uploaded to a PX4-style vehicle, the mission reads back in MAVSDK minus the home item."""
+    from gcs_planner.mavlink import prepare_items
+
+    items = make_mission(10)
+    opt = UploadOptions(ack_timeout_s=0.3, heartbeat_timeout_s=3)
+    with FakeAutopilot(firmware="px4", timing=TIMING) as v:
+        assert upload_mission(v.gcs_url, items, options=opt).items == len(items) - 1
+        with MavsdkClient(v.gcs_url) as sdk:
+            got = sdk.download()
+    assert _same(prepare_items(items, "px4"), got, skip_home=False) == [None] * (len(items) - 1)
