@@ -21,7 +21,7 @@ import pytest
 
 from gcs_planner.cli import main
 from gcs_planner.errors import LinkError, MissionFileError
-from gcs_planner.export import read_waypoints, write_waypoints
+from gcs_planner.export import read_mission_file, read_waypoints, write_plan, write_waypoints
 from gcs_planner.items import CMD_DO_JUMP, FRAME_MISSION, MissionItem
 from gcs_planner.mavlink import (
     FakeAutopilot,
@@ -454,3 +454,15 @@ def test_sitl_style_connection_strings(scheme, make_mission):
         r = upload_mission(f"{scheme}:127.0.0.1:{port}", items, options=OPT)
         assert r.ok and r.verified
         assert_stored(v, items)
+
+
+def test_cli_uploads_a_qgc_plan_file_to_px4(tmp_path, make_mission, capsys):
+    items = make_mission(6)
+    plan = tmp_path / "uav1.plan"
+    write_plan(plan, items, firmware="px4")
+    with fake(firmware="px4", sysid=3) as v:
+        code = main(["upload", str(plan), "--link", v.gcs_url, "--sysid", "3",
+                     "--ack-timeout", "0.3", "--heartbeat-timeout", "3"])
+        out = capsys.readouterr().out
+        assert code == 0 and f"{len(items) - 1} items uploaded to px4" in out
+        assert_stored(v, prepare_items(read_mission_file(plan), "px4"))
