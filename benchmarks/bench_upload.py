@@ -29,26 +29,20 @@ from gcs_planner.export import route_items
 from gcs_planner.items import MissionItem
 from gcs_planner.mavlink import FakeAutopilot, Faults, UploadOptions, upload_mission
 from gcs_planner.mavlink.mavsdk_ref import MavsdkClient
-
-
-@dataclass
-class _Wp:
-    lat_deg: float
-    lon_deg: float
-    alt_amsl_m: float
-    ground_m: float
-    task: str | None = None
+from gcs_planner.stitch import Waypoint
 
 
 def survey_mission(n_items: int) -> list[MissionItem]:
     """A lawn-mower survey of exactly ``n_items`` items (home, take-off, speed, legs, RTL)."""
     n_wp = n_items - 4  # route_items adds home, take-off, DO_CHANGE_SPEED and RTL
     lat0, lon0, step = 33.2185, -98.1580, 2.5e-4
-    wps = [_Wp(lat0, lon0, 380.0, 320.0)]
+    # Stitched waypoints as stitch.py makes them (the metric x/y play no part in items).
+    wps = [Waypoint(0.0, 0.0, lat0, lon0, 380.0, 320.0, "home")]
     for i in range(n_wp):
         row, col = divmod(i, 20)
         col = col if row % 2 == 0 else 19 - col
-        wps.append(_Wp(lat0 + row * step, lon0 + col * step, 380.0 + 0.001 * i, 320.0))
+        wps.append(Waypoint(0.0, 0.0, lat0 + row * step, lon0 + col * step,
+                            380.0 + 0.001 * i, 320.0, None))
     items = route_items(wps, frame="relative", end="rtl", speed_mps=12.0)
     assert len(items) == n_items
     return items
