@@ -15,6 +15,7 @@ what the stitcher and ``gcs-planner check`` measure clearance against).  See :fu
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import math
 import os
@@ -26,6 +27,7 @@ import rasterio.errors
 import rasterio.transform
 import rasterio.warp
 from affine import Affine
+from numba import njit
 from rasterio.crs import CRS
 from rasterio.enums import Resampling
 
@@ -219,32 +221,16 @@ class Terrain:
         ndarray float64 of the broadcast shape.
         """
         x, y = np.broadcast_arrays(np.asarray(x, np.float64), np.asarray(y, np.float64))
-        rows, cols = self.shape
-        # Fractional index of the point relative to cell centres.
-        fc = (x - self._x0) / self.cell_m - 0.5
-        fr = (self._y0 - y) / self.cell_m - 0.5
-        inside = self.contains(x, y)
-        fc = np.clip(np.where(inside, fc, 0.0), 0.0, cols - 1)
-        fr = np.clip(np.where(inside, fr, 0.0), 0.0, rows - 1)
-        c0 = np.minimum(np.floor(fc).astype(np.int64), max(cols - 2, 0))
-        r0 = np.minimum(np.floor(fr).astype(np.int64), max(rows - 2, 0))
-        c1 = np.minimum(c0 + 1, cols - 1)
-        r1 = np.minimum(r0 + 1, rows - 1)
-        tx = fc - c0
-        ty = fr - r0
-        z = np.where(self.valid, self.elevation_m, 0.0)
-        h = np.zeros(x.shape)
-        bad = ~inside
-        for r, c, w in (
-            (r0, c0, (1 - tx) * (1 - ty)),
-            (r0, c1, tx * (1 - ty)),
-            (r1, c0, (1 - tx) * ty),
-            (r1, c1, tx * ty),
-        ):
-            h += w * z[r, c]
-            bad |= (w > 0) & ~self.valid[r, c]
-        h[bad] = np.nan
+        h = np.empty(x.shape)
+        _bilinear(self._zero_filled_m, self.valid, self._x0, self._y0, self.cell_m,
+                  x.ravel(), y.ravel(), h.reshape(-1))
         return h
+
+    @functools.cached_property
+    def _zero_filled_m(self) -> np.ndarray:
+        """``elevation_m`` with 0 at nodata, built once per terrain (the grids are not
+        modified after construction), so that ``height`` costs O(points), not O(grid)."""
+        return np.where(self.valid, self.elevation_m, 0.0)
 
     # -- coordinates -----------------------------------------------------------------------
 
@@ -302,6 +288,46 @@ def _transform(src: CRS, dst: CRS, xs: np.ndarray, ys: np.ndarray) -> tuple[np.n
         return xs.copy(), ys.copy()
     ox, oy = rasterio.warp.transform(src, dst, xs.ravel(), ys.ravel())
     return np.asarray(ox, np.float64).reshape(xs.shape), np.asarray(oy, np.float64).reshape(xs.shape)
+
+
+@njit(cache=True, nogil=True)
+def _bilinear(z: np.ndarray, valid: np.ndarray, x0: float, y0: float, cell: float,
+              xs: np.ndarray, ys: np.ndarray, out: np.ndarray) -> None:
+    """Bilinear heights between cell centres (:meth:`Terrain.height`) into ``out``.
+
+    ``z`` holds 0 at nodata so that a corner of zero weight adds nothing; a nodata corner of
+    positive weight, or a point outside the grid, gives NaN.  Points outside are clamped
+    into the border half cells, where the nearest centres' values extend.
+    """
+    rows, cols = z.shape
+    for k in range(xs.size):
+        u = (xs[k] - x0) / cell  # column index, fractional; row index below
+        v = (y0 - ys[k]) / cell
+        if not (0.0 <= u < cols and 0.0 <= v < rows):  # also false for NaN
+            out[k] = np.nan
+            continue
+        fc = min(max(u - 0.5, 0.0), cols - 1.0)
+        fr = min(max(v - 0.5, 0.0), rows - 1.0)
+        c0 = min(int(math.floor(fc)), max(cols - 2, 0))
+        r0 = min(int(math.floor(fr)), max(rows - 2, 0))
+        c1 = min(c0 + 1, cols - 1)
+        r1 = min(r0 + 1, rows - 1)
+        tx = fc - c0
+        ty = fr - r0
+        w00 = (1 - tx) * (1 - ty)
+        w01 = tx * (1 - ty)
+        w10 = (1 - tx) * ty
+        w11 = tx * ty
+        if ((w00 > 0 and not valid[r0, c0]) or (w01 > 0 and not valid[r0, c1])
+                or (w10 > 0 and not valid[r1, c0]) or (w11 > 0 and not valid[r1, c1])):
+            out[k] = np.nan
+            continue
+        h = 0.0
+        h += w00 * z[r0, c0]
+        h += w01 * z[r0, c1]
+        h += w10 * z[r1, c0]
+        h += w11 * z[r1, c1]
+        out[k] = h
 
 
 def load_terrain(path: str | os.PathLike[str], resolution_m: float | None = None) -> Terrain:

@@ -62,6 +62,43 @@ def test_height_is_nan_where_a_weighted_corner_is_nodata() -> None:
     assert t.height(2.0, 28.0) == 50.0  # corner half-cell, away from the hole
 
 
+def _scalar_height(z: np.ndarray, x0: float, y0: float, cell: float, x: float, y: float) -> float:
+    """Reference h(x, y), one point at a time: bilinear over the centres around the point
+    (clamped at the border), NaN when a corner of positive weight is nodata."""
+    rows, cols = z.shape
+    u, v = (x - x0) / cell, (y0 - y) / cell
+    if not (0 <= u < cols and 0 <= v < rows):
+        return float("nan")
+    fc, fr = min(max(u - 0.5, 0.0), cols - 1), min(max(v - 0.5, 0.0), rows - 1)
+    c0, r0 = min(int(fc), max(cols - 2, 0)), min(int(fr), max(rows - 2, 0))
+    tx, ty = fc - c0, fr - r0
+    total = 0.0
+    for r, c, w in ((r0, c0, (1 - tx) * (1 - ty)), (r0, c0 + 1, tx * (1 - ty)),
+                    (r0 + 1, c0, (1 - tx) * ty), (r0 + 1, c0 + 1, tx * ty)):
+        if w > 0:
+            total += w * z[min(r, rows - 1), min(c, cols - 1)]
+    return total
+
+
+@pytest.mark.parametrize("shape", [(1, 1), (1, 6), (5, 1), (2, 2), (9, 7)])
+def test_height_matches_a_pointwise_reference_with_holes_borders_and_bad_input(shape) -> None:
+    rng = np.random.default_rng(sum(shape))
+    z = rng.uniform(-20.0, 600.0, shape)
+    z[rng.random(shape) < 0.25] = np.nan
+    t = Terrain.from_array(z, x0_m=1000.0, y0_m=5000.0, cell_m=30.0)
+    rows, cols = shape
+    x = np.concatenate([rng.uniform(960.0, 1040.0 + 30 * cols, 3000),
+                        [np.nan, np.inf, 1000.0, 1000.0 + 30 * cols, 1015.0]])
+    y = np.concatenate([rng.uniform(4960.0 - 30 * rows, 5040.0, 3000),
+                        [4990.0, 4990.0, np.nan, 4990.0, 5000.0]])
+    expected = [_scalar_height(z, 1000.0, 5000.0, 30.0, a, b) for a, b in zip(x, y)]
+    np.testing.assert_allclose(t.height(x, y), expected, rtol=0, atol=1e-9)
+    # Repeated calls (the zero-filled grid is built once) and broadcasting keep the results.
+    again = t.height(x[:50, None], y[None, :40])
+    assert again.shape == (50, 40)
+    np.testing.assert_array_equal(again[7], t.height(x[7], y[:40]))
+
+
 def test_from_array_rejects_non_positive_cells() -> None:
     with pytest.raises(ValueError):
         Terrain.from_array(np.zeros((2, 2)), x0_m=0, y0_m=0, cell_m=0)
