@@ -132,7 +132,7 @@ def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | N
     from .planners import solve
     from .space import build_space
     from .stitch import stitch_routes
-    from .terrain import load_terrain
+    from .terrain import load_terrain_and_native
 
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
@@ -148,9 +148,9 @@ def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | N
     if time_limit is not None and not (math.isfinite(time_limit) and time_limit > 0):
         raise MissionError(f"--time-limit {time_limit}: must be a positive number of seconds")
     alpha = mission.alpha if alpha is None else float(alpha)
-    terrain = load_terrain(mission.dem_path, mission.resolution_m)
-    # Legs are checked against the DEM at its native resolution, as `check` does.
-    native = terrain if mission.resolution_m is None else load_terrain(mission.dem_path)
+    # Legs are checked against the DEM at its native resolution, as `check` does; a coarser
+    # planning grid is derived from the same read (and its peaks from that native grid).
+    terrain, native = load_terrain_and_native(mission.dem_path, mission.resolution_m)
     space = build_space(terrain, safety_height_m=mission.safety_height_m,
                         no_fly=no_fly_xy(mission, terrain),
                         ceiling_amsl_m=mission.ceiling_amsl_m)

@@ -44,7 +44,7 @@ _UNIT_M: dict[str, float] = {
 # Beyond this many cells the planning grid would not fit the oracle: ask for resolution_m.
 MAX_CELLS = 25_000_000
 
-__all__ = ["Terrain", "load_terrain", "utm_crs"]
+__all__ = ["Terrain", "load_terrain", "load_terrain_and_native", "utm_crs"]
 
 
 def utm_crs(lat_deg: float, lon_deg: float) -> CRS:
@@ -355,7 +355,35 @@ def load_terrain(path: str | os.PathLike[str], resolution_m: float | None = None
     DemError
         The file is missing or unreadable, has no band or no CRS, or holds no data.
     """
-    path = Path(path)
+    return _load(Path(path), resolution_m, with_native=False)[0]
+
+
+def load_terrain_and_native(path: str | os.PathLike[str],
+                            resolution_m: float | None = None) -> tuple[Terrain, Terrain]:
+    """The planning grid of :func:`load_terrain` and the DEM at its native resolution, from
+    one read of the file.
+
+    The native grid is what legs are checked against (stitcher, ``check``).  On a coarser
+    planning grid it is the one its ``peak_m`` is computed from, so it costs nothing more;
+    without ``resolution_m`` both are the same object.  The native grid has no size limit:
+    it is the size of the source, already in memory.
+
+    Parameters and errors as :func:`load_terrain`.
+
+    Returns
+    -------
+    (Terrain, Terrain)
+        Planning grid, native grid.
+    """
+    planning, native = _load(Path(path), resolution_m, with_native=True)
+    assert native is not None
+    return planning, native
+
+
+def _load(path: Path, resolution_m: float | None,
+          with_native: bool) -> tuple[Terrain, Terrain | None]:
+    """:func:`load_terrain`, plus the native grid when ``with_native`` (else None, unless
+    it was built for the peaks anyway)."""
     if resolution_m is not None and not (math.isfinite(resolution_m) and resolution_m > 0):
         raise DemError(f"{path}: resolution_m must be a positive number of metres, got {resolution_m}")
     if not path.is_file():
@@ -402,18 +430,20 @@ def load_terrain(path: str | os.PathLike[str], resolution_m: float | None = None
     source = (data, src_valid, src_transform, src_crs, dst_crs)
     try:
         elevation, valid, transform = _grid(*source, resolution_m)
-        peak = None
-        if resolution_m is not None and resolution_m > (
-                _native_cell_m(src_transform, src_crs, dst_crs, data.shape) * (1 + 1e-9)):
-            # Coarser than the DEM: the native grid (no size limit: it is the size of the
-            # source already in memory) is built only to find each planning cell's peak.
-            native = Terrain(*_grid(*source, None, check_size=False), dst_crs)
+        peak = native = None
+        coarser = resolution_m is not None and resolution_m > (
+            _native_cell_m(src_transform, src_crs, dst_crs, data.shape) * (1 + 1e-9))
+        if resolution_m is not None and (coarser or with_native):
+            # The native grid has no size limit: it is the size of the source in memory.
+            native = Terrain(*_grid(*source, None, check_size=False), dst_crs, path)
+        if coarser:
             peak = _cell_peaks(native, transform, elevation.shape)
     except DemError as exc:
         raise DemError(f"{path}: {exc}") from None
     if not valid.any():
         raise DemError(f"{path}: no cell of the DEM holds data after reprojection to {dst_crs}")
-    return Terrain(elevation, valid, transform, dst_crs, path, peak)
+    terrain = Terrain(elevation, valid, transform, dst_crs, path, peak)
+    return terrain, (terrain if resolution_m is None else native)
 
 
 def _native_cell_m(src_transform: Affine, src_crs: CRS, dst_crs: CRS,

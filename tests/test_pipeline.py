@@ -388,3 +388,29 @@ def test_draw_routes_on_a_given_axes():
     assert a.get_xlim() == (0.0, 4.0) and a.get_ylim() == (0.0, 3.0)   # km from the SW corner
     assert a.get_legend() is not None and b.get_legend() is None
     plt.close(fig)
+
+
+def test_coarse_planning_grid_reprojects_the_dem_once_per_grid(spike_dem, tmp_path, monkeypatch):
+    """resolution_m coarser than the DEM: the native grid built for the peaks is the one the
+    legs are checked against, not a second reprojection of the file."""
+    from gcs_planner import terrain as terrain_module
+    from gcs_planner.pipeline import plan_mission
+
+    path, x0, y0 = spike_dem
+    native = load_terrain(path)
+    (slat, tlat), (slon, tlon) = native.to_latlon(np.array([x0 + 55.0, x0 + 505.0]),
+                                                  np.array([y0 - 105.0, y0 - 105.0]))  # clear of the spike
+    mission_path = tmp_path / "spike.yaml"
+    mission_path.write_text(
+        f"name: spike\ndem: {path}\nsafety_height_m: 40\nresolution_m: 50\n"
+        f"vehicles:\n  - {{name: uav1, lat: {slat:.8f}, lon: {slon:.8f}}}\n"
+        f"tasks:\n  - {{name: t1, lat: {tlat:.8f}, lon: {tlon:.8f}}}\n")
+    grids = []
+    real_grid = terrain_module._grid
+    monkeypatch.setattr(terrain_module, "_grid",
+                        lambda *a, **k: grids.append(a[5]) or real_grid(*a, **k))
+    result = plan_mission(load_mission(mission_path), end="land")
+    assert grids == [50.0, None]
+    assert result.space.terrain.cell_m == 50 and result.terrain.cell_m == 10
+    assert result.terrain.fingerprint() == native.fingerprint()
+    assert result.report.passed, result.report.to_text()

@@ -11,7 +11,8 @@ import rasterio
 from rasterio.transform import from_origin
 
 from gcs_planner.errors import DemError
-from gcs_planner.terrain import Terrain, load_terrain, utm_crs
+from gcs_planner import terrain as terrain_module
+from gcs_planner.terrain import Terrain, load_terrain, load_terrain_and_native, utm_crs
 
 
 def write_tif(path: Path, data: np.ndarray, *, transform, crs="EPSG:4326", nodata=None) -> Path:
@@ -288,6 +289,25 @@ def test_coarse_grid_keeps_the_peak_its_centre_heights_miss(spike_dem) -> None:
     np.testing.assert_allclose(coarse.peak_m, expected, atol=1e-9)
     assert coarse.fingerprint() != Terrain.from_array(
         coarse.elevation_m, x0_m=x0, y0_m=y0, cell_m=50).fingerprint()
+
+
+@pytest.mark.parametrize("resolution", [None, 50.0, 5.0])
+def test_terrain_and_native_are_those_of_two_loads_from_one_reprojection_each(
+        spike_dem, monkeypatch, resolution) -> None:
+    path, _, _ = spike_dem
+    planning_ref = load_terrain(path, resolution_m=resolution)
+    native_ref = load_terrain(path)
+    grids = []
+    real_grid = terrain_module._grid
+    monkeypatch.setattr(terrain_module, "_grid",
+                        lambda *a, **k: grids.append(a[5]) or real_grid(*a, **k))
+    planning, native = load_terrain_and_native(path, resolution)
+    assert planning.fingerprint() == planning_ref.fingerprint()
+    assert native.fingerprint() == native_ref.fingerprint() and native.path == path
+    np.testing.assert_array_equal(planning.peak_m, planning_ref.peak_m)
+    # One grid per distinct resolution: the native one built for the peaks is the one returned.
+    assert grids == ([None] if resolution is None else [resolution, None])
+    assert (planning is native) == (resolution is None)
 
 
 def test_grid_not_coarser_than_the_dem_has_no_separate_peaks(spike_dem) -> None:
