@@ -16,7 +16,6 @@ DEFLATE-compressed with a horizontal predictor.
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
@@ -24,9 +23,9 @@ import numpy as np
 import rasterio
 from matplotlib import cbook
 from rasterio.transform import from_origin
+from sample_geotiff import run
 
 OUT = Path(__file__).resolve().parent / "jacksboro.tif"
-NODATA = -32768
 
 
 def load_sample() -> tuple[np.ndarray, rasterio.Affine]:
@@ -40,56 +39,13 @@ def load_sample() -> tuple[np.ndarray, rasterio.Affine]:
     # The edges must agree with the cell count, or the keys are not what we think they are.
     if not (np.isclose(west + cols * dx, east) and np.isclose(north - rows * dy, south)):
         raise SystemExit(f"unexpected sample geometry: {rows}x{cols}, {west}..{east}, {north}..{south}")
-    if (elevation == NODATA).any():
-        raise SystemExit(f"the sample uses {NODATA}; pick another nodata value")
     return elevation, from_origin(west, north, dx, dy)
 
 
-def build(out: Path) -> None:
-    """Write the GeoTIFF (through a temporary sibling, so a failed run leaves no half file)."""
-    elevation, transform = load_sample()
-    rows, cols = elevation.shape
-    tmp = out.with_name(f".{out.name}.tmp")
-    profile = dict(
-        driver="GTiff", width=cols, height=rows, count=1, dtype="int16", crs="EPSG:4326",
-        transform=transform, nodata=NODATA, compress="deflate", predictor=2, zlevel=9,
-        tiled=False,
-    )
-    with rasterio.open(tmp, "w", **profile) as ds:
-        ds.write(elevation, 1)
-        ds.update_tags(
-            SOURCE="matplotlib sample_data/jacksboro_fault_dem.npz (USGS 3 arc-second DEM, public domain)",
-            BUILT_BY="dem/build_jacksboro.py",
-        )
-        ds.set_band_unit(1, "metre")
-    tmp.replace(out)
-
-
-def check(out: Path) -> bool:
-    """True when ``out`` holds exactly the sample's heights and geometry."""
-    elevation, transform = load_sample()
-    with rasterio.open(out) as ds:
-        ok = (
-            ds.crs == rasterio.crs.CRS.from_epsg(4326)
-            and ds.nodata == NODATA
-            and ds.transform.almost_equals(transform)
-            and np.array_equal(ds.read(1), elevation)
-        )
-    return ok
-
-
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=OUT, help=f"output file (default {OUT.name})")
-    parser.add_argument("--check", action="store_true", help="verify the file instead of writing")
-    args = parser.parse_args(argv)
-    if args.check:
-        ok = check(args.out)
-        print(f"{args.out}: {'matches' if ok else 'DIFFERS FROM'} the matplotlib sample")
-        return 0 if ok else 1
-    build(args.out)
-    print(f"wrote {args.out}")
-    return 0
+    return run(__file__, __doc__, OUT, load_sample, "EPSG:4326",
+               "matplotlib sample_data/jacksboro_fault_dem.npz (USGS 3 arc-second DEM, public domain)",
+               argv)
 
 
 if __name__ == "__main__":

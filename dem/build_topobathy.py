@@ -23,7 +23,6 @@ DEFLATE-compressed.
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
@@ -31,9 +30,9 @@ import numpy as np
 import rasterio
 from matplotlib import cbook
 from rasterio.transform import from_origin
+from sample_geotiff import run
 
 OUT = Path(__file__).resolve().parent / "topobathy.tif"
-NODATA = -32768
 EARTH_RADIUS_M = 6378137.0  # the sphere of EPSG:3857
 
 
@@ -65,43 +64,10 @@ def load_sample() -> tuple[np.ndarray, rasterio.Affine]:
     return surface, from_origin(x[0] - dx / 2.0, y[-1] + dy / 2.0, dx, dy)
 
 
-def build(out: Path) -> None:
-    """Write the GeoTIFF through a temporary sibling (a failed run leaves no half file)."""
-    surface, transform = load_sample()
-    rows, cols = surface.shape
-    tmp = out.with_name(f".{out.name}.tmp")
-    profile = dict(driver="GTiff", width=cols, height=rows, count=1, dtype="int16",
-                   crs="EPSG:3857", transform=transform, nodata=NODATA, compress="deflate",
-                   predictor=2, zlevel=9)
-    with rasterio.open(tmp, "w", **profile) as ds:
-        ds.write(surface, 1)
-        ds.update_tags(SOURCE="matplotlib sample_data/topobathy.npz (Pacific Northwest topography"
-                              " and bathymetry); sea cells set to the water surface, 0 m",
-                       BUILT_BY="dem/build_topobathy.py")
-        ds.set_band_unit(1, "metre")
-    tmp.replace(out)
-
-
-def check(out: Path) -> bool:
-    """True when ``out`` holds exactly the heights and geometry built from the sample."""
-    surface, transform = load_sample()
-    with rasterio.open(out) as ds:
-        return (ds.crs == rasterio.crs.CRS.from_epsg(3857) and ds.nodata == NODATA
-                and ds.transform.almost_equals(transform) and np.array_equal(ds.read(1), surface))
-
-
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=OUT, help=f"output file (default {OUT.name})")
-    parser.add_argument("--check", action="store_true", help="verify the file instead of writing")
-    args = parser.parse_args(argv)
-    if args.check:
-        ok = check(args.out)
-        print(f"{args.out}: {'matches' if ok else 'DIFFERS FROM'} the matplotlib sample")
-        return 0 if ok else 1
-    build(args.out)
-    print(f"wrote {args.out}")
-    return 0
+    return run(__file__, __doc__, OUT, load_sample, "EPSG:3857",
+               "matplotlib sample_data/topobathy.npz (Pacific Northwest topography"
+               " and bathymetry); sea cells set to the water surface, 0 m", argv)
 
 
 if __name__ == "__main__":
