@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from .mission import no_fly_xy
-from .plots import _colours, _figure_backend, draw_routes
+from .plots import colours, draw_routes, use_file_backend
 
 _MAX_SURFACE_CELLS = 90  # per axis of the 3D surface: enough relief, fast to render
 
@@ -44,7 +44,7 @@ def box_objective(results: Sequence[Mapping[str, Any]], methods: Sequence[str],
     path : the PNG to write
     labels : display names of the methods
     """
-    _figure_backend()
+    use_file_backend()
     import matplotlib.pyplot as plt
 
     labels = labels or {}
@@ -80,7 +80,7 @@ def route_figure(mission: Any, oracle: Any, routes: Sequence[Sequence[int]],
     and cells above the ceiling), the no-fly outlines are projected onto the ground, and each
     vehicle's route is its dense oracle path at flight altitude.
     """
-    _figure_backend()
+    use_file_backend()
     import matplotlib.pyplot as plt
     from matplotlib import colormaps
     from matplotlib.colors import Normalize
@@ -89,7 +89,7 @@ def route_figure(mission: Any, oracle: Any, routes: Sequence[Sequence[int]],
     terrain = space.terrain
     xmin, ymin, _, _ = terrain.bounds
     paths = route_paths(oracle, routes, closed)
-    colours = _colours(len(routes))
+    palette = colours(len(routes))
     K = len(routes)
 
     fig = plt.figure(figsize=(17, 7.5))
@@ -120,7 +120,7 @@ def route_figure(mission: Any, oracle: Any, routes: Sequence[Sequence[int]],
             dense = np.vstack([a + t * (b - a) for a, b in zip(ring[:-1], ring[1:])] + [ring[:1]])
             h = terrain.height(dense[:, 0], dense[:, 1])
             ax3.plot((dense[:, 0] - xmin) / 1e3, (dense[:, 1] - ymin) / 1e3, h, color="darkred", lw=1.5, zorder=3)
-        for k, (p, c) in enumerate(zip(paths, colours)):
+        for k, (p, c) in enumerate(zip(paths, palette)):
             ax3.plot((p[:, 0] - xmin) / 1e3, (p[:, 1] - ymin) / 1e3, p[:, 2], color=c, lw=2.0, zorder=4)
         pts = oracle.points_xy
         alt = space.point_altitude_m(pts[:, 0], pts[:, 1])
@@ -130,9 +130,9 @@ def route_figure(mission: Any, oracle: Any, routes: Sequence[Sequence[int]],
         for k in range(K):
             sel = np.flatnonzero(owner == k)
             ax3.scatter((pts[sel, 0] - xmin) / 1e3, (pts[sel, 1] - ymin) / 1e3, alt[sel],
-                        color=colours[k], s=14, edgecolors="black", linewidths=0.4, depthshade=False, zorder=5)
+                        color=palette[k], s=14, edgecolors="black", linewidths=0.4, depthshade=False, zorder=5)
         ax3.scatter((pts[:K, 0] - xmin) / 1e3, (pts[:K, 1] - ymin) / 1e3, alt[:K], marker="^",
-                    color=colours, s=60, edgecolors="black", depthshade=False, zorder=6)
+                    color=palette, s=60, edgecolors="black", depthshade=False, zorder=6)
         ext_x, ext_y = (terrain.bounds[2] - xmin) / 1e3, (terrain.bounds[3] - ymin) / 1e3
         view_x = (max(lo_xy[0], xmin) - xmin) / 1e3, (min(hi_xy[0], terrain.bounds[2]) - xmin) / 1e3
         view_y = (max(lo_xy[1], ymin) - ymin) / 1e3, (min(hi_xy[1], terrain.bounds[3]) - ymin) / 1e3
@@ -152,9 +152,9 @@ def route_figure(mission: Any, oracle: Any, routes: Sequence[Sequence[int]],
                    extent=(0.0, ext_x, 0.0, ext_y))
         for k in range(K):
             sel = np.flatnonzero(owner == k)
-            ax2.plot((pts[sel, 0] - xmin) / 1e3, (pts[sel, 1] - ymin) / 1e3, "o", color=colours[k],
+            ax2.plot((pts[sel, 0] - xmin) / 1e3, (pts[sel, 1] - ymin) / 1e3, "o", color=palette[k],
                      ms=4.5, mec="black", mew=0.5)
-            ax2.plot((pts[k, 0] - xmin) / 1e3, (pts[k, 1] - ymin) / 1e3, "^", color=colours[k],
+            ax2.plot((pts[k, 0] - xmin) / 1e3, (pts[k, 1] - ymin) / 1e3, "^", color=palette[k],
                      ms=9, mec="black", mew=0.8)
         ax2.set_xlim(*view_x)
         ax2.set_ylim(*view_y)

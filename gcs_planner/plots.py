@@ -21,10 +21,10 @@ if TYPE_CHECKING:
     from .mission import Mission
     from .terrain import Terrain
 
-__all__ = ["draw_routes", "save_routes_png"]
+__all__ = ["colours", "draw_routes", "save_routes_png", "use_file_backend"]
 
 
-def _figure_backend() -> None:
+def use_file_backend() -> None:
     """Select Agg unless a backend was chosen explicitly (no display on a GCS server)."""
     import matplotlib
 
@@ -97,8 +97,8 @@ def draw_routes(ax: Axes, terrain: Terrain, routes: Sequence[Any], mission: Miss
         ax.annotate(name, (px.mean(), py.mean()), color="darkred", fontsize=7, ha="center",
                     va="center", weight="bold")
 
-    colours = _colours(len(routes))
-    for colour, route in zip(colours, routes):
+    palette = colours(len(routes))
+    for colour, route in zip(palette, routes):
         if isinstance(route, tuple):
             name, xy = route
             rx, ry = km(xy[:, 0], xy[:, 1])
@@ -129,7 +129,7 @@ def draw_routes(ax: Axes, terrain: Terrain, routes: Sequence[Any], mission: Miss
         ax.legend(loc="upper right", fontsize=7, framealpha=0.85)
 
 
-def _colours(n: int) -> list[Any]:
+def colours(n: int) -> list[Any]:
     """``n`` well-separated colours (tab10, then tab20 for larger teams)."""
     import matplotlib
 
@@ -147,7 +147,7 @@ def save_routes_png(path: str | os.PathLike[str], terrain: Terrain, routes: Sequ
     Path
         The written file.
     """
-    _figure_backend()
+    use_file_backend()
     import matplotlib.pyplot as plt
 
     from .atomic import write_bytes_atomic
