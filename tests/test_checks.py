@@ -472,3 +472,14 @@ def test_separation_finds_every_pair_a_fine_clock_finds():
         assert fine <= ours
         found += len(fine)
     assert found >= 3      # the random traffic does meet
+
+
+def test_px4_nan_yaw_is_a_valid_default_for_every_check():
+    """PX4 missions carry param4 (yaw) NaN = keep the yaw mode; that is no sanity failure."""
+    t = terrain_of(flat())
+    items = [replace(it, param4=float("nan")) if it.seq > 0 and it.command in (
+        mi.CMD_NAV_TAKEOFF, mi.CMD_NAV_WAYPOINT) else it
+        for it in mission_items(t, (100, 1000), [(300, 1000, 40), (900, 1200, 40)])]
+    report = run_checks([VehicleMission("uav1", items)], t, mission_of())
+    assert report.passed, report.to_text()
+    assert [f.status for f in report.findings if f.check == "sanity"] == ["pass"]

@@ -8,6 +8,7 @@ loader (MAVProxy) for ``.waypoints`` and MAVSDK's ``import_qgroundcontrol_missio
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -78,6 +79,12 @@ def _items(**kw):
     return route_items(ROUTE, **kw)
 
 
+def _params(it) -> tuple:
+    """param1-4 with NaN as None, so that NaN compares equal to NaN."""
+    return tuple(None if math.isnan(v) else v for v in (it.param1, it.param2, it.param3,
+                                                        it.param4))
+
+
 # ------------------------------------------------------------------- route_items layout
 
 
@@ -125,6 +132,45 @@ def test_closed_route_return_home_is_not_a_task():
     assert [it.param1 for it in items[2:-2]] == [0.0, 5.0, 0.0, 5.0]
 
 
+@pytest.mark.parametrize("end", ["rtl", "land"])
+def test_px4_keeps_its_heading_mode_and_ardupilot_gets_zero_yaw(end):
+    """PX4 turns to param4 at each item (0 = north): NaN leaves the yaw mode (face the next
+    waypoint) in charge, as QGroundControl writes for PX4; ArduPilot ignores it, QGC writes 0."""
+    px4, ardu = _items(end=end, speed_mps=10.0, firmware="px4"), _items(end=end, speed_mps=10.0)
+    assert _items(end=end, speed_mps=10.0, firmware="ardupilot") == ardu
+    headed = (CMD_NAV_TAKEOFF, CMD_NAV_WAYPOINT, CMD_NAV_LAND)
+    for a, p in zip(ardu, px4):
+        assert (a.command, a.frame, a.lat_deg, a.lon_deg, a.alt_m) == (
+            p.command, p.frame, p.lat_deg, p.lon_deg, p.alt_m)
+        assert _params(a)[:3] == _params(p)[:3] and a.param4 == 0.0
+        assert math.isnan(p.param4) == (p.command in headed and p.seq > 0), p
+    assert sum(math.isnan(p.param4) for p in px4) == len(ROUTE) + (end == "land")
+
+
+def test_px4_nan_yaw_round_trips_as_nan_and_null(tmp_path):
+    items = _items(end="land", firmware="px4")
+    wp = write_waypoints(tmp_path / "uav.waypoints", items)
+    plan = write_plan(tmp_path / "uav.plan", items, firmware="px4")
+    assert read_waypoints(wp) == items and read_plan(plan) == items
+    assert wp.read_text().splitlines()[3].split("\t")[7] == "nan"
+    simple = json.loads(plan.read_text())["mission"]["items"]
+    assert [it["params"][3] for it in simple] == [None] * (len(items) - 1)
+
+
+def test_px4_items_upload_and_verify_against_a_px4_vehicle():
+    """The uploader's read-back comparison takes the NaN yaw the vehicle stores as equal."""
+    from gcs_planner.mavlink import FakeAutopilot, Timing, UploadOptions, upload_mission
+
+    items = _items(end="land", firmware="px4")
+    opt = UploadOptions(ack_timeout_s=0.3, heartbeat_timeout_s=3.0)
+    timing = Timing(rerequest_s=0.2, cancel_s=1.6, telemetry_s=0.2)
+    with FakeAutopilot("udpin:127.0.0.1:0", firmware="px4", timing=timing) as vehicle:
+        result = upload_mission(vehicle.gcs_url, items, options=opt)
+        assert result.ok and result.verified, result.error
+        assert [math.isnan(it.param4) for it in vehicle.mission] == [
+            math.isnan(it.param4) for it in items[1:]]
+
+
 def test_vehicle_without_tasks_gets_only_home():
     items = route_items(ROUTE[:1])
     assert len(items) == 1 and items[0].command == CMD_NAV_WAYPOINT
@@ -133,6 +179,7 @@ def test_vehicle_without_tasks_gets_only_home():
 @pytest.mark.parametrize("kw, match", [
     ({"frame": "agl"}, "frame"), ({"end": "loiter"}, "end"),
     ({"takeoff_alt_m": 0.0}, "take-off"), ({"speed_mps": -1.0}, "speed"),
+    ({"firmware": "apm"}, "firmware"),
 ])
 def test_route_items_bad_options(kw, match):
     with pytest.raises(PlanningError, match=match):
@@ -190,10 +237,11 @@ def test_waypoints_text_is_what_qgc_and_mavproxy_write(tmp_path):
     assert lines[3].split("\t")[8] == "33.22012340"
 
 
+@pytest.mark.parametrize("firmware", ["ardupilot", "px4"])
 @pytest.mark.parametrize("frame", ["relative", "amsl", "terrain"])
 @pytest.mark.parametrize("end", ["rtl", "land", "none"])
-def test_waypoints_round_trip_identical(tmp_path, frame, end):
-    items = _items(frame=frame, end=end, speed_mps=11.0, hold_s=2.0)
+def test_waypoints_round_trip_identical(tmp_path, frame, end, firmware):
+    items = _items(frame=frame, end=end, speed_mps=11.0, hold_s=2.0, firmware=firmware)
     path = write_waypoints(tmp_path / "v.waypoints", items)
     assert read_waypoints(path) == items
     assert read_mission_file(path) == items
@@ -222,17 +270,17 @@ def _mavwp_items(path: Path):
     return n, [loader.wp(i) for i in range(loader.count())]
 
 
+@pytest.mark.parametrize("firmware", ["ardupilot", "px4"])
 @pytest.mark.parametrize("frame", ["relative", "amsl", "terrain"])
-def test_mavproxy_loader_reads_our_items(tmp_path, frame):
-    items = _items(frame=frame, speed_mps=12.0)
+def test_mavproxy_loader_reads_our_items(tmp_path, frame, firmware):
+    items = _items(frame=frame, speed_mps=12.0, firmware=firmware)
     path = write_waypoints(tmp_path / "uav.waypoints", items)
     n, loaded = _mavwp_items(path)
     assert n == len(items)
     for ours, w in zip(items, loaded):
         assert (w.seq, w.frame, w.command, w.current, w.autocontinue) == (
             ours.seq, ours.frame, ours.command, ours.current, ours.autocontinue)
-        assert (w.param1, w.param2, w.param3, w.param4) == (
-            ours.param1, ours.param2, ours.param3, ours.param4)
+        assert _params(w) == _params(ours)
         assert abs(w.x - ours.lat_deg) <= 1e-8 and abs(w.y - ours.lon_deg) <= 1e-8
         assert w.z == pytest.approx(ours.alt_m, abs=1e-6)
 
@@ -314,8 +362,7 @@ def _assert_same(sdk_item, ours, *, home=False):
         assert sdk_item.frame in AMSL_FRAMES
     else:
         assert sdk_item.frame == ours.frame
-    assert (sdk_item.param1, sdk_item.param2, sdk_item.param3, sdk_item.param4) == (
-        ours.param1, ours.param2, ours.param3, ours.param4)
+    assert _params(sdk_item) == _params(ours)
     # MISSION_ITEM_INT carries degrees * 1e7 as int32 and z as float32.
     assert abs(sdk_item.x / 1e7 - ours.lat_deg) <= 0.51e-7
     assert abs(sdk_item.y / 1e7 - ours.lon_deg) <= 0.51e-7
@@ -341,7 +388,8 @@ def test_mavsdk_imports_plan_for_ardupilot(tmp_path, mavsdk_plan_importer, frame
 
 
 def test_mavsdk_imports_plan_for_px4(tmp_path, mavsdk_plan_importer):
-    items = _items(frame="relative", end="land")
+    items = _items(frame="relative", end="land", firmware="px4")
+    assert math.isnan(items[2].param4)  # MAVSDK keeps the NaN yaw (null in the file)
     path = write_plan(tmp_path / "uav.plan", items, firmware="px4")
     got = mavsdk_plan_importer(path, "px4").mission_items
     assert len(got) == len(items) - 1  # PX4 missions carry no home item

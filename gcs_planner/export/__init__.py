@@ -18,6 +18,7 @@ from .items import (
     FRAMES,
     SUPPORTED_COMMANDS,
     SUPPORTED_FRAMES,
+    YAW_UNCHANGED,
     home_problem,
     item_problem,
     route_items,
@@ -29,7 +30,7 @@ __all__ = [
     "ENDS", "FIRMWARE_TYPES", "FRAMES", "SUPPORTED_COMMANDS", "SUPPORTED_FRAMES",
     "format_waypoints", "home_problem", "item_problem", "plan_dict", "read_mission_file",
     "read_plan", "read_waypoints", "route_items", "routes_geojson", "write_plan",
-    "write_routes_geojson", "write_waypoints",
+    "write_routes_geojson", "write_waypoints", "YAW_UNCHANGED",
 ]
 
 

@@ -21,6 +21,17 @@ Altitude frames and how the autopilots fly them
     leg ArduPilot refuses or aborts it (terrain failsafe).  PX4 does not accept frame 10
     in missions (it rejects the upload with MAV_MISSION_UNSUPPORTED_FRAME).
 
+Heading (param4 of NAV_TAKEOFF, NAV_WAYPOINT and NAV_LAND)
+----------------------------------------------------------
+PX4 multicopters turn to param4 (yaw, degrees) at each item: 0 points them north at every
+waypoint.  NaN means "no yaw given": PX4 then follows ``MPC_YAW_MODE`` (by default, face
+the next waypoint), and QGroundControl writes NaN (``null`` in a ``.plan``) for PX4.
+ArduPilot ignores param4 of these commands (``WP_YAW_BEHAVIOR`` decides) and QGroundControl
+writes 0 for it, which every ArduPilot tool reads (Mission Planner's .NET parser may not
+read ``nan``).  ``route_items(firmware=...)`` therefore writes NaN for PX4 and 0 for
+ArduPilot (:data:`YAW_UNCHANGED`).  Readers keep NaN (``nan`` in ``.waypoints``, ``null`` in
+``.plan``) as :data:`math.nan`, so written and read items compare equal.
+
 Mission layout (the ArduPilot / QGroundControl ``.waypoints`` convention)
 -------------------------------------------------------------------------
 0. home: NAV_WAYPOINT, frame 0, the start with the AMSL altitude of the ground there.
@@ -75,6 +86,10 @@ FRAMES: dict[str, int] = {
 }
 #: ``--end`` choices.
 ENDS: tuple[str, ...] = ("rtl", "land", "none")
+#: Target firmware -> param4 (yaw) written on NAV_TAKEOFF / NAV_WAYPOINT / NAV_LAND: the
+#: value that leaves the heading to the autopilot (see "Heading" above).  The keys are
+#: those of ``plan.FIRMWARE_TYPES``.
+YAW_UNCHANGED: dict[str, float] = {"ardupilot": 0.0, "px4": math.nan}
 
 #: MAV_FRAMEs the readers accept, with the name a message shows.
 SUPPORTED_FRAMES: dict[int, str] = {
@@ -223,6 +238,7 @@ def route_items(
     speed_mps: float | None = None,
     hold_s: float = 0.0,
     acceptance_radius_m: float = 0.0,
+    firmware: str = "ardupilot",
 ) -> list[MissionItem]:
     """Mission items for one vehicle's stitched route (see the module docstring for layout).
 
@@ -252,6 +268,11 @@ def route_items(
     acceptance_radius_m : float
         Acceptance radius (param2) of every waypoint; 0 = the autopilot's default
         (ArduPilot ``WPNAV_RADIUS``, PX4 ``NAV_ACC_RAD``).
+    firmware : {"ardupilot", "px4"}
+        The autopilot the items are for; it decides param4 (yaw) of the take-off, the
+        waypoints and the landing: 0 for ArduPilot (ignored), NaN for PX4 (keep the yaw
+        mode, i.e. face the next waypoint, instead of turning north).  Write the items of
+        a PX4 vehicle with ``write_plan(..., firmware="px4")``.
 
     Returns
     -------
@@ -261,9 +282,13 @@ def route_items(
     Raises
     ------
     PlanningError
-        On an unknown ``frame``/``end``, no waypoints, a take-off altitude <= 0 or a
-        speed <= 0.
+        On an unknown ``frame``/``end``/``firmware``, no waypoints, a take-off altitude
+        <= 0 or a speed <= 0.
     """
+    if firmware not in YAW_UNCHANGED:
+        raise PlanningError(f"unknown firmware {firmware!r}; use one of "
+                            f"{', '.join(YAW_UNCHANGED)}")
+    yaw = YAW_UNCHANGED[firmware]
     if frame not in FRAMES:
         raise PlanningError(f"unknown altitude frame {frame!r}; use one of {', '.join(FRAMES)}")
     if end not in ENDS:
@@ -303,7 +328,7 @@ def route_items(
     if len(waypoints) == 1:
         return items  # nothing to fly: no task for this vehicle
     items.append(item(CMD_NAV_TAKEOFF, mav_frame, lat0, lon0,
-                      alt_in_frame(home_amsl + climb_m, home_amsl)))
+                      alt_in_frame(home_amsl + climb_m, home_amsl), 0.0, 0.0, 0.0, yaw))
     if speed_mps is not None:
         # param1 1 = ground speed, param3 -1 = leave the throttle alone (ArduPilot/PX4).
         items.append(item(CMD_DO_CHANGE_SPEED, FRAME_MISSION, 0.0, 0.0, 0.0,
@@ -312,12 +337,14 @@ def route_items(
         # stitch labels the start and a closed route's return to it "home": not a task.
         hold = hold_s if wp.task is not None and wp.task != start.task else 0.0
         items.append(item(CMD_NAV_WAYPOINT, mav_frame, wp.lat_deg, wp.lon_deg,
-                          alt_in_frame(wp.alt_amsl_m, wp.ground_m), hold, acceptance_radius_m))
+                          alt_in_frame(wp.alt_amsl_m, wp.ground_m), hold, acceptance_radius_m,
+                          0.0, yaw))
     last = waypoints[-1]
     if end == "rtl":
         items.append(item(CMD_NAV_RETURN_TO_LAUNCH, FRAME_MISSION))
     elif end == "land":
-        items.append(item(CMD_NAV_LAND, mav_frame, last.lat_deg, last.lon_deg, 0.0))
+        items.append(item(CMD_NAV_LAND, mav_frame, last.lat_deg, last.lon_deg, 0.0,
+                          0.0, 0.0, 0.0, yaw))
     for it in items:
         problem = item_problem(it)
         if problem is not None:

@@ -165,11 +165,20 @@ def _check_fields(fields: list[str], where: str) -> None:
                                    f"{'an integer' if is_int else 'a number'}")
 
 
+def _param_value(text: str) -> float:
+    """A param1-4 field; NaN as the one :data:`math.nan` object, so that items read back
+    compare equal to those written (NaN != NaN, but equality of dataclass fields and of
+    containers takes an identical object as equal)."""
+    value = float(text)
+    return math.nan if math.isnan(value) else value
+
+
 def _item(f: list[str]) -> MissionItem:
     return MissionItem(seq=int(f[0]), current=int(f[1]), frame=int(f[2]), command=int(f[3]),
-                       param1=float(f[4]), param2=float(f[5]), param3=float(f[6]),
-                       param4=float(f[7]), lat_deg=float(f[8]), lon_deg=float(f[9]),
-                       alt_m=float(f[10]), autocontinue=int(f[11]))
+                       param1=_param_value(f[4]), param2=_param_value(f[5]),
+                       param3=_param_value(f[6]), param4=_param_value(f[7]),
+                       lat_deg=float(f[8]), lon_deg=float(f[9]), alt_m=float(f[10]),
+                       autocontinue=int(f[11]))
 
 
 def read_waypoints(path: str | os.PathLike[str]) -> list[MissionItem]:
