@@ -89,7 +89,8 @@ def test_more_vehicles_than_tasks_leaves_empty_routes():
 def test_single_vehicle_is_an_open_tsp(closed):
     for seed in range(6):
         D = matrix(seed, 8, asymmetric=seed % 2 == 1)
-        exact = min(route_length(D, 0, list(p), closed) for p in itertools.permutations(range(1, 8)))
+        exact = min(route_length(D, 0, list(p), closed)
+                    for p in itertools.permutations(range(1, 8)))
         sol = solve(D, 1, 0.5, "exchange", closed=closed)
         assert sol.objective >= exact - 1e-9
         anytime = iterative_exchange(D, 1, 0.5, closed, seed=seed, ils_iterations=100)

@@ -31,7 +31,8 @@ from numba import njit
 
 from . import PlannerResult, register
 from .moves import (RouteState, _nn_order, _two_opt_nodes, better, descent, load_routes,
-                    make_state, neighbour_lists, snapshot, zero_diagonal, rebuild, refresh, score, state_routes)
+                    make_state, neighbour_lists, rebuild, refresh, score, snapshot,
+                    state_routes, zero_diagonal)
 
 #: Sweeps of the five neighbourhoods at most (I_max of Algorithm 1).
 MAX_SWEEPS = 1000
@@ -39,7 +40,7 @@ MAX_SWEEPS = 1000
 NEIGHBOURS = 20
 #: Transfers in one Kernighan-Lin chain.
 KL_DEPTH = 6
-#: Initial SA temperature of the ILS, as a fraction of J / N.
+#: Initial SA temperature of the ILS, as a multiple of J / N (the mean J per task).
 TEMPERATURE = 10.0
 #: The ILS runs the exchange descent on candidates within this factor of the best J
 #: (0: only on candidates that match or beat the best, which measured best at 2 s and 10 s).
