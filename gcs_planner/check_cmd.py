@@ -153,7 +153,7 @@ def _read_missions(files: list[tuple[str, Path]], mission: Mission | None,
                    delays: dict[str, float]) -> list[VehicleMission]:
     from dataclasses import replace
 
-    from .export import read_mission_file
+    from .export import read_mission_fence, read_mission_file
     from .separation import VehicleMission
 
     known = {v.name: v for v in mission.vehicles} if mission is not None else {}
@@ -165,8 +165,9 @@ def _read_missions(files: list[tuple[str, Path]], mission: Mission | None,
                   "default speeds and no endurance limits (use --vehicle NAME)", file=sys.stderr)
         if vehicle is not None and name in delays:
             vehicle = replace(vehicle, start_delay_s=delays[name])
+        # A .plan's own geofence is checked with (not instead of) the mission's zones.
         missions.append(VehicleMission(name, read_mission_file(path), vehicle=vehicle,
-                                       source=path))
+                                       source=path, fence=read_mission_fence(path)))
     return missions
 
 

@@ -20,7 +20,10 @@ low_agl    a warning for any waypoint under 5 m above the ground
 ceiling    altitude AMSL along every leg <= the mission's ``ceiling_amsl_m``
 max_agl    height above ground along every leg <= the mission's ``max_agl_m``
 no_fly     no waypoint inside a no-fly zone and no leg crossing one (exact segment-polygon
-           intersection in metres, not only the vertices)
+           intersection in metres, not only the vertices): the mission's zones, plus the
+           exclusion polygons and circles of a ``.plan``'s own geofence
+geofence   every leg (take-off and landing included) inside the ``.plan``'s inclusion
+           polygons and circles: inside each (ArduPilot) or one of them (PX4)
 coverage   every sample over valid DEM data: nodata, or a run of exact zeros where the
            terrain around is high (a void filled with 0, not sea level), is a hole
 tasks      every task of the mission within ``task_radius_m`` of some vehicle's waypoint
@@ -35,7 +38,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import TYPE_CHECKING
 
@@ -64,17 +67,21 @@ from .separation import (
 )
 
 if TYPE_CHECKING:
+    from .export.plan import GeoFence
     from .mission import Mission, Vehicle
     from .terrain import Terrain
 
 __all__ = ["CHECKS", "CheckReport", "Finding", "VehicleMission", "deconflict", "run_checks"]
 
 CHECKS: tuple[str, ...] = ("sanity", "home", "clearance", "low_agl", "ceiling", "max_agl",
-                           "no_fly", "coverage", "tasks", "endurance", "separation")
+                           "no_fly", "geofence", "coverage", "tasks", "endurance",
+                           "separation")
 LOW_AGL_WARN_M = 5.0          # a waypoint this close to the ground earns a warning
 HOME_ALT_TOLERANCE_M = 10.0   # item 0 altitude vs the DEM under it
 ZERO_VOID_SURROUND_M = 30.0   # a run of exact zeros whose rim has this median height is a void
 DEFAULT_MAX_AGL_M = 120.0     # the mission schema's default (and the usual legal limit)
+WGS84_A_M = 6_378_137.0       # WGS84 semi-major axis and first eccentricity squared: the
+WGS84_E2 = 6.694379990141e-3  # meridian radius turns a fence circle's metres into degrees
 
 
 @dataclass(frozen=True)
@@ -269,7 +276,8 @@ def run_checks(missions: Sequence[VehicleMission], terrain: Terrain,
     report = CheckReport(min_clearance_m=float(min_clearance_m))
     holes = _holes(terrain)
     off = _off_footprint(terrain)
-    zones = no_fly_xy(mission, terrain) if mission is not None else []
+    zones = [_Zone(name, polygon=poly) for name, poly in
+             (no_fly_xy(mission, terrain) if mission is not None else [])]
     flown: list[tuple[VehicleMission, Vehicle, FlownPath]] = []
     for vm in missions:
         vehicle = resolve_vehicle(vm, mission)
@@ -283,7 +291,9 @@ def run_checks(missions: Sequence[VehicleMission], terrain: Terrain,
         _clearance(ctx, path, float(min_clearance_m))
         _low_agl(ctx, path)
         _ceiling_and_agl(ctx, path)
-        _no_fly(ctx, path, zones)
+        fence_out, fence_in = _fence_zones(vm.fence, terrain, mission)
+        _no_fly(ctx, path, zones + fence_out, len(fence_out))
+        _geofence(ctx, path, fence_in, vm.fence is not None and vm.fence.inclusion_union)
         _coverage(ctx, path, holes)
         _endurance(ctx, path, vehicle)
     _tasks(ctx, [(vm, p) for vm, _, p in flown], task_radius_m)
@@ -576,54 +586,189 @@ def _crossings(a: np.ndarray, b: np.ndarray, poly: np.ndarray) -> list[np.ndarra
     return out
 
 
-def _inside_length(a: np.ndarray, b: np.ndarray, ts: np.ndarray, poly: np.ndarray) -> float:
-    """Metres of the segment a->b inside the polygon, given its boundary crossings ``ts``.
+def _circle_crossings(a: np.ndarray, b: np.ndarray, center: np.ndarray,
+                      radius_m: float) -> list[np.ndarray]:
+    """Parameters t in [0, 1] where each segment a->b meets the circle: the roots of
+    ``|a + t (b - a) - c|^2 = r^2`` (a tangent touch gives its one point)."""
+    d, f = b - a, a - center
+    qa = np.sum(d * d, axis=1)
+    qb = 2.0 * np.sum(f * d, axis=1)
+    qc = np.sum(f * f, axis=1) - radius_m ** 2
+    disc = qb * qb - 4.0 * qa * qc
+    out = []
+    for i in range(a.shape[0]):
+        if qa[i] == 0.0 or disc[i] < 0.0:
+            out.append(np.empty(0))
+            continue
+        root = math.sqrt(disc[i])
+        ts = np.array([(-qb[i] - root), (-qb[i] + root)]) / (2.0 * qa[i])
+        out.append(ts[(ts >= 0.0) & (ts <= 1.0)])
+    return out
 
-    The crossings cut the segment into pieces that are wholly inside or outside; the middle
-    of each piece says which.
+
+@dataclass(frozen=True)
+class _Zone:
+    """A zone in metres: a polygon (V, 2) or a circle (``center``, ``radius_m``).
+
+    ``name`` is what messages show: the mission's zone name, or "geofence polygon 1" /
+    "geofence circle 1" for a ``.plan``'s own fence (numbered in file order).
     """
+
+    name: str
+    polygon: np.ndarray | None = None
+    center: np.ndarray | None = None
+    radius_m: float = 0.0
+
+    def bbox(self) -> tuple[np.ndarray, np.ndarray]:
+        if self.polygon is not None:
+            return self.polygon.min(axis=0), self.polygon.max(axis=0)
+        return self.center - self.radius_m, self.center + self.radius_m
+
+    def inside(self, px: np.ndarray, py: np.ndarray) -> np.ndarray:
+        if self.polygon is not None:
+            return _inside(px, py, self.polygon)
+        return np.hypot(px - self.center[0], py - self.center[1]) <= self.radius_m
+
+    def crossings(self, a: np.ndarray, b: np.ndarray) -> list[np.ndarray]:
+        if self.polygon is not None:
+            return _crossings(a, b, self.polygon)
+        return _circle_crossings(a, b, self.center, self.radius_m)
+
+
+def _pieces(a: np.ndarray, b: np.ndarray, ts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The segment a->b cut at the boundary crossings ``ts``: the cut parameters (ascending,
+    0 and 1 included) and the midpoint (x, y) of each piece, which is wholly inside or
+    outside each zone whose crossings are in ``ts``."""
     cuts = np.unique(np.concatenate(([0.0, 1.0], ts)))
     mids = 0.5 * (cuts[:-1] + cuts[1:])
-    pts = a + mids[:, None] * (b - a)
-    pieces = _inside(pts[:, 0], pts[:, 1], poly)
-    return float(np.sum((cuts[1:] - cuts[:-1])[pieces]) * np.hypot(*(b - a)))
+    return cuts, a + mids[:, None] * (b - a)
 
 
-def _no_fly(ctx: _Context, path: FlownPath, zones: list[tuple[str, np.ndarray]]) -> None:
-    """No waypoint inside a no-fly zone and no leg crossing one (segment-polygon test)."""
-    if ctx.mission is None:
-        ctx.add("no_fly", "pass", path.name, "not checked: no mission file")
+def _inside_length(a: np.ndarray, b: np.ndarray, ts: np.ndarray,
+                   inside: Callable[[np.ndarray, np.ndarray], np.ndarray]) -> float:
+    """Metres of the segment a->b inside a zone, given its boundary crossings ``ts`` and
+    its point test ``inside(px, py)``."""
+    cuts, mids = _pieces(a, b, ts)
+    return float(np.sum(np.diff(cuts)[inside(mids[:, 0], mids[:, 1])]) * np.hypot(*(b - a)))
+
+
+def _fence_zones(fence: GeoFence | None, terrain: Terrain,
+                 mission: Mission | None) -> tuple[list[_Zone], list[_Zone]]:
+    """A ``.plan``'s fence as (no-fly zones, inclusion zones) in metres.
+
+    An exclusion polygon with the vertices of one of the mission's no-fly zones (as
+    ``write_plan`` writes them) is that zone, already checked: it is left out.
+    """
+    if fence is None or fence.empty:
+        return [], []
+    known = [np.array(z.polygon, dtype=float) for z in (mission.no_fly if mission else ())]
+    known = [k[:-1] if len(k) > 1 and np.array_equal(k[0], k[-1]) else k for k in known]
+    exclusions: list[_Zone] = []
+    inclusions: list[_Zone] = []
+    for i, zone in enumerate(fence.polygons, start=1):
+        latlon = np.array(zone.polygon, dtype=float)
+        if not zone.inclusion and any(k.shape == latlon.shape and np.allclose(
+                k, latlon, rtol=0.0, atol=1e-9) for k in known):
+            continue
+        x, y = terrain.to_xy(latlon[:, 0], latlon[:, 1])
+        (inclusions if zone.inclusion else exclusions).append(
+            _Zone(f"geofence polygon {i}", polygon=np.column_stack([x, y])))
+    for i, circle in enumerate(fence.circles, start=1):
+        lat, lon = circle.center
+        # The radius in grid metres: the projected distance to the point radius_m north of
+        # the centre along the WGS84 meridian (conformal UTM scales every direction alike).
+        sin2 = math.sin(math.radians(lat)) ** 2
+        meridian_m = WGS84_A_M * (1 - WGS84_E2) / (1 - WGS84_E2 * sin2) ** 1.5
+        north = lat + math.degrees(circle.radius_m / meridian_m)
+        x, y = terrain.to_xy(np.array([lat, north]), np.array([lon, lon]))
+        radius = float(np.hypot(x[1] - x[0], y[1] - y[0]))
+        (inclusions if circle.inclusion else exclusions).append(
+            _Zone(f"geofence circle {i}", center=np.array([x[0], y[0]]), radius_m=radius))
+    return exclusions, inclusions
+
+
+def _legs(path: FlownPath) -> tuple[np.ndarray, np.ndarray]:
+    """Start and end (x, y) of every segment of the flown path, (S, 2) each."""
+    starts, ends = path.seg_starts(), path.seg_ends()
+    return (np.column_stack([path.x_m[starts], path.y_m[starts]]),
+            np.column_stack([path.x_m[ends], path.y_m[ends]]))
+
+
+def _no_fly(ctx: _Context, path: FlownPath, zones: list[_Zone], from_fence: int) -> None:
+    """No waypoint inside a no-fly zone and no leg crossing one (segment-polygon test);
+    ``from_fence`` of the ``zones`` (the last ones) come from the plan's geofence."""
+    if ctx.mission is None and not zones:
+        ctx.add("no_fly", "pass", path.name, "not checked: no mission file and no geofence "
+                "in the plan")
         return
     if not zones:
         ctx.add("no_fly", "pass", path.name, "no no-fly zones in the mission")
         return
-    starts, ends = path.seg_starts(), path.seg_ends()
-    a = np.column_stack([path.x_m[starts], path.y_m[starts]])
-    b = np.column_stack([path.x_m[ends], path.y_m[ends]])
+    a, b = _legs(path)
     length = np.hypot(*(b - a).T)
     bad = 0
     lo, hi = np.minimum(a, b), np.maximum(a, b)
-    for name, poly in zones:
+    for zone in zones:
         # Exact tests only for the legs whose bounding box meets the zone's.
-        near = np.flatnonzero(np.all((hi >= poly.min(axis=0)) & (lo <= poly.max(axis=0)), axis=1))
-        ts_near = _crossings(a[near], b[near], poly)
-        start_in = _inside(a[near, 0], a[near, 1], poly)
+        zlo, zhi = zone.bbox()
+        near = np.flatnonzero(np.all((hi >= zlo) & (lo <= zhi), axis=1))
+        ts_near = zone.crossings(a[near], b[near])
+        start_in = zone.inside(a[near, 0], a[near, 1])
         for g, ts_g, inside_start in zip(near, ts_near, start_in):
             if not (ts_g.size or inside_start):
                 continue
-            inside_m = _inside_length(a[g], b[g], ts_g, poly)
+            inside_m = _inside_length(a[g], b[g], ts_g, zone.inside)
             entry = 0.0 if inside_start else float(ts_g.min())
             bad += 1
             what = ("is inside" if length[g] == 0 else
                     f"enters ({inside_m:.0f} m inside)" if not inside_start else
                     f"starts inside ({inside_m:.0f} m inside)")
             ctx.add("no_fly", "fail", path.name,
-                    f"{_leg(path, g)} {what} no-fly zone '{name}': move or add waypoints "
-                    "to fly around it", item=int(path.seg_item[g]),
+                    f"{_leg(path, g)} {what} no-fly zone '{zone.name}': move or add "
+                    "waypoints to fly around it", item=int(path.seg_item[g]),
                     xy=tuple(a[g] + entry * (b[g] - a[g])), value=inside_m)
     if not bad:
-        ctx.add("no_fly", "pass", path.name,
-                f"no waypoint inside and no leg crossing any of {len(zones)} no-fly zone(s)")
+        source = f" ({from_fence} from the plan's geofence)" if from_fence else ""
+        ctx.add("no_fly", "pass", path.name, f"no waypoint inside and no leg crossing any "
+                f"of {len(zones)} no-fly zone(s){source}")
+
+
+def _geofence(ctx: _Context, path: FlownPath, inclusions: list[_Zone], union: bool) -> None:
+    """Every leg inside the plan's inclusion fence: inside each zone (ArduPilot), or inside
+    at least one of them at every point (PX4, ``union``)."""
+    if not inclusions:
+        return
+    groups = [inclusions] if union else [[z] for z in inclusions]
+    a, b = _legs(path)
+    length = np.hypot(*(b - a).T)
+    bad = 0
+    for group in groups:
+        name = (group[0].name if len(group) == 1 else
+                "the union of " + ", ".join(z.name for z in group))
+        crossings = [z.crossings(a, b) for z in group]
+        for g in range(a.shape[0]):
+            cuts, mids = _pieces(a[g], b[g], np.concatenate([c[g] for c in crossings]))
+            inside = np.zeros(mids.shape[0], dtype=bool)
+            for z in group:
+                inside |= z.inside(mids[:, 0], mids[:, 1])
+            if inside.all():
+                continue
+            out = ~inside
+            outside_m = float(np.sum(np.diff(cuts)[out]) * length[g])
+            exit_t = float(cuts[:-1][out][0])
+            bad += 1
+            what = ("is outside" if length[g] == 0 else
+                    f"starts outside ({outside_m:.0f} m outside)" if out[0] else
+                    f"leaves ({outside_m:.0f} m outside)")
+            ctx.add("geofence", "fail", path.name,
+                    f"{_leg(path, g)} {what} the inclusion fence {name}: the autopilot "
+                    "would take its fence action; move the waypoints inside or widen the "
+                    "fence", item=int(path.seg_item[g]),
+                    xy=tuple(a[g] + exit_t * (b[g] - a[g])), value=outside_m)
+    if not bad:
+        how = " (any one of them, PX4)" if union and len(inclusions) > 1 else ""
+        ctx.add("geofence", "pass", path.name, f"every leg inside the plan's inclusion fence: "
+                f"{len(inclusions)} zone(s){how}")
 
 
 def _endurance(ctx: _Context, path: FlownPath, vehicle: Vehicle) -> None:

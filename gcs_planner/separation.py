@@ -39,6 +39,7 @@ from . import items as mi
 from .errors import PlanningError
 
 if TYPE_CHECKING:
+    from .export.plan import GeoFence
     from .mission import Mission, Vehicle
     from .terrain import Terrain
 
@@ -84,12 +85,16 @@ class VehicleMission:
         Speeds, limits and start delay; None: looked up by name in the mission, else defaults.
     source : Path, optional
         The file the items came from, for messages and plots.
+    fence : GeoFence, optional
+        The geofence that goes with the items (a ``.plan``'s own): its exclusion zones are
+        checked as no-fly zones, its inclusion zones as zones to stay inside.
     """
 
     name: str
     items: Sequence[mi.MissionItem]
     vehicle: Vehicle | None = None
     source: Path | None = None
+    fence: GeoFence | None = None
 
 
 @dataclass(frozen=True)

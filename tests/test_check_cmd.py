@@ -286,3 +286,65 @@ def test_real_dem_elsewhere_does_not_cover_the_mission(site, shared_dir, capsys)
                            "--min-clearance", 30)
     assert code == 2 and len(err.splitlines()) == 1
     assert "does not cover vehicle uav1 item 0" in err and "lat 32." in err
+
+
+def qgc_plan(site: Path, items, polygons=(), circles=()) -> Path:
+    """``survey.plan`` as QGroundControl saves a plan drawn there: its own geofence."""
+    from gcs_planner.export import plan_dict
+
+    doc = plan_dict(items)
+    doc["groundStation"] = "QGroundControl"
+    doc["geoFence"] = {"version": 2,
+                       "breachReturn": [items[0].lat_deg, items[0].lon_deg, 50.0],
+                       "polygons": [{"version": 1, "inclusion": inc,
+                                     "polygon": [list(v) for v in p]} for inc, p in polygons],
+                       "circles": [{"version": 1, "inclusion": inc,
+                                    "circle": {"center": list(c), "radius": r}}
+                                   for inc, c, r in circles]}
+    path = site / "survey.plan"
+    path.write_text(json.dumps(doc, indent=4))
+    return path
+
+
+def test_qgc_plan_leg_through_its_own_exclusion_zone_fails_no_fly(site, capsys):
+    t = load_terrain(site / "site.tif")
+    # The leg (300, 1000) -> (1100, 1000) crosses the square 700..800 x 900..1100 m, whose
+    # corners are all off the leg; no mission file: the plan's fence is all there is.
+    square = [latlon(t, x, y) for x, y in ((700, 900), (800, 900), (800, 1100), (700, 1100))]
+    path = qgc_plan(site, safe_items(site), polygons=[(False, square)])
+    code, out, err = run_cli(capsys, path, "--dem", site / "site.tif", "--min-clearance", 30,
+                             "--no-plots", "--json")
+    assert code == 1, err
+    fails = [f for f in json.loads(out)["findings"] if f["status"] == "fail"]
+    # The leg out and the RTL's straight line home both cross it.
+    assert [(f["check"], f["item"]) for f in fails] == [("no_fly", 3), ("no_fly", 4)]
+    assert "no-fly zone 'geofence polygon 1'" in fails[0]["message"]
+    assert fails[0]["value"] == pytest.approx(100.0, abs=0.5)
+    # With the mission file its zones are checked too, beside the plan's own.
+    mission = write_mission_yaml(site, {"survey": (100, 1000)}, (1100, 1000), extra=(
+        "no_fly:\n  - name: quarry\n    polygon: " + json.dumps([list(latlon(t, x, y)) for x, y in
+                                                              ((400, 950), (450, 950), (450, 1050))])))
+    code, out, err = run_cli(capsys, path, "--mission", mission, "--no-plots")
+    assert code == 1, err
+    names = sorted(line.split("'")[1] for line in out.splitlines()
+                   if line.startswith("FAIL   no_fly"))
+    assert names == ["geofence polygon 1"] * 2 + ["quarry"] * 2
+
+
+def test_qgc_plan_leaving_its_inclusion_fence_fails(site, capsys):
+    t = load_terrain(site / "site.tif")
+    keep_in = [latlon(t, x, y) for x, y in ((0, 800), (900, 800), (900, 1200), (0, 1200))]
+    path = qgc_plan(site, safe_items(site), polygons=[(True, keep_in)])
+    code, out, err = run_cli(capsys, path, "--dem", site / "site.tif", "--min-clearance", 30,
+                             "--no-plots")
+    assert code == 1, err
+    fails = [line for line in out.splitlines() if line.startswith("FAIL ")]
+    assert len(fails) == 2 and all(" geofence " in line for line in fails)
+    assert "leg 2->3 leaves (200 m outside) the inclusion fence geofence polygon 1" in fails[0]
+    # A circle that holds the whole flight passes; so do the same files without a fence.
+    centre = latlon(t, 600, 1000)
+    path = qgc_plan(site, safe_items(site), circles=[(True, centre, 600.0)])
+    code, out, err = run_cli(capsys, path, "--dem", site / "site.tif", "--min-clearance", 30,
+                             "--no-plots")
+    assert code == 0, out + err
+    assert any(line.startswith("PASS   geofence") for line in out.splitlines())

@@ -12,6 +12,7 @@ import pytest
 from gcs_planner import items as mi
 from gcs_planner.checks import VehicleMission, deconflict, run_checks
 from gcs_planner.errors import DemError, MissionError, PlanningError
+from gcs_planner.export import FenceCircle, FencePolygon, GeoFence
 from gcs_planner.mission import Mission, NoFlyZone, Task, Vehicle
 from gcs_planner.separation import find_conflicts, fly_mission
 from gcs_planner.terrain import Terrain
@@ -202,6 +203,118 @@ def test_waypoint_inside_no_fly_zone_fails():
     items = mission_items(t, (100, 900), [(900, 900, 60), (1500, 900, 60)], end=None)
     report = run_checks([VehicleMission("uav1", items)], t, mission_of(no_fly=(zone,)))
     assert {f.item for f in report.failed("no_fly")} == {2, 3}
+
+
+# -- a .plan's own geofence -------------------------------------------------------------------
+
+SQUARE = [(800, 800), (1000, 800), (1000, 1000), (800, 1000)]   # x east, y south (m)
+
+
+def fence_polygon(t: Terrain, corners, inclusion: bool) -> FencePolygon:
+    return FencePolygon(inclusion, tuple(latlon(t, x, y) for x, y in corners))
+
+
+def fenced(items, fence: GeoFence) -> list[VehicleMission]:
+    return [VehicleMission("uav1", items, fence=fence)]
+
+
+def test_plan_exclusion_polygon_is_a_no_fly_zone_even_without_a_mission():
+    t = terrain_of(flat())
+    items = mission_items(t, (600, 1400), [(600, 1050, 60), (1050, 600, 60), (1400, 600, 60)],
+                          end=mi.CMD_NAV_LAND)
+    fence = GeoFence(polygons=(fence_polygon(t, SQUARE, inclusion=False),))
+    report = run_checks(fenced(items, fence), t, None, min_clearance_m=30)
+    (fail,) = report.failed("no_fly")
+    assert fail.item == 3 and "no-fly zone 'geofence polygon 1'" in fail.message
+    assert fail.value == pytest.approx(np.hypot(50, 50), abs=0.5)
+    # Beside the mission's own zones; the same polygon from both is reported once.
+    quarry = NoFlyZone("quarry", tuple(latlon(t, x, y) for x, y in SQUARE))
+    report = run_checks(fenced(items, fence), t, mission_of(no_fly=(quarry,)))
+    assert ["quarry" in f.message for f in report.failed("no_fly")] == [True]
+    other = GeoFence(polygons=(fence_polygon(t, [(1100, 500), (1200, 500), (1200, 700)],
+                                             inclusion=False),) + fence.polygons)
+    report = run_checks(fenced(items, other), t, mission_of(no_fly=(quarry,)))
+    assert sorted(f.message.split("'")[1] for f in report.failed("no_fly")) == [
+        "geofence polygon 1", "quarry"]
+
+
+def test_plan_exclusion_circle_crossed_between_waypoints_fails():
+    t = terrain_of(flat())
+    items = mission_items(t, (100, 900), [(300, 900, 60), (1500, 900, 60)], end=None)
+    lat, lon = latlon(t, 900, 960)
+    fence = GeoFence(circles=(FenceCircle(False, (lat, lon), 100.0),))
+    (fail,) = run_checks(fenced(items, fence), t, None, min_clearance_m=30).failed("no_fly")
+    # The leg y = 900 cuts the circle 60 m from its centre: a chord of 2 * 80 m.
+    assert fail.item == 3 and "geofence circle 1" in fail.message
+    assert fail.value == pytest.approx(160.0, abs=0.5)
+    far = GeoFence(circles=(FenceCircle(False, latlon(t, 900, 1010), 100.0),))
+    assert not run_checks(fenced(items, far), t, None, min_clearance_m=30).failed("no_fly")
+
+
+def test_leaving_the_plan_inclusion_fence_fails_the_geofence_check():
+    t = terrain_of(flat())
+    items = mission_items(t, (100, 900), [(300, 900, 60), (700, 900, 60), (1500, 900, 60)])
+    keep_in = [(0, 700), (1000, 700), (1000, 1100), (0, 1100)]
+    fence = GeoFence(polygons=(fence_polygon(t, keep_in, inclusion=True),))
+    report = run_checks(fenced(items, fence), t, None, min_clearance_m=30)
+    fail, back = report.failed("geofence")
+    assert fail.item == 4 and "leaves (500 m outside) the inclusion fence geofence polygon 1" \
+        in fail.message                                       # x 1000..1500 outside
+    assert fail.value == pytest.approx(500.0, abs=0.5)
+    x, _ = t.to_xy(np.array([fail.lat_deg]), np.array([fail.lon_deg]))
+    assert x[0] - X0 == pytest.approx(1000, abs=0.5)         # where it leaves
+    # The RTL flies home from outside the fence.
+    assert back.item == 5 and "starts outside (500 m outside)" in back.message
+    inside = mission_items(t, (100, 900), [(300, 900, 60), (900, 900, 60)])
+    report = run_checks(fenced(inside, fence), t, None, min_clearance_m=30)
+    assert report.passed and [f.status for f in report.findings
+                              if f.check == "geofence"] == ["pass"]
+    circle = GeoFence(circles=(FenceCircle(True, latlon(t, 500, 900), 450.0),))
+    fails = run_checks(fenced(items, circle), t, None, min_clearance_m=30).failed("geofence")
+    assert [f.item for f in fails] == [4, 5] and fails[0].value == pytest.approx(550, abs=0.5)
+
+
+def test_several_inclusion_zones_ardupilot_intersection_px4_union():
+    """ArduPilot must stay inside every inclusion zone, PX4 inside at least one."""
+    t = terrain_of(flat())
+    items = mission_items(t, (100, 900), [(300, 900, 60), (1500, 900, 60)], end=None)
+    west = fence_polygon(t, [(0, 700), (1000, 700), (1000, 1100), (0, 1100)], inclusion=True)
+    east = fence_polygon(t, [(900, 700), (1900, 700), (1900, 1100), (900, 1100)],
+                         inclusion=True)
+    ardupilot = run_checks(fenced(items, GeoFence(polygons=(west, east))), t, None,
+                           min_clearance_m=30).failed("geofence")
+    # Outside the eastern zone from the take-off to x = 900, outside the western from 1000.
+    assert sorted((f.item, f.message.split("inclusion fence ")[1].split(":")[0])
+                  for f in ardupilot) == [(1, "geofence polygon 2"), (2, "geofence polygon 2"),
+                                          (3, "geofence polygon 1"), (3, "geofence polygon 2")]
+    px4 = run_checks(fenced(items, GeoFence(polygons=(west, east), inclusion_union=True)), t,
+                     None, min_clearance_m=30)
+    assert not px4.failed("geofence") and px4.passed
+    # A gap between the zones is outside the union.
+    gap = fence_polygon(t, [(1050, 700), (1900, 700), (1900, 1100), (1050, 1100)], True)
+    (fail,) = run_checks(fenced(items, GeoFence(polygons=(west, gap), inclusion_union=True)),
+                         t, None, min_clearance_m=30).failed("geofence")
+    assert "the union of geofence polygon 1, geofence polygon 2" in fail.message
+    assert fail.value == pytest.approx(50.0, abs=0.5)
+
+
+def test_segment_circle_test_agrees_with_dense_sampling():
+    from gcs_planner.checks import _inside_length, _Zone
+
+    rng = np.random.default_rng(11)
+    s = np.linspace(0.0, 1.0, 4001)
+    hits = 0
+    for _ in range(300):
+        zone = _Zone("c", center=rng.uniform(-20, 20, 2), radius_m=float(rng.uniform(10, 90)))
+        a, b = rng.uniform(-150, 150, (2, 2))
+        ts = zone.crossings(a[None], b[None])[0]
+        pts = a + s[:, None] * (b - a)
+        inside = zone.inside(pts[:, 0], pts[:, 1])
+        length = float(np.hypot(*(b - a)))
+        exact = _inside_length(a, b, ts, zone.inside)
+        assert exact == pytest.approx(inside.mean() * length, abs=(ts.size + 1) * length / 4000)
+        hits += inside.any()
+    assert 50 < hits < 250
 
 
 # -- coverage ------------------------------------------------------------------------------------
@@ -429,7 +542,8 @@ def test_segment_polygon_test_agrees_with_dense_sampling():
         length = float(np.hypot(*(b - a)))
         # Samples < 11 cm apart: the exact length inside matches theirs to a spacing per
         # crossing, and whatever a sample sees inside, the exact test sees too.
-        exact = _inside_length(a, b, ts, poly) if (ts.size or start_in) else 0.0
+        exact = (_inside_length(a, b, ts, lambda x, y, poly=poly: _inside(x, y, poly))
+                 if (ts.size or start_in) else 0.0)
         spacing = length / 4000
         assert exact == pytest.approx(inside.mean() * length, abs=(ts.size + 1) * spacing)
         assert (ts.size > 0 or start_in) or not inside.any()

@@ -16,7 +16,16 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from gcs_planner.errors import MissionFileError
-from gcs_planner.export import read_mission_file, read_plan, read_waypoints
+from gcs_planner.export import (
+    FenceCircle,
+    FencePolygon,
+    GeoFence,
+    read_mission_fence,
+    read_mission_file,
+    read_plan,
+    read_plan_geofence,
+    read_waypoints,
+)
 from gcs_planner.items import CMD_NAV_WAYPOINT, MissionItem
 
 HOME = ("0\t1\t0\t16\t0.000000\t0.000000\t0.000000\t0.000000\t33.21834720\t-98.15678910\t"
@@ -413,6 +422,79 @@ def test_plan_do_jump_translated_from_jump_id(tmp_path):
     assert items[3].command == 177 and items[3].param1 == 2.0  # doJumpId 12 is seq 2
     doc["mission"]["items"][2]["params"][0] = 50
     _plan_fails(tmp_path, doc, "DO_JUMP to doJumpId 50")
+
+
+# -- the .plan's geofence -----------------------------------------------------------------
+
+SQUARE = [[33.219, -98.157], [33.219, -98.152], [33.221, -98.152], [33.221, -98.157]]
+
+
+def _fenced(**fence) -> dict:
+    """_plan() with a geofence as QGroundControl saves it (GeoFenceController::save)."""
+    doc = _plan()
+    doc["geoFence"] = {"version": 2, "polygons": [], "circles": [], **fence}
+    return doc
+
+
+def test_qgc_geofence_polygons_and_circles_are_read(tmp_path):
+    doc = _fenced(
+        polygons=[{"inclusion": False, "polygon": SQUARE, "version": 1},
+                  {"inclusion": True, "polygon": [v + [0.0] for v in SQUARE] + [SQUARE[0]],
+                   "version": 1}],
+        circles=[{"circle": {"center": [33.22, -98.155], "radius": 150.5}, "inclusion": True,
+                  "version": 1}],
+        breachReturn=[33.2185, -98.1565, 60.0])
+    fence = read_plan_geofence(_write_plan(tmp_path, doc))
+    square = tuple(tuple(v) for v in SQUARE)
+    # Vertices may carry an altitude and close the ring explicitly; both are dropped.
+    assert fence == GeoFence((FencePolygon(False, square), FencePolygon(True, square)),
+                             (FenceCircle(True, (33.22, -98.155), 150.5),), False)
+    assert read_mission_fence(tmp_path / "m.plan") == fence
+    # The mission items are untouched by the fence.
+    assert read_plan(tmp_path / "m.plan") == read_waypoints(_write(tmp_path, GOOD))
+
+
+def test_px4_inclusion_zones_form_a_union(tmp_path):
+    doc = _fenced(polygons=[{"inclusion": True, "polygon": SQUARE, "version": 1}])
+    doc["mission"]["firmwareType"] = 12
+    assert read_plan_geofence(_write_plan(tmp_path, doc)).inclusion_union
+
+
+def test_old_or_missing_fence_is_empty_as_in_qgc_and_waypoints_have_none(tmp_path):
+    for fence in ({}, {"version": 1, "polygon": [[1, 2]]}):
+        doc = _plan()
+        doc["geoFence"] = fence
+        assert read_plan_geofence(_write_plan(tmp_path, doc)).empty
+    assert read_mission_fence(_write(tmp_path, GOOD)) == GeoFence()
+
+
+@pytest.mark.parametrize("fence, fragments", [
+    ({"version": 3}, ("geoFence.version", "expected 2")),
+    ({"polygons": None}, ("geoFence.polygons", "not an array")),
+    ({"polygons": [{"inclusion": False, "polygon": SQUARE}]},
+     ("geoFence.polygons[0]", "missing key 'version'")),
+    ({"polygons": [{"polygon": SQUARE, "version": 1}]},
+     ("geoFence.polygons[0]", "missing key 'inclusion'")),
+    ({"polygons": [{"inclusion": "no", "polygon": SQUARE, "version": 1}]},
+     ("geoFence.polygons[0].inclusion", "not true/false")),
+    ({"polygons": [{"inclusion": False, "polygon": SQUARE[:2], "version": 1}]},
+     ("geoFence.polygons[0].polygon", "2 vertices", "at least 3")),
+    ({"polygons": [{"inclusion": False, "polygon": [[91, 0]] + SQUARE, "version": 1}]},
+     ("geoFence.polygons[0].polygon[0]", "latitude 91.0 is outside")),
+    ({"polygons": [{"inclusion": False, "polygon": [[1, "x"]] + SQUARE, "version": 1}]},
+     ("geoFence.polygons[0].polygon[0]", "is not [latitude, longitude]")),
+    ({"circles": [{"circle": {"center": [33.2, -98.1], "radius": 0}, "inclusion": True,
+                   "version": 1}]}, ("geoFence.circles[0].circle.radius", "positive")),
+    ({"circles": [{"circle": {"radius": 50}, "inclusion": True, "version": 1}]},
+     ("geoFence.circles[0].circle", "missing key 'center'")),
+    ({"circles": [{"inclusion": True, "version": 1}]},
+     ("geoFence.circles[0]", "missing key 'circle'")),
+    ({"breachReturn": [33.2, 200.0, 50]}, ("geoFence.breachReturn", "longitude 200.0")),
+])
+def test_bad_geofence_is_a_clear_error(tmp_path, fence, fragments):
+    doc = _fenced()
+    doc["geoFence"].update(fence)
+    _fails(_write_plan(tmp_path, doc), *fragments, reader=read_plan_geofence)
 
 
 def test_plan_binary_garbage(tmp_path):

@@ -23,14 +23,42 @@ from .items import (
     item_problem,
     route_items,
 )
-from .plan import FIRMWARE_TYPES, plan_dict, read_plan, write_plan
+from .plan import (
+    FIRMWARE_TYPES,
+    FenceCircle,
+    FencePolygon,
+    GeoFence,
+    plan_dict,
+    read_plan,
+    read_plan_geofence,
+    write_plan,
+)
 from .waypoints import format_waypoints, read_waypoints, write_waypoints
 
 __all__ = [
-    "ENDS", "FIRMWARE_TYPES", "FRAMES", "SUPPORTED_COMMANDS", "SUPPORTED_FRAMES",
-    "format_waypoints", "home_problem", "item_problem", "plan_dict", "read_mission_file",
-    "read_plan", "read_waypoints", "route_items", "routes_geojson", "write_plan",
-    "write_routes_geojson", "write_waypoints", "YAW_UNCHANGED",
+    "ENDS",
+    "FIRMWARE_TYPES",
+    "FRAMES",
+    "SUPPORTED_COMMANDS",
+    "SUPPORTED_FRAMES",
+    "YAW_UNCHANGED",
+    "FenceCircle",
+    "FencePolygon",
+    "GeoFence",
+    "format_waypoints",
+    "home_problem",
+    "item_problem",
+    "plan_dict",
+    "read_mission_fence",
+    "read_mission_file",
+    "read_plan",
+    "read_plan_geofence",
+    "read_waypoints",
+    "route_items",
+    "routes_geojson",
+    "write_plan",
+    "write_routes_geojson",
+    "write_waypoints",
 ]
 
 
@@ -47,11 +75,27 @@ def read_mission_file(path: str | os.PathLike[str]) -> list[MissionItem]:
         Whatever the reader raises, or an unrecognised file.
     """
     p = Path(path)
+    return read_plan(p) if _is_plan(p) else read_waypoints(p)
+
+
+def read_mission_fence(path: str | os.PathLike[str]) -> GeoFence:
+    """The geofence of a mission file: a ``.plan``'s (:func:`read_plan_geofence`); a
+    ``.waypoints`` file has none (an empty :class:`GeoFence`).
+
+    Raises
+    ------
+    MissionFileError
+        As :func:`read_mission_file`, or a malformed fence.
+    """
+    p = Path(path)
+    return read_plan_geofence(p) if _is_plan(p) else GeoFence()
+
+
+def _is_plan(p: Path) -> bool:
+    """True for a ``.plan``, False for a ``.waypoints`` file (see :func:`read_mission_file`)."""
     suffix = p.suffix.lower()
-    if suffix == ".plan":
-        return read_plan(p)
-    if suffix == ".waypoints":
-        return read_waypoints(p)
+    if suffix in (".plan", ".waypoints"):
+        return suffix == ".plan"
     try:
         with p.open("rb") as fh:
             head = fh.read(64).lstrip(b"\xef\xbb\xbf \t\r\n")
@@ -60,8 +104,8 @@ def read_mission_file(path: str | os.PathLike[str]) -> list[MissionItem]:
     except OSError as exc:
         raise MissionFileError(f"{p}: cannot read: {exc.strerror}") from None
     if head.startswith(b"{"):
-        return read_plan(p)
+        return True
     if head.startswith(b"QGC WPL"):
-        return read_waypoints(p)
+        return False
     raise MissionFileError(f"{p}: neither a QGC WPL 110 .waypoints nor a QGroundControl "
                            ".plan file (name it .waypoints or .plan)")

@@ -31,7 +31,7 @@ import json
 import math
 import os
 from collections.abc import Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -321,6 +321,29 @@ def _check_altitude_keys(r: _Reader, obj: dict[str, Any], item: MissionItem,
                      "QGroundControl would fly the former")
 
 
+def _read_plan_doc(path: str | os.PathLike[str]) -> tuple[_Reader, dict[str, Any]]:
+    """The top-level JSON object of a ``.plan``, with what QGroundControl insists on checked
+    (fileType "Plan", version 1, groundStation, geoFence, rallyPoints)."""
+    p, text = read_text_file(path, "QGroundControl .plan")
+    doc = _load_json(p, text)
+    r = _Reader(p)
+    if not isinstance(doc, dict):
+        raise r.fail("top level", "is not a JSON object; expected a QGroundControl .plan")
+    file_type = r.get(doc, "fileType", "top level", str)
+    if file_type != "Plan":
+        raise r.fail("fileType", f"{file_type!r}, expected 'Plan' (a QGroundControl .plan; "
+                     "open other QGC files in QGroundControl and save them as a plan)")
+    version = r.integer(doc, "version", "top level")
+    if version != 1:
+        raise r.fail("version", f"{version}, expected 1 (the QGroundControl .plan version)")
+    # QGroundControl refuses a plan without any of these (PlanMasterController,
+    # JsonHelper::validateExternalQGCJsonFile), so a file missing them is not a plan.
+    r.get(doc, "groundStation", "top level", str)
+    r.get(doc, "geoFence", "top level", dict)
+    r.get(doc, "rallyPoints", "top level", dict)
+    return r, doc
+
+
 def read_plan(path: str | os.PathLike[str]) -> list[MissionItem]:
     """Parse a QGroundControl ``.plan`` strictly into mission items, home first.
 
@@ -346,23 +369,7 @@ def read_plan(path: str | os.PathLike[str]) -> list[MissionItem]:
         keys, wrong types, the value rules of the ``.waypoints`` reader (frames, commands,
         finite numbers, lat/lon ranges), ComplexItems, or an unresolvable DO_JUMP.
     """
-    p, text = read_text_file(path, "QGroundControl .plan")
-    doc = _load_json(p, text)
-    r = _Reader(p)
-    if not isinstance(doc, dict):
-        raise r.fail("top level", "is not a JSON object; expected a QGroundControl .plan")
-    file_type = r.get(doc, "fileType", "top level", str)
-    if file_type != "Plan":
-        raise r.fail("fileType", f"{file_type!r}, expected 'Plan' (a QGroundControl .plan; "
-                     "open other QGC files in QGroundControl and save them as a plan)")
-    version = r.integer(doc, "version", "top level")
-    if version != 1:
-        raise r.fail("version", f"{version}, expected 1 (the QGroundControl .plan version)")
-    # QGroundControl refuses a plan without any of these (PlanMasterController,
-    # JsonHelper::validateExternalQGCJsonFile), so a file missing them is not a plan.
-    r.get(doc, "groundStation", "top level", str)
-    r.get(doc, "geoFence", "top level", dict)
-    r.get(doc, "rallyPoints", "top level", dict)
+    r, doc = _read_plan_doc(path)
     mission = r.get(doc, "mission", "top level", dict)
     mversion = r.integer(mission, "version", "mission")
     if mversion != 2:
@@ -396,3 +403,156 @@ def read_plan(path: str | os.PathLike[str]) -> list[MissionItem]:
                              f"DO_JUMP to doJumpId {it.param1:g}, which no item has")
             items[i + 1] = replace(it, param1=float(target))
     return items
+
+
+# ------------------------------------------------------------------------------- geofence
+
+#: ``firmwareType`` of PX4 (MAV_AUTOPILOT_PX4), whose inclusion fences form a union.
+_FIRMWARE_PX4 = FIRMWARE_TYPES["px4"]
+
+
+@dataclass(frozen=True)
+class FencePolygon:
+    """A geofence polygon of a ``.plan``.
+
+    Attributes
+    ----------
+    inclusion : bool
+        True: the vehicle must stay inside; False: it must stay out (a no-fly zone).
+    polygon : tuple of (lat_deg, lon_deg)
+        The vertices (implicitly closed), WGS84 degrees.
+    """
+
+    inclusion: bool
+    polygon: tuple[tuple[float, float], ...]
+
+
+@dataclass(frozen=True)
+class FenceCircle:
+    """A geofence circle of a ``.plan``: ``inclusion`` as for :class:`FencePolygon`, the
+    centre (lat_deg, lon_deg) and the radius in metres."""
+
+    inclusion: bool
+    center: tuple[float, float]
+    radius_m: float
+
+
+@dataclass(frozen=True)
+class GeoFence:
+    """The geofence of a ``.plan`` (QGroundControl ``GeoFenceController``, version 2).
+
+    Attributes
+    ----------
+    polygons, circles : tuple
+        :class:`FencePolygon` and :class:`FenceCircle`, in file order.
+    inclusion_union : bool
+        How several inclusion zones combine.  PX4 (``firmwareType`` 12): the vehicle must be
+        inside at least one (``Geofence::checkPointAgainstAllGeofences``).  ArduPilot, and
+        any other firmware: inside every one (``AC_PolyFence_loader::breached``; the
+        ``FENCE_OPTIONS`` bit "inclusion union" changes that on the vehicle, the stricter
+        default is what is checked).
+    """
+
+    polygons: tuple[FencePolygon, ...] = ()
+    circles: tuple[FenceCircle, ...] = ()
+    inclusion_union: bool = False
+
+    @property
+    def empty(self) -> bool:
+        """True when the fence has no zone."""
+        return not (self.polygons or self.circles)
+
+
+def _latlon_pair(r: _Reader, value: Any, where: str) -> tuple[float, float]:
+    """``[lat, lon]`` or ``[lat, lon, alt]`` (QGC ``JsonHelper::loadGeoCoordinate``)."""
+    if (not isinstance(value, list) or len(value) not in (2, 3)
+            or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value)):
+        raise r.fail(where, f"{json.dumps(value)[:60]} is not [latitude, longitude]")
+    lat, lon = float(value[0]), float(value[1])
+    if not (math.isfinite(lat) and -90.0 <= lat <= 90.0):
+        raise r.fail(where, f"latitude {lat} is outside [-90, 90]")
+    if not (math.isfinite(lon) and -180.0 <= lon <= 180.0):
+        raise r.fail(where, f"longitude {lon} is outside [-180, 180]")
+    return lat, lon
+
+
+def _fence_zone_version(r: _Reader, obj: Any, where: str) -> bool:
+    """Check a fence polygon/circle object's shape; returns its ``inclusion``."""
+    if not isinstance(obj, dict):
+        raise r.fail(where, "is not an object")
+    version = r.integer(obj, "version", where)
+    if version != 1:
+        raise r.fail(f"{where}.version", f"{version}, expected 1; re-save the plan with a "
+                     "current QGroundControl")
+    return bool(r.get(obj, "inclusion", where, bool))
+
+
+def read_plan_geofence(path: str | os.PathLike[str]) -> GeoFence:
+    """The geofence of a QGroundControl ``.plan``: its polygons and circles.
+
+    QGroundControl ignores a ``geoFence`` without a version or of version 1 (its old format),
+    and so does this reader (an empty fence); version 2 is read strictly, as QGroundControl
+    loads it (``GeoFenceController::load``, ``QGCFencePolygon``, ``QGCFenceCircle``)::
+
+        "geoFence": {"version": 2,
+                     "polygons": [{"version": 1, "inclusion": false,
+                                   "polygon": [[lat, lon], ...]}, ...],
+                     "circles": [{"version": 1, "inclusion": true,
+                                  "circle": {"center": [lat, lon], "radius": metres}}, ...],
+                     "breachReturn": [lat, lon, alt]}          # optional, not a zone
+
+    Parameters
+    ----------
+    path : path-like
+        The ``.plan`` file.
+
+    Returns
+    -------
+    GeoFence
+        ``inclusion_union`` from the mission's ``firmwareType`` (PX4: union).
+
+    Raises
+    ------
+    MissionFileError
+        What :func:`read_plan` raises for the top level, and a malformed fence: missing
+        keys, wrong types, a polygon of fewer than 3 vertices, coordinates out of range, a
+        radius that is not a positive number of metres.
+    """
+    r, doc = _read_plan_doc(path)
+    fence = doc["geoFence"]
+    mission = doc.get("mission")
+    firmware = mission.get("firmwareType") if isinstance(mission, dict) else None
+    union = firmware == _FIRMWARE_PX4
+    if fence.get("version") in (None, 1):
+        return GeoFence(inclusion_union=union)
+    version = r.integer(fence, "version", "geoFence")
+    if version != 2:
+        raise r.fail("geoFence.version", f"{version}, expected 2 (QGroundControl's geofence "
+                     "format)")
+    polygons = []
+    for i, obj in enumerate(r.get(fence, "polygons", "geoFence", list)):
+        where = f"geoFence.polygons[{i}]"
+        inclusion = _fence_zone_version(r, obj, where)
+        vertices = r.get(obj, "polygon", where, list)
+        points = tuple(_latlon_pair(r, v, f"{where}.polygon[{k}]") for k, v in enumerate(vertices))
+        if len(points) > 1 and points[0] == points[-1]:
+            points = points[:-1]  # an explicitly closed ring
+        if len(points) < 3:
+            raise r.fail(f"{where}.polygon", f"has {len(points)} vertices; a fence polygon "
+                         "needs at least 3")
+        polygons.append(FencePolygon(inclusion, points))
+    circles = []
+    for i, obj in enumerate(r.get(fence, "circles", "geoFence", list)):
+        where = f"geoFence.circles[{i}]"
+        inclusion = _fence_zone_version(r, obj, where)
+        circle = r.get(obj, "circle", where, dict)
+        center = _latlon_pair(r, r.get(circle, "center", f"{where}.circle", list),
+                              f"{where}.circle.center")
+        radius = r.get(circle, "radius", f"{where}.circle", (int, float))
+        if not (math.isfinite(radius) and radius > 0):
+            raise r.fail(f"{where}.circle.radius", f"{radius} is not a positive number of "
+                         "metres")
+        circles.append(FenceCircle(inclusion, center, float(radius)))
+    if "breachReturn" in fence:
+        _latlon_pair(r, fence["breachReturn"], "geoFence.breachReturn")
+    return GeoFence(tuple(polygons), tuple(circles), union)
