@@ -308,8 +308,8 @@ def _bilinear(z: np.ndarray, valid: np.ndarray, x0: float, y0: float, cell: floa
             continue
         fc = min(max(u - 0.5, 0.0), cols - 1.0)
         fr = min(max(v - 0.5, 0.0), rows - 1.0)
-        c0 = min(int(math.floor(fc)), max(cols - 2, 0))
-        r0 = min(int(math.floor(fr)), max(rows - 2, 0))
+        c0 = min(math.floor(fc), max(cols - 2, 0))  # numba: an int, as in Python
+        r0 = min(math.floor(fr), max(rows - 2, 0))
         c1 = min(c0 + 1, cols - 1)
         r1 = min(r0 + 1, rows - 1)
         tx = fc - c0

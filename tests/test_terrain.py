@@ -10,8 +10,8 @@ import pytest
 import rasterio
 from rasterio.transform import from_origin
 
-from gcs_planner.errors import DemError
 from gcs_planner import terrain as terrain_module
+from gcs_planner.errors import DemError
 from gcs_planner.terrain import Terrain, load_terrain, load_terrain_and_native, utm_crs
 
 
