@@ -595,15 +595,12 @@ def _circle_crossings(a: np.ndarray, b: np.ndarray, center: np.ndarray,
     qb = 2.0 * np.sum(f * d, axis=1)
     qc = np.sum(f * f, axis=1) - radius_m ** 2
     disc = qb * qb - 4.0 * qa * qc
-    out = []
-    for i in range(a.shape[0]):
-        if qa[i] == 0.0 or disc[i] < 0.0:
-            out.append(np.empty(0))
-            continue
-        root = math.sqrt(disc[i])
-        ts = np.array([(-qb[i] - root), (-qb[i] + root)]) / (2.0 * qa[i])
-        out.append(ts[(ts >= 0.0) & (ts <= 1.0)])
-    return out
+    real = (qa > 0.0) & (disc >= 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        root = np.sqrt(np.where(real, disc, 0.0))
+        ts = np.column_stack([-qb - root, -qb + root]) / (2.0 * qa[:, None])
+    keep = real[:, None] & (ts >= 0.0) & (ts <= 1.0)
+    return [t[k] for t, k in zip(ts, keep)]
 
 
 @dataclass(frozen=True)
@@ -746,7 +743,14 @@ def _geofence(ctx: _Context, path: FlownPath, inclusions: list[_Zone], union: bo
         name = (group[0].name if len(group) == 1 else
                 "the union of " + ", ".join(z.name for z in group))
         crossings = [z.crossings(a, b) for z in group]
-        for g in range(a.shape[0]):
+        start_in = np.zeros(a.shape[0], dtype=bool)
+        for z in group:
+            start_in |= z.inside(a[:, 0], a[:, 1])
+        crossed = np.zeros(a.shape[0], dtype=bool)
+        for c in crossings:
+            crossed |= np.array([ts.size > 0 for ts in c], dtype=bool)
+        # A leg that meets no boundary is wholly where its start is: only the others are cut.
+        for g in np.flatnonzero(crossed | ~start_in):
             cuts, mids = _pieces(a[g], b[g], np.concatenate([c[g] for c in crossings]))
             inside = np.zeros(mids.shape[0], dtype=bool)
             for z in group:
