@@ -695,8 +695,8 @@ def _no_fly(ctx: _Context, path: FlownPath, zones: list[_Zone], from_fence: int)
     """No waypoint inside a no-fly zone and no leg crossing one (segment-polygon test);
     ``from_fence`` of the ``zones`` (the last ones) come from the plan's geofence."""
     if ctx.mission is None and not zones:
-        ctx.add("no_fly", "pass", path.name, "not checked: no mission file and no geofence "
-                "in the plan")
+        ctx.add("no_fly", "pass", path.name, "not checked: no mission file and no "
+                "exclusion zone in the plan's geofence")
         return
     if not zones:
         ctx.add("no_fly", "pass", path.name, "no no-fly zones in the mission")
