@@ -18,6 +18,7 @@ Format (README, "Mission file")::
     ceiling_amsl_m: 1000               # optional
     vehicles:
       - {name: uav1, lat: 36.60, lon: -84.30, speed_mps: 12, max_flight_time_s: 2400}
+      - {name: uav2, lat: 36.55, lon: -84.20, firmware: px4}   # default ardupilot
     tasks:                             # or  tasks: {csv: tasks.csv}  (name,lat,lon header)
       - {name: t01, lat: 36.62, lon: -84.25}
     no_fly:
@@ -40,6 +41,7 @@ import numpy as np
 import yaml
 
 from .errors import MissionError
+from .export.plan import FIRMWARE_TYPES
 
 if TYPE_CHECKING:
     from .space import ConfigSpace
@@ -56,6 +58,9 @@ class Vehicle:
 
     ``reserve`` is the fraction of endurance (time and range) kept back, ``capacity`` the
     number of mission items its autopilot stores, ``sysid`` its MAVLink system id.
+    ``firmware`` is its autopilot, a key of :data:`gcs_planner.export.FIRMWARE_TYPES`
+    (``"ardupilot"`` or ``"px4"``): it decides the yaw parameter of the mission items and
+    the ``firmwareType`` of its ``.plan``, and PX4 refuses terrain-frame items.
     """
 
     name: str
@@ -69,6 +74,7 @@ class Vehicle:
     start_delay_s: float = 0.0
     sysid: int | None = None
     capacity: int | None = None
+    firmware: str = "ardupilot"
 
 
 @dataclass(frozen=True)
@@ -127,6 +133,7 @@ Rule = Callable[[Any], "str | None"]
 @dataclass(frozen=True)
 class _Field:
     kind: str                        # "number" | "int" | "bool" | "str" | "name" | "vname"
+                                     # | "word" (text compared case-insensitively)
     default: Any = _REQUIRED
     rule: Rule | None = None
     nullable: bool = False           # an explicit `null` is allowed (means "not set")
@@ -144,6 +151,12 @@ def _between(lo: float, hi: float, what: str, hi_open: bool = False) -> Rule:
     def rule(v: float) -> str | None:
         ok = lo <= v < hi if hi_open else lo <= v <= hi
         return None if ok else f"is not {what}"
+    return rule
+
+
+def _one_of(choices: Sequence[str], what: str) -> Rule:
+    def rule(v: str) -> str | None:
+        return None if v in choices else f"is not {what} (use {' or '.join(choices)})"
     return rule
 
 
@@ -176,6 +189,7 @@ _VEHICLE: dict[str, _Field] = {
     "start_delay_s": _Field("number", 0.0, _non_negative),
     "sysid": _Field("int", None, _between(1, 254, "a MAVLink vehicle system id (1..254)"), True),
     "capacity": _Field("int", None, _between(2, 1_000_000, "a mission item capacity (>= 2)"), True),
+    "firmware": _Field("word", "ardupilot", _one_of(tuple(FIRMWARE_TYPES), "a supported autopilot")),
 }
 _TASK: dict[str, _Field] = {
     "name": _Field("name"),
@@ -246,6 +260,8 @@ class _Checker:
             value = raw.strip()
             if kind in ("name", "vname") and not value:
                 raise self.fail(where, "is empty; give a name")
+            if kind == "word":
+                value = value.lower()
             if kind == "vname" and not _VEHICLE_NAME.fullmatch(value):
                 raise self.fail(where, f"{_show(raw)} is not a valid vehicle name "
                                 "(letters, digits, '_', '.', '-'; it names output files)")
@@ -314,7 +330,7 @@ def load_mission(path: str | os.PathLike[str]) -> Mission:
     MissionError
         One line naming the file and the field: YAML syntax (with its line), an empty file,
         unknown keys (with the closest known one), missing fields, wrong types, NaN/inf,
-        latitudes/longitudes out of range, duplicate names, no vehicle or no task, alpha
+        latitudes/longitudes out of range, an unknown vehicle firmware, duplicate names, no vehicle or no task, alpha
         outside [0, 1], non-positive heights, a degenerate or self-intersecting no-fly
         polygon, a missing DEM or tasks CSV.
     """
@@ -397,7 +413,7 @@ def _vehicles(check: _Checker, raw: Any) -> list[Vehicle]:
             name=f["name"], lat_deg=f["lat"], lon_deg=f["lon"], speed_mps=f["speed_mps"],
             climb_rate_mps=f["climb_rate_mps"], max_flight_time_s=f["max_flight_time_s"],
             max_range_m=f["max_range_m"], reserve=f["reserve"], start_delay_s=f["start_delay_s"],
-            sysid=f["sysid"], capacity=f["capacity"],
+            sysid=f["sysid"], capacity=f["capacity"], firmware=f["firmware"],
         ))
     return out
 

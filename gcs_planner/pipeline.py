@@ -10,6 +10,7 @@ Written into ``--out``::
 
     <vehicle>.waypoints   QGC WPL 110 mission (home, takeoff, waypoints, RTL/LAND)
     <vehicle>.plan        QGroundControl plan with the no-fly zones as exclusion fences
+                          (items and firmwareType for the vehicle's ``firmware``)
     plan.json             what was planned from what (read by ``gcs-planner check out/``)
     checks.txt/.json      the pre-flight check report
     routes.geojson        routes and tasks for any GIS viewer
@@ -110,7 +111,7 @@ def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | N
         As :func:`gcs_planner.planners.solve` (``alpha`` defaults to the mission's).
     frame, end
         As :func:`gcs_planner.export.route_items`.  The ``terrain`` frame also stitches
-        terrain-following legs (far fewer waypoints).
+        terrain-following legs (far fewer waypoints); PX4 vehicles refuse it.
     return_home : bool
         Closed routes (also when the mission sets ``return_home: true``).
     deconflict_mode : {"layers", "delay"}, optional
@@ -122,8 +123,11 @@ def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | N
 
     Raises
     ------
+    MissionError
+        A bad option, or ``frame="terrain"`` with a PX4 vehicle (checked before anything
+        is loaded or planned).
     GcsPlannerError
-        Any bad input or infeasible plan, with a one-line message.
+        Any other bad input or infeasible plan, with a one-line message.
     """
     from .checks import VehicleMission, deconflict, run_checks
     from .export import route_items
@@ -147,6 +151,12 @@ def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | N
         raise MissionError(f"--alpha {alpha}: must be a number in 0..1")
     if time_limit is not None and not (math.isfinite(time_limit) and time_limit > 0):
         raise MissionError(f"--time-limit {time_limit}: must be a positive number of seconds")
+    px4 = [v.name for v in mission.vehicles if v.firmware == "px4"]
+    if frame == "terrain" and px4:
+        # PX4 rejects MAV_FRAME_GLOBAL_TERRAIN_ALT items on upload (export.items, "Frames").
+        who = f"vehicle {px4[0]} runs" if len(px4) == 1 else f"vehicles {', '.join(px4)} run"
+        raise MissionError(f"--frame terrain: {mission.path}: {who} PX4 (firmware: px4), which "
+                           "rejects terrain-frame mission items; use --frame relative or amsl")
     alpha = mission.alpha if alpha is None else float(alpha)
     # Legs are checked against the DEM at its native resolution, as `check` does; a coarser
     # planning grid is derived from the same read (and its peaks from that native grid).
@@ -178,7 +188,8 @@ def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | N
                                layers_m=layers_m)
         missions = [VehicleMission(name=r.vehicle.name, vehicle=r.vehicle,
                                    items=route_items(r.waypoints, frame=frame, end=end,
-                                                     speed_mps=r.vehicle.speed_mps))
+                                                     speed_mps=r.vehicle.speed_mps,
+                                                     firmware=r.vehicle.firmware))
                     for r in routes]
         return routes, missions
 
@@ -230,7 +241,15 @@ def layer_offsets(before: Sequence[VehicleMission],
 
 def _summary(result: PlanResult, out: Path, *, method: str, seed: int, frame: str, end: str,
              forced: bool) -> dict[str, Any]:
-    """The plan.json document (paths relative to the output directory)."""
+    """The plan.json document (paths relative to the output directory).
+
+    Two lengths per vehicle: ``planned_length_m`` is the route in the distance oracle D,
+    what ``J``, ``total_m`` and ``makespan_m`` add up (open routes unless ``closed``);
+    ``length_m`` is the 3D length of the written waypoints, i.e. what the vehicle flies
+    after its take-off climb, the home leg stitched for RTL included.  ``flight_time_s`` is
+    the checker's flight model (:func:`gcs_planner.separation.fly_mission`): take-off to the
+    end of the last item, without the start delay.
+    """
     m = result.mission
     sol = result.solution
 
@@ -240,12 +259,15 @@ def _summary(result: PlanResult, out: Path, *, method: str, seed: int, frame: st
     vehicles = []
     for route, vm, planned in zip(result.routes, result.missions, sol.lengths):
         v = route.vehicle
+        flown = result.report.paths.get(v.name)
         vehicles.append({
-            "name": v.name, "sysid": v.sysid, "waypoints": f"{v.name}.waypoints",
+            "name": v.name, "sysid": v.sysid, "firmware": v.firmware,
+            "waypoints": f"{v.name}.waypoints",
             "plan": f"{v.name}.plan", "tasks": list(route.tasks),
             "length_m": round(route.length_m, 2), "planned_length_m": round(float(planned), 2),
             "waypoint_count": len(route.waypoints), "item_count": len(vm.items),
             "min_clearance_m": _num(route.min_clearance_m), "max_agl_m": _num(route.max_agl_m),
+            "flight_time_s": None if flown is None else _num(flown.duration_s),
             "start_delay_s": result.delays_s.get(v.name, 0.0),
             "layer_m": result.layers_m.get(v.name, 0.0),
         })
@@ -269,18 +291,32 @@ def _num(v: float) -> float | None:
     return None if not math.isfinite(v) else round(float(v), 2)
 
 
+#: plan.json's ``home_leg`` -> the legend line under the table.
+_LENGTHS_LEGEND = {
+    "planned": "planned km: what J counts, the flight home included; flown km: the waypoints "
+               "flown after take-off",
+    "appended for RTL": "planned km: what J counts (open routes); flown km: the waypoints "
+                        "flown after take-off, RTL home leg included",
+    "none": "planned km: what J counts (open routes); flown km: the waypoints flown after "
+            "take-off",
+}
+
+
 def _table(summary: dict[str, Any]) -> str:
-    """The human summary printed on stdout."""
-    lines = [f"{'vehicle':<12} {'tasks':>5} {'length km':>10} {'waypoints':>9} "
-             f"{'min clearance m':>15}"]
+    """The human summary printed on stdout (from the plan.json document)."""
+    header = (f"{'vehicle':<12} {'autopilot':<10} {'tasks':>5} {'planned km':>10} "
+              f"{'flown km':>8} {'flight min':>10} {'waypoints':>9} {'min clearance m':>15}")
+    lines = [header]
     for v in summary["vehicles"]:
         clear = "-" if v["min_clearance_m"] is None else f"{v['min_clearance_m']:.1f}"
-        lines.append(f"{v['name']:<12} {len(v['tasks']):>5} {v['length_m'] / 1000:>10.2f} "
-                     f"{v['waypoint_count']:>9} {clear:>15}")
+        minutes = "-" if v["flight_time_s"] is None else f"{v['flight_time_s'] / 60:.1f}"
+        lines.append(f"{v['name']:<12} {v['firmware']:<10} {len(v['tasks']):>5} "
+                     f"{v['planned_length_m'] / 1000:>10.2f} {v['length_m'] / 1000:>8.2f} "
+                     f"{minutes:>10} {v['waypoint_count']:>9} {clear:>15}")
     lines.append(f"J = {summary['J']:.0f} m  total = {summary['total_m'] / 1000:.2f} km  "
-                 f"makespan = {summary['makespan_m'] / 1000:.2f} km  "
-                 f"({summary['method']}, alpha {summary['alpha']:g}"
-                 f"{', closed routes' if summary['closed'] else ''})")
+                 f"makespan = {summary['makespan_m'] / 1000:.2f} km  (of planned km; "
+                 f"{summary['method']}, alpha {summary['alpha']:g})")
+    lines.append(_LENGTHS_LEGEND[summary["home_leg"]])
     return "\n".join(lines) + "\n"
 
 
@@ -309,7 +345,7 @@ def write_plan_dir(result: PlanResult, out: Path, summary: dict[str, Any]) -> No
             v = route.vehicle
             write_waypoints(tmp / f"{v.name}.waypoints", vm.items)
             write_plan(tmp / f"{v.name}.plan", vm.items, no_fly=m.no_fly,
-                       cruise_speed_mps=v.speed_mps)
+                       firmware=v.firmware, cruise_speed_mps=v.speed_mps)
         (tmp / "plan.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
         (tmp / "checks.txt").write_text(result.report.to_text(), encoding="utf-8")
         (tmp / "checks.json").write_text(result.report.to_json(), encoding="utf-8")

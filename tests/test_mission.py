@@ -111,6 +111,10 @@ BAD_INPUTS: list[tuple[str, Callable[[], Any], str]] = [
      "vehicles[0].name: '../uav' is not a valid vehicle name"),
     ("duplicate sysid", setitem("vehicles.0.sysid", 2), "vehicles[1].sysid: 2 is already the sysid"),
     ("sysid of a gcs", setitem("vehicles.0.sysid", 255), "vehicles[0].sysid: 255 is not a MAVLink"),
+    ("unknown firmware", setitem("vehicles.1.firmware", "inav"),
+     "vehicles[1].firmware: 'inav' is not a supported autopilot (use ardupilot or px4)"),
+    ("firmware not text", setitem("vehicles.0.firmware", 4), "vehicles[0].firmware: 4 is not text"),
+    ("empty firmware", setitem("vehicles.0.firmware", None), "vehicles[0].firmware: is empty"),
     ("K = 0", setitem("vehicles", []), "vehicles: the list is empty; a mission needs at least one vehicle"),
     ("N = 0", setitem("tasks", []), "tasks: the list is empty; a mission needs at least one task"),
     ("null tasks", setitem("tasks", None), "tasks: is empty"),
@@ -193,6 +197,7 @@ def _dem_variant(tmp_path: Path, kind: str) -> Path:
 CLI_CASES: list[tuple[str, Callable[[Path], Any], str]] = [
     *((n, lambda _tmp, n=n: _by_id(n)[0](), _by_id(n)[1]) for n in (
         "unknown top key", "unknown vehicle key", "missing task field", "duplicate task",
+        "unknown firmware",
         "K = 0", "N = 0", "syntax error", "empty file")),
     ("task outside the DEM", lambda _tmp: setitem("tasks.2.lat", 36.95)(),
      "tasks[2] (t03): (36.950000, -84.280000) is outside the DEM"),
@@ -246,7 +251,16 @@ def test_minimal_mission_gets_the_documented_defaults(tmp_path) -> None:
     v = m.vehicles[0]
     assert (v.speed_mps, v.climb_rate_mps, v.reserve, v.start_delay_s) == (12.0, 3.0, 0.2, 0.0)
     assert v.max_flight_time_s is None and v.max_range_m is None and v.sysid is None
+    assert v.firmware == "ardupilot"
     assert m.names == ["a", "x"]
+
+
+def test_vehicle_firmware_is_read_per_vehicle(tmp_path) -> None:
+    data = copy.deepcopy(BASE)
+    data["vehicles"][1]["firmware"] = " PX4 "          # as people write it
+    data["vehicles"][0]["firmware"] = "ardupilot"
+    m = load_mission(write(tmp_path, data))
+    assert [v.firmware for v in m.vehicles] == ["ardupilot", "px4"]
 
 
 def test_dem_and_csv_resolve_against_the_mission_file(tmp_path) -> None:

@@ -215,6 +215,100 @@ def test_frames_give_the_right_altitudes(demo, tmp_path, mission):
         assert len(wps) < len([i for i in rel if i.command == mi.CMD_NAV_WAYPOINT])
 
 
+def summary_rows(stdout: str) -> dict[str, dict[str, str]]:
+    """The per-vehicle rows of the printed summary table, by column name."""
+    lines = stdout.splitlines()
+    head = next(i for i, line in enumerate(lines) if line.startswith("vehicle "))
+    columns = ["vehicle", "autopilot", "tasks", "planned km", "flown km", "flight min",
+               "waypoints", "min clearance m"]
+    assert all(c in lines[head] for c in columns), lines[head]
+    rows = {}
+    for line in lines[head + 1:]:
+        if line.startswith("J ="):
+            break
+        row = dict(zip(columns, line.split()))
+        rows[row["vehicle"]] = row
+    return rows
+
+
+def polyline_m(points: np.ndarray) -> float:
+    return float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
+
+
+def test_summary_separates_planned_and_flown_length(demo, mission, terrain):
+    out, stdout = demo
+    doc = json.loads((out / "plan.json").read_text())
+    checks = {v["name"]: v for v in json.loads((out / "checks.json").read_text())["vehicles"]}
+    rows = summary_rows(stdout)
+    footer = next(line for line in stdout.splitlines() if line.startswith("J ="))
+    assert "of planned km" in footer
+    assert f"makespan = {doc['makespan_m'] / 1000:.2f} km" in footer
+    assert "RTL home leg included" in stdout       # --end rtl on open routes
+    tasks = {t.name: t for t in mission.tasks}
+    for v in doc["vehicles"]:
+        row = rows[v["name"]]
+        assert float(row["planned km"]) == pytest.approx(v["planned_length_m"] / 1000, abs=0.006)
+        assert float(row["flown km"]) == pytest.approx(v["length_m"] / 1000, abs=0.006)
+        # flown = the written waypoints after the take-off, home leg included ...
+        items = read_waypoints(out / v["waypoints"])
+        legs = flown_legs(items, terrain)
+        assert v["length_m"] == pytest.approx(polyline_m(legs), abs=1.0)
+        # ... planned = the open route up to the last task, what J counts.
+        last = tasks[v["tasks"][-1]]
+        lx, ly = terrain.to_xy(np.array([last.lat_deg]), np.array([last.lon_deg]))
+        k = int(np.argmin(np.hypot(legs[:, 0] - lx, legs[:, 1] - ly)))
+        assert v["planned_length_m"] == pytest.approx(polyline_m(legs[:k + 1]), rel=0.1)
+        assert v["length_m"] - polyline_m(legs[:k + 1]) >= np.hypot(*(legs[k, :2] - legs[0, :2]))
+        # Flight time: the checker's flight model, at cruise speed plus climb and descent.
+        assert v["flight_time_s"] == pytest.approx(checks[v["name"]]["duration_s"], abs=0.01)
+        assert v["flight_time_s"] > v["length_m"] / mission.vehicles[0].speed_mps
+        assert float(row["flight min"]) == pytest.approx(v["flight_time_s"] / 60, abs=0.06)
+        assert row["autopilot"] == v["firmware"] == "ardupilot"
+
+
+def px4_mission(tmp_path: Path) -> Path:
+    """The demo with uav2 flying PX4."""
+    def edit(doc):
+        doc["vehicles"][1]["firmware"] = "px4"
+    return mission_copy(tmp_path, edit)
+
+
+def test_px4_vehicle_gets_px4_files_and_the_others_are_unchanged(demo, tmp_path):
+    out = tmp_path / "px4"
+    rc, stdout, err = plan(str(px4_mission(tmp_path)), "--out", str(out))
+    assert rc == 0, err
+    doc = json.loads((out / "plan.json").read_text())
+    assert [v["firmware"] for v in doc["vehicles"]] == ["ardupilot", "px4", "ardupilot",
+                                                        "ardupilot"]
+    assert summary_rows(stdout)["uav2"]["autopilot"] == "px4"
+    flown = (mi.CMD_NAV_TAKEOFF, mi.CMD_NAV_WAYPOINT)
+    plan_doc = json.loads((out / "uav2.plan").read_text())["mission"]
+    assert plan_doc["firmwareType"] == 12
+    yaws = [it["params"][3] for it in plan_doc["items"] if it["command"] in flown]
+    assert yaws and all(y is None for y in yaws)          # null: keep heading
+    rows = [line.split("\t") for line in (out / "uav2.waypoints").read_text().splitlines()[2:]]
+    assert all(r[7] == "nan" for r in rows if int(r[3]) in flown)
+    assert read_plan(out / "uav2.plan") == read_waypoints(out / "uav2.waypoints")
+    for v in ("uav1", "uav3", "uav4"):
+        for suffix in (".waypoints", ".plan"):
+            assert (out / f"{v}{suffix}").read_bytes() == (demo[0] / f"{v}{suffix}").read_bytes()
+    ardu = json.loads((out / "uav1.plan").read_text())["mission"]
+    assert ardu["firmwareType"] == 3
+    assert all(it["params"][3] == 0 for it in ardu["items"] if it["command"] in flown)
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        assert main(["check", str(out), "--no-plots"]) == 0
+
+
+def test_terrain_frame_with_a_px4_vehicle_exits_2_before_planning(tmp_path):
+    out = tmp_path / "out"
+    rc, _, err = plan(str(px4_mission(tmp_path)), "--out", str(out), "--frame", "terrain")
+    assert rc == 2
+    # One line, naming the vehicle; nothing was loaded or planned (no progress log).
+    assert len(err.strip().splitlines()) == 1, err
+    assert "--frame terrain" in err and "vehicle uav2 runs PX4" in err
+    assert not out.exists()
+
+
 def test_return_home_plans_closed_routes(tmp_path):
     out = tmp_path / "closed"
     rc, stdout, err = plan(str(DEMO), "--out", str(out), "--return-home", "--json")
