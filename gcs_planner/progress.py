@@ -1,11 +1,27 @@
-"""A dependency-free progress bar on stderr (silent when stderr is not a terminal unless forced)."""
+"""Dependency-free progress on stderr (silent when stderr is not a terminal unless forced).
+
+:class:`Progress` is one bar for one loop; :class:`ProgressGroup` shows several tasks that
+advance concurrently (one thread each, e.g. vehicles uploading at once) without their
+output overwriting each other.
+"""
 
 from __future__ import annotations
 
 import os
+import shutil
 import sys
+import threading
 import time
+from dataclasses import dataclass
 from typing import TextIO
+
+
+def _enabled(enabled: bool | None, stream: TextIO) -> bool:
+    """``enabled`` if given, else ``GCS_PLANNER_PROGRESS`` (0/1), else whether ``stream`` is a TTY."""
+    if enabled is not None:
+        return enabled
+    env = os.environ.get("GCS_PLANNER_PROGRESS")
+    return env == "1" if env in ("0", "1") else stream.isatty()
 
 
 class Progress:
@@ -22,10 +38,7 @@ class Progress:
         self.label = label
         self.done = 0
         self.stream = stream if stream is not None else sys.stderr
-        if enabled is None:
-            env = os.environ.get("GCS_PLANNER_PROGRESS")
-            enabled = env == "1" if env in ("0", "1") else self.stream.isatty()
-        self.enabled = enabled
+        self.enabled = _enabled(enabled, self.stream)
         self._start = time.monotonic()
         self._last_draw = 0.0
 
@@ -56,4 +69,120 @@ class Progress:
         bar = "#" * int(frac * width)
         elapsed = now - self._start
         self.stream.write(f"\r{self.label:<12} [{bar:<{width}}] {self.done}/{self.total} {elapsed:5.1f}s")
+        self.stream.flush()
+
+
+@dataclass
+class _Task:
+    done: int = 0
+    total: int | None = None  # None until known
+    failed: bool = False
+
+
+class ProgressGroup:
+    """Progress of several concurrent tasks, drawn by whichever thread updates (under a lock).
+
+    ``with ProgressGroup("upload") as group: group.add("uav1"); group.set_total("uav1", 120);
+    group.update("uav1")`` from any thread.  On a TTY everything is one line, redrawn with
+    ``\\r`` at most ~10 times per second and cut to the terminal width::
+
+        upload [#########           ] 152/340   3.2s  uav1 120/120  uav2 32/220
+
+    On a stream that is not a terminal (forced with ``GCS_PLANNER_PROGRESS=1``: a log file,
+    CI) a ``\\r`` line would pile up, so each task gets a line of its own when it passes a
+    quarter of its total.  Either way the group ends with the line of every task's final
+    count.  Enabled as :class:`Progress`; :meth:`note` prints a message without breaking
+    the bar (and also when disabled).
+    """
+
+    _WIDTH = 20
+
+    def __init__(self, label: str, *, enabled: bool | None = None,
+                 stream: TextIO | None = None) -> None:
+        self.label = label
+        self.stream = stream if stream is not None else sys.stderr
+        self.enabled = _enabled(enabled, self.stream)
+        self._tty = self.enabled and self.stream.isatty()
+        self._tasks: dict[str, _Task] = {}
+        self._lock = threading.Lock()
+        self._start = time.monotonic()
+        self._last_draw = 0.0
+        self._drawn = 0  # length of the TTY line on screen, 0 when none
+
+    def __enter__(self) -> ProgressGroup:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        with self._lock:
+            if self.enabled and self._tasks:
+                self._emit(self._line(), final=True)
+
+    def add(self, name: str) -> None:
+        """Show ``name`` (in the order added) before its total is known."""
+        with self._lock:
+            self._tasks.setdefault(name, _Task())
+
+    def set_total(self, name: str, total: int) -> None:
+        """(Re)start ``name`` at 0 of ``total`` steps."""
+        with self._lock:
+            self._tasks[name] = _Task(total=max(int(total), 0))
+            self._draw()
+
+    def update(self, name: str, n: int = 1) -> None:
+        """Advance ``name`` by ``n`` steps."""
+        with self._lock:
+            task = self._tasks[name]
+            before, total = task.done, task.total or 0
+            task.done = min(before + n, total)
+            if self._tty:
+                self._draw()
+            elif self.enabled and total and 4 * task.done // total > 4 * before // total:
+                self._emit(f"{self.label} {self._task_text(name)}"
+                           f" ({100 * task.done // total}%)")
+
+    def fail(self, name: str) -> None:
+        """Mark ``name`` as failed (it will not complete)."""
+        with self._lock:
+            self._tasks.setdefault(name, _Task()).failed = True
+            self._draw(force=True)
+
+    def note(self, text: str) -> None:
+        """Print ``text`` on its own line, the bar redrawn below it."""
+        with self._lock:
+            self._emit(text, final=True)
+            self._draw(force=True)
+
+    # -- drawing (the caller holds the lock) ------------------------------------------------
+
+    def _task_text(self, name: str) -> str:
+        task = self._tasks[name]
+        text = f"{name} {task.done}/{task.total}" if task.total is not None else f"{name} waiting"
+        return text + " FAILED" if task.failed else text
+
+    def _line(self) -> str:
+        done = sum(t.done for t in self._tasks.values())
+        total = sum(t.total or 0 for t in self._tasks.values())
+        bar = "#" * int(self._WIDTH * done / total) if total else ""
+        tasks = "  ".join(self._task_text(name) for name in self._tasks)
+        return (f"{self.label} [{bar:<{self._WIDTH}}] {done}/{total} "
+                f"{time.monotonic() - self._start:5.1f}s  {tasks}")
+
+    def _draw(self, force: bool = False) -> None:
+        if not self._tty:
+            return
+        now = time.monotonic()
+        if not force and now - self._last_draw < 0.1:
+            return
+        self._last_draw = now
+        line = self._line()[:shutil.get_terminal_size().columns - 1]
+        self.stream.write("\r" + line.ljust(self._drawn))
+        self.stream.flush()
+        self._drawn = len(line)
+
+    def _emit(self, text: str, final: bool = False) -> None:
+        """Write ``text`` as a whole line (over the TTY bar, when one is drawn)."""
+        if self._tty and self._drawn:
+            text = "\r" + text.ljust(self._drawn)
+            self._drawn = 0
+        self.stream.write(text + "\n")
         self.stream.flush()

@@ -9,6 +9,7 @@ timings.
 from __future__ import annotations
 
 import contextlib
+import io
 import json
 import math
 import os
@@ -20,7 +21,7 @@ import time
 import pytest
 
 from gcs_planner.cli import main
-from gcs_planner.errors import LinkError, MissionFileError
+from gcs_planner.errors import GcsPlannerError, LinkError, MissionFileError
 from gcs_planner.export import read_mission_file, read_waypoints, write_plan, write_waypoints
 from gcs_planner.items import CMD_DO_JUMP, FRAME_MISSION, MissionItem
 from gcs_planner.mavlink import (
@@ -36,6 +37,7 @@ from gcs_planner.mavlink import (
 )
 from gcs_planner.mavlink.fake_autopilot import FaultyLink
 from gcs_planner.mavlink.link import Link, compare_items, mavlink
+from gcs_planner.progress import ProgressGroup
 
 FAST = Timing(rerequest_s=0.2, cancel_s=1.6, telemetry_s=0.2)
 OPT = UploadOptions(ack_timeout_s=0.3, retries=5, heartbeat_timeout_s=3.0)
@@ -466,3 +468,173 @@ def test_cli_uploads_a_qgc_plan_file_to_px4(tmp_path, make_mission, capsys):
         out = capsys.readouterr().out
         assert code == 0 and f"{len(items) - 1} items uploaded to px4" in out
         assert_stored(v, prepare_items(read_mission_file(plan), "px4"))
+
+
+# -- planned firmware against the HEARTBEAT ----------------------------------------------------
+
+class RecordingAutopilot(FakeAutopilot):
+    """A fake vehicle that records the type of every message addressed to it."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.received: list[str] = []
+
+    def _handle(self, msg) -> None:
+        if msg.get_srcSystem() != self.sysid and msg.get_type() != "HEARTBEAT":
+            self.received.append(msg.get_type())
+        super()._handle(msg)
+
+
+def _plan_dir(tmp_path, missions, firmwares):
+    out = tmp_path / "out"
+    out.mkdir()
+    entries = []
+    for i, (m, fw) in enumerate(zip(missions, firmwares)):
+        write_waypoints(out / f"uav{i + 1}.waypoints", m)
+        entries.append({"name": f"uav{i + 1}", "sysid": i + 1, "firmware": fw})
+    (out / "plan.json").write_text(json.dumps({"vehicles": entries}))
+    return out
+
+
+def test_firmware_mismatch_fails_that_vehicle_and_sends_it_nothing(tmp_path, make_mission,
+                                                                  capsys):
+    m1, m2, old = make_mission(6, vehicle=0), make_mission(5, vehicle=1), make_mission(3)
+    out = _plan_dir(tmp_path, [m1, m2], ["px4", "ardupilot"])
+    quick = ["--ack-timeout", "0.3", "--heartbeat-timeout", "3", "--clear"]
+    with RecordingAutopilot("udpin:127.0.0.1:0", sysid=1, timing=FAST) as v1, \
+            fake(sysid=2) as v2:
+        upload_mission(v1.gcs_url, old, options=OPT)  # what the vehicle holds before
+        v1.received.clear()
+        code = main(["upload", str(out), "--link", f"uav1={v1.gcs_url}",
+                     "--link", f"uav2={v2.gcs_url}", *quick])
+        captured = capsys.readouterr()
+        assert code == 1
+        line1, line2 = captured.out.strip().splitlines()
+        assert line1.startswith("uav1: sysid 1") and "FAILED" in line1
+        for part in ("runs ardupilot", "planned for px4", "nothing uploaded",
+                     "'firmware: ardupilot' for uav1", "--allow-firmware-mismatch"):
+            assert part in line1
+        assert "verified" in line2 and "FAILED" not in line2
+        assert "upload failed for uav1 (1 of 2" in captured.err
+        # Not even the clear: the vehicle keeps its mission and saw no mission message.
+        assert v1.received == [] and v1.uploads_completed == 1
+        assert_stored(v1, old)
+        assert_stored(v2, m2)
+
+        code = main(["upload", str(out), "--link", f"uav1={v1.gcs_url}",
+                     "--link", f"uav2={v2.gcs_url}", *quick, "--allow-firmware-mismatch"])
+        captured = capsys.readouterr()
+        assert code == 0, captured.out + captured.err
+        line1 = captured.out.splitlines()[0]
+        assert "verified" in line1 and "(mission planned for px4)" in line1
+        assert "warning: vehicle uav1" in captured.err and "uploading it anyway" in captured.err
+        assert_stored(v1, m1)  # as ArduPilot takes it: with home
+
+
+def test_planned_firmware_matching_the_vehicle_uploads(make_mission):
+    items = make_mission(6)
+    with fake(firmware="px4") as v:
+        r = upload_mission(v.gcs_url, items, options=OPT, planned_firmware="px4")
+        assert r.ok and r.verified and r.planned_firmware == "px4"
+        assert "planned for" not in r.line()
+        assert_stored(v, prepare_items(items, "px4"))
+    with fake() as v, pytest.raises(LinkError, match="runs ardupilot but its mission was "
+                                                      "planned for px4"):
+        upload_mission(v.gcs_url, items, options=OPT, planned_firmware="px4")
+    with pytest.raises(GcsPlannerError, match="unknown planned firmware 'inav'"):
+        UploadJob("uav1", "udpout:127.0.0.1:9", 1, tuple(items), "inav")
+
+
+def test_generic_autopilot_is_a_warning_not_a_failure(make_mission):
+    items = make_mission(5)
+    notes: list[str] = []
+    with fake(firmware="px4", autopilot=mavlink.MAV_AUTOPILOT_GENERIC) as v:
+        (r,) = upload_all([UploadJob("uav1", v.gcs_url, 1, tuple(items), "ardupilot")], OPT,
+                          progress=False, log=notes.append)
+        assert r.ok and r.verified and r.firmware == "generic"
+        assert_stored(v, prepare_items(items, "generic"))
+    (note,) = notes
+    assert "uav1" in note and "MAV_AUTOPILOT_GENERIC" in note and "ardupilot" in note
+
+
+def test_plan_file_firmware_type_is_checked_for_one_file(tmp_path, make_mission, capsys):
+    items = make_mission(6)
+    quick = ["--ack-timeout", "0.3", "--heartbeat-timeout", "3"]
+    ardu = tmp_path / "uav1.plan"
+    write_plan(ardu, items, firmware="ardupilot")
+    wp = tmp_path / "uav1.waypoints"
+    write_waypoints(wp, items)
+    with RecordingAutopilot("udpin:127.0.0.1:0", firmware="px4", timing=FAST) as v:
+        assert main(["upload", str(ardu), "--link", v.gcs_url, *quick]) == 1
+        out = capsys.readouterr().out
+        assert "runs px4 but its mission was planned for ardupilot" in out
+        assert "'firmware: px4'" in out and v.received == [] and v.mission == []
+        # A .waypoints file does not say which firmware it is for: no check.
+        assert main(["upload", str(wp), "--link", v.gcs_url, *quick]) == 0
+        assert "items uploaded to px4" in capsys.readouterr().out
+
+
+def test_plan_json_with_an_unknown_firmware_exits_2(tmp_path, make_mission, capsys):
+    out = _plan_dir(tmp_path, [make_mission(3)], ["inav"])
+    assert main(["upload", str(out), "--link", "udpout:127.0.0.1:9"]) == 2
+    err = capsys.readouterr().err
+    assert "plan.json" in err and "vehicles[0].firmware 'inav'" in err
+
+
+# -- progress of concurrent uploads -------------------------------------------------------------
+
+def test_concurrent_progress_names_each_vehicle_and_ends_complete(make_mission, capsys,
+                                                                  monkeypatch):
+    monkeypatch.setenv("GCS_PLANNER_PROGRESS", "1")
+    missions = [make_mission(60 + 10 * i, vehicle=i) for i in range(3)]
+    vehicles = [fake(sysid=i + 1) for i in range(3)]
+    with contextlib.ExitStack() as stack:
+        for v in vehicles:
+            stack.enter_context(v)
+        jobs = [UploadJob(f"uav{i + 1}", v.gcs_url, v.sysid, tuple(m))
+                for i, (v, m) in enumerate(zip(vehicles, missions))]
+        results = upload_all(jobs, OPT)
+    assert all(r.ok for r in results)
+    err = capsys.readouterr().err
+    assert "\r" not in err  # not a terminal: whole lines only, none overwriting another
+    lines = err.splitlines()
+    complete = [f"uav{i + 1} {2 * len(m)}/{2 * len(m)}" for i, m in enumerate(missions)]
+    for i, name in enumerate(complete):
+        half = f"uav{i + 1} {len(missions[i])}/{2 * len(missions[i])} (50%)"
+        assert any(line.startswith(f"upload {half}") for line in lines), err
+    total = sum(2 * len(m) for m in missions)
+    assert lines[-1].startswith(f"upload [{'#' * 20}] {total}/{total}")
+    assert all(name in lines[-1] for name in complete) and "FAILED" not in lines[-1]
+
+
+def test_progress_line_on_a_terminal_is_one_line_for_all():
+    class Tty(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    stream = Tty()
+    with ProgressGroup("upload", stream=stream) as group:
+        for name in ("a", "b", "c"):
+            group.add(name)
+        group.set_total("a", 50)
+        group.set_total("b", 80)
+
+        def advance(name: str, n: int) -> None:
+            for _ in range(n):
+                group.update(name)
+                time.sleep(0.001)
+
+        threads = [threading.Thread(target=advance, args=(n, k)) for n, k in (("a", 50),
+                                                                               ("b", 80))]
+        for t in threads:
+            t.start()
+        group.note("a note")
+        for t in threads:
+            t.join()
+        group.fail("c")
+    text = stream.getvalue()
+    assert "\n" not in text.split("a note")[0]  # the bar redraws in place until the note
+    assert text.count("\n") == 2  # the note and the final line
+    final = text.split("\r")[-1]
+    assert final.startswith(f"upload [{'#' * 20}] 130/130")
+    assert "a 50/50  b 80/80  c waiting FAILED" in final

@@ -235,13 +235,18 @@ class FakeAutopilot:
         dropped, as a vehicle with signing enabled does.
     timing : Timing, optional
         Re-request and cancel timers (default: the firmware's).
+    autopilot : int, optional
+        MAV_AUTOPILOT sent in the HEARTBEAT (default: the firmware's); e.g.
+        MAV_AUTOPILOT_GENERIC for a vehicle a ground station cannot identify, with the
+        mission protocol of ``firmware``.
     """
 
     def __init__(self, listen: str = "udpin:127.0.0.1:0", *, sysid: int = 1, compid: int = 1,
                  firmware: str = "ardupilot", mav_type: int = mavlink.MAV_TYPE_QUADROTOR,
                  home: tuple[float, float, float] = (33.2185, -98.1580, 320.0),
                  capacity: int = 1000, faults: Faults = Faults(),
-                 signing_key: bytes | None = None, timing: Timing | None = None) -> None:
+                 signing_key: bytes | None = None, timing: Timing | None = None,
+                 autopilot: int | None = None) -> None:
         if firmware not in FIRMWARES:
             raise GcsPlannerError(f"firmware {firmware!r}: use one of {', '.join(FIRMWARES)}")
         if not 1 <= sysid <= 255:
@@ -252,6 +257,10 @@ class FakeAutopilot:
         self.mav_type, self.capacity, self.faults = mav_type, capacity, faults
         self.home_lat_deg, self.home_lon_deg, self.home_amsl_m = home
         self.timing = timing or Timing.of(firmware)
+        if autopilot is None:
+            autopilot = (mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA if firmware == "ardupilot"
+                         else mavlink.MAV_AUTOPILOT_PX4)
+        self.autopilot = autopilot
         self.link = FaultyLink(listen, faults, source_system=sysid, source_component=compid,
                                signing_key=signing_key, require_signed=True)
         self._lock = threading.Lock()
@@ -364,10 +373,8 @@ class FakeAutopilot:
         self.link.send(msg)
 
     def _send_telemetry(self) -> None:
-        autopilot = (mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA if self.firmware == "ardupilot"
-                     else mavlink.MAV_AUTOPILOT_PX4)
         self._send(mavlink.MAVLink_heartbeat_message(
-            self.mav_type, autopilot, _BASE_MODE, 0, mavlink.MAV_STATE_STANDBY, 3))
+            self.mav_type, self.autopilot, _BASE_MODE, 0, mavlink.MAV_STATE_STANDBY, 3))
         self._send(mavlink.MAVLink_sys_status_message(
             0, 0, 0, 100, 12600, 0, 100, 0, 0, 0, 0, 0, 0))
         boot_ms = int((time.monotonic() - self._boot) * 1000) & 0xFFFFFFFF

@@ -24,16 +24,21 @@ do (https://mavlink.io/en/services/mission.html; QGroundControl ``PlanManager``;
   ``attempts`` times.
 * Only messages from the vehicle's own system id are read and every message sent carries
   it as target: on a link that shows several vehicles, a mission reaches only its own.
+* A job may name the firmware its mission was planned for (``plan.json``, a ``.plan``'s
+  ``firmwareType``): the files differ per firmware (PX4: yaw NaN, no terrain frame), so a
+  vehicle whose HEARTBEAT names the other one fails before anything is sent, unless
+  :attr:`UploadOptions.allow_firmware_mismatch`.  A generic or unknown autopilot cannot be
+  checked: a warning, and the upload goes on.
 
 Several vehicles upload concurrently (:func:`upload_all`), one thread each; vehicles that
 share a connection string share one :class:`~gcs_planner.mavlink.link.Link`, whose reader
-thread routes messages by system id.
+thread routes messages by system id.  Their progress is one
+:class:`~gcs_planner.progress.ProgressGroup` (one line for all vehicles).
 """
 
 from __future__ import annotations
 
 import queue
-import sys
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -41,8 +46,9 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ..errors import GcsPlannerError, LinkError, MissionFileError
+from ..export.plan import FIRMWARE_TYPES
 from ..items import CMD_DO_JUMP, MissionItem
-from ..progress import Progress
+from ..progress import ProgressGroup
 from .link import (
     GCS_COMPID,
     GCS_SYSID,
@@ -57,7 +63,7 @@ from .link import (
 )
 
 _MISSION = mavlink.MAV_MISSION_TYPE_MISSION
-# Missions at least this long get a progress bar.
+# Uploads with a mission at least this long show progress.
 PROGRESS_MIN_ITEMS = 50
 
 
@@ -90,6 +96,9 @@ class UploadOptions:
         32-byte MAVLink 2 signing secret: everything sent is signed.
     tolerance : Tolerance
         How closely downloaded items must match.
+    allow_firmware_mismatch : bool
+        Upload a mission planned for one firmware to a vehicle running the other (with a
+        warning) instead of failing that vehicle.
     """
 
     ack_timeout_s: float = 1.5
@@ -104,6 +113,7 @@ class UploadOptions:
     gcs_compid: int = GCS_COMPID
     signing_key: bytes | None = field(default=None, repr=False)
     tolerance: Tolerance = Tolerance()
+    allow_firmware_mismatch: bool = False
 
     def __post_init__(self) -> None:
         if not (self.ack_timeout_s > 0 and self.heartbeat_timeout_s > 0):
@@ -114,12 +124,23 @@ class UploadOptions:
 
 @dataclass(frozen=True)
 class UploadJob:
-    """One vehicle to upload: its name, link, system id and mission (item 0 = home)."""
+    """One vehicle to upload: its name, link, system id and mission (item 0 = home).
+
+    ``planned_firmware`` is the firmware the mission was planned for ("ardupilot" or
+    "px4"), None when unknown (no cross-check against the vehicle's HEARTBEAT).
+    """
 
     vehicle: str
     link: str
     sysid: int
     items: tuple[MissionItem, ...]
+    planned_firmware: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.planned_firmware is not None and self.planned_firmware not in FIRMWARE_TYPES:
+            raise GcsPlannerError(f"vehicle {self.vehicle}: unknown planned firmware "
+                                  f"{self.planned_firmware!r}; use one of "
+                                  f"{', '.join(FIRMWARE_TYPES)}")
 
 
 @dataclass(frozen=True)
@@ -129,7 +150,8 @@ class UploadResult:
     ``items`` counts the items the vehicle holds after the upload (PX4: without home);
     ``elapsed_s`` is the whole job (heartbeat wait included), ``transfer_s`` the
     MISSION_COUNT..MISSION_ACK transfer(s) and ``verify_s`` the download that checked it;
-    ``error`` is the one-line reason when ``ok`` is False.
+    ``firmware`` is the vehicle's (from its HEARTBEAT), ``planned_firmware`` the job's ("" when
+    unknown); ``error`` is the one-line reason when ``ok`` is False.
     """
 
     vehicle: str
@@ -142,6 +164,7 @@ class UploadResult:
     verify_s: float = 0.0
     verified: bool = False
     firmware: str = ""
+    planned_firmware: str = ""
     attempts: int = 0
     acked: bool = False
     error: str = ""
@@ -153,6 +176,8 @@ class UploadResult:
             return f"{head} FAILED after {self.elapsed_s:.1f} s: {self.error}"
         check = "verified" if self.verified else "not verified"
         note = "" if self.acked else " (final ACK lost, mission confirmed by download)"
+        if self.planned_firmware and self.planned_firmware != self.firmware:
+            note += f" (mission planned for {self.planned_firmware})"
         return (f"{head} {self.items} items uploaded to {self.firmware} in "
                 f"{self.elapsed_s:.2f} s (transfer {self.transfer_s:.2f} s), {check}{note}")
 
@@ -278,18 +303,18 @@ class VehicleSession:
         Vehicle name used in messages.
     options : UploadOptions
         Timeouts, retries and what to do.
-    progress : bool or None
-        Show a progress bar (None: for missions of at least 50 items when stderr is a TTY).
+    progress : ProgressGroup, optional
+        Where the upload and verification steps are counted, under ``name``.
     """
 
     def __init__(self, shared: SharedLink, sysid: int, name: str, options: UploadOptions,
-                 progress: bool | None = None) -> None:
+                 progress: ProgressGroup | None = None) -> None:
         self.shared, self.sysid, self.name, self.opt = shared, sysid, name, options
         self._queue = shared.subscribe(sysid)
         self.compid = 0
+        self.autopilot = mavlink.MAV_AUTOPILOT_INVALID
         self.firmware = ""
-        self._progress_flag = progress
-        self._bar: Progress | None = None
+        self._progress = progress
 
     # -- plumbing -------------------------------------------------------------------------
 
@@ -318,8 +343,8 @@ class VehicleSession:
                 return msg
 
     def _tick(self, n: int = 1) -> None:
-        if self._bar is not None:
-            self._bar.update(n)
+        if self._progress is not None:
+            self._progress.update(self.name, n)
 
     # -- steps ----------------------------------------------------------------------------
 
@@ -348,8 +373,39 @@ class VehicleSession:
                                 f"{self.opt.heartbeat_timeout_s:g} s{heard}")
             if msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID:  # not a GCS or a gimbal
                 self.compid = msg.get_srcComponent()
+                self.autopilot = msg.autopilot
                 self.firmware = firmware_of(msg.autopilot)
                 return self.firmware
+
+    def check_firmware(self, planned: str | None, log: Callable[[str], None]) -> None:
+        """Compare the HEARTBEAT's firmware with the one the mission was planned for.
+
+        A generic or unknown autopilot cannot be told apart: ``log`` gets a warning.  A
+        mismatch allowed by the options is logged too.
+
+        Raises
+        ------
+        LinkError
+            The vehicle runs the other firmware (nothing has been sent yet).
+        """
+        if planned is None or planned == self.firmware:
+            return
+        if self.firmware not in FIRMWARE_TYPES:
+            entry = mavlink.enums["MAV_AUTOPILOT"].get(self.autopilot)
+            name = entry.name if entry is not None else "an unknown MAV_AUTOPILOT"
+            log(f"warning: {self._where()} reports autopilot {name} ({self.autopilot}), so "
+                f"its firmware cannot be checked against the {planned} the mission was "
+                "planned for; uploading it without a home item, as to any autopilot but "
+                "ArduPilot")
+            return
+        if self.opt.allow_firmware_mismatch:
+            log(f"warning: {self._where()} runs {self.firmware} but its mission was planned "
+                f"for {planned}; uploading it anyway (firmware mismatch allowed)")
+            return
+        raise LinkError(f"{self._where()} runs {self.firmware} but its mission was planned "
+                        f"for {planned}; nothing uploaded: re-plan with 'firmware: "
+                        f"{self.firmware}' for {self.name} in the mission file, or pass "
+                        "--allow-firmware-mismatch to upload it anyway")
 
     def _refused(self, what: str, result: int, n: int | None = None) -> LinkError:
         text = f"{self._where()} refused {what}: {mission_result_text(result)}"
@@ -548,64 +604,61 @@ class VehicleSession:
 
     # -- the whole job --------------------------------------------------------------------
 
-    def run(self, items: Sequence[MissionItem], log: Callable[[str], None]) -> UploadResult:
-        """Heartbeat, clear, upload (with whole retries), verify, set current."""
+    def _restart_progress(self, steps: int) -> None:
+        if self._progress is not None:
+            self._progress.set_total(self.name, steps)
+
+    def run(self, items: Sequence[MissionItem], log: Callable[[str], None],
+            planned_firmware: str | None = None) -> UploadResult:
+        """Heartbeat, firmware check, clear, upload (with whole retries), verify, set current."""
         t0 = time.monotonic()
         self.wait_heartbeat()
+        self.check_firmware(planned_firmware, log)
         wire = prepare_items(items, self.firmware)
         if self.opt.clear_first:
             self.clear()
-        total = len(wire) * (2 if self.opt.verify else 1)
-        show = self._progress_flag
-        if show is None:
-            show = None if len(wire) >= PROGRESS_MIN_ITEMS else False
+        # Verification (or the download a lost final ACK needs) counts as many steps again.
+        steps = len(wire) * (2 if self.opt.verify else 1)
         acked, attempt = False, 0
         t_transfer = time.monotonic()
-        with Progress(total, self.name, enabled=show) as bar:
-            self._bar = bar
-            for attempt in range(1, self.opt.attempts + 1):
-                try:
-                    acked = self._upload_once(wire)
-                    break
-                except _FinalAckLost:
-                    break
-                except _Cancelled as exc:
-                    if attempt == self.opt.attempts:
-                        raise LinkError(f"upload to {self._where()} failed: {exc} "
-                                        f"({attempt} attempts)") from None
-                    log(f"{self.name}: {exc}; uploading again "
-                        f"(attempt {attempt + 1}/{self.opt.attempts})")
-                    bar.done = 0
-            verified = False
-            t_verify = time.monotonic()
-            if self.opt.verify or not acked:
-                got = self.download()
-                diff = self.verify(wire, got)
-                if diff is not None:
-                    why = "" if acked else " (its final ACK was lost)"
-                    raise LinkError(f"{self._where()} holds a different mission after the "
-                                    f"upload{why}: {diff}")
-                verified = True
-            t_end = time.monotonic()
-            self._bar = None
+        for attempt in range(1, self.opt.attempts + 1):
+            self._restart_progress(steps)
+            try:
+                acked = self._upload_once(wire)
+                break
+            except _FinalAckLost:
+                break
+            except _Cancelled as exc:
+                if attempt == self.opt.attempts:
+                    raise LinkError(f"upload to {self._where()} failed: {exc} "
+                                    f"({attempt} attempts)") from None
+                log(f"{self.name}: {exc}; uploading again "
+                    f"(attempt {attempt + 1}/{self.opt.attempts})")
+        verified = False
+        t_verify = time.monotonic()
+        if self.opt.verify or not acked:
+            got = self.download()
+            diff = self.verify(wire, got)
+            if diff is not None:
+                why = "" if acked else " (its final ACK was lost)"
+                raise LinkError(f"{self._where()} holds a different mission after the "
+                                f"upload{why}: {diff}")
+            verified = True
+        t_end = time.monotonic()
         if self.opt.set_current:
             self.set_current(0)
         return UploadResult(
             vehicle=self.name, link=self.shared.device, sysid=self.sysid, ok=True,
             items=len(wire), elapsed_s=time.monotonic() - t0, transfer_s=t_verify - t_transfer,
             verify_s=t_end - t_verify, verified=verified, firmware=self.firmware,
-            attempts=attempt, acked=acked)
+            planned_firmware=planned_firmware or "", attempts=attempt, acked=acked)
 
 
 # -- public entry points ----------------------------------------------------------------------
 
-def _log_stderr(text: str) -> None:
-    print(text, file=sys.stderr, flush=True)
-
-
 def upload_all(jobs: Sequence[UploadJob], options: UploadOptions = UploadOptions(), *,
                progress: bool | None = None,
-               log: Callable[[str], None] = _log_stderr) -> list[UploadResult]:
+               log: Callable[[str], None] | None = None) -> list[UploadResult]:
     """Upload every job concurrently (one thread per vehicle); never raises for one vehicle.
 
     Parameters
@@ -615,9 +668,13 @@ def upload_all(jobs: Sequence[UploadJob], options: UploadOptions = UploadOptions
     options : UploadOptions
         Shared by all vehicles.
     progress : bool, optional
-        Force progress bars on or off (default: long missions on a TTY).
-    log : callable
-        Where notes such as "uploading again" go (stderr).
+        Force the progress display on or off: one line for all vehicles on a TTY, a line
+        per vehicle at each quarter otherwise (see :class:`~gcs_planner.progress.ProgressGroup`).
+        Default: when a mission has at least 50 items and stderr is a TTY or
+        ``GCS_PLANNER_PROGRESS=1``.
+    log : callable, optional
+        Where warnings and notes such as "uploading again" go (default: stderr, printed
+        above the progress line).
 
     Returns
     -------
@@ -638,6 +695,12 @@ def upload_all(jobs: Sequence[UploadJob], options: UploadOptions = UploadOptions
                                   f"{job.sysid} on {job.link}; give each vehicle its own "
                                   "--sysid")
         seen[key] = job.vehicle
+    if progress is None and all(len(job.items) < PROGRESS_MIN_ITEMS for job in jobs):
+        progress = False
+    group = ProgressGroup("upload", enabled=progress)
+    for job in jobs:
+        group.add(job.vehicle)
+    say = log or group.note
     links: dict[str, SharedLink | LinkError] = {}
     results: list[UploadResult | None] = [None] * len(jobs)
     try:
@@ -654,19 +717,21 @@ def upload_all(jobs: Sequence[UploadJob], options: UploadOptions = UploadOptions
                 shared = links[job.link]
                 if isinstance(shared, LinkError):
                     raise shared
-                session = VehicleSession(shared, job.sysid, job.vehicle, options, progress)
-                results[i] = session.run(job.items, log)
+                session = VehicleSession(shared, job.sysid, job.vehicle, options, group)
+                results[i] = session.run(job.items, say, job.planned_firmware)
             except GcsPlannerError as exc:
+                group.fail(job.vehicle)
                 results[i] = UploadResult(
                     vehicle=job.vehicle, link=job.link, sysid=job.sysid, ok=False,
                     elapsed_s=time.monotonic() - t0, error=str(exc))
 
         threads = [threading.Thread(target=work, args=(i, job), name=f"upload {job.vehicle}")
                    for i, job in enumerate(jobs)]
-        for t in threads:
-            t.start()
-        for t in threads:
-            t.join()
+        with group:
+            for t in threads:
+                t.start()
+            for t in threads:
+                t.join()
     finally:
         for shared in links.values():
             if isinstance(shared, SharedLink):
@@ -676,16 +741,21 @@ def upload_all(jobs: Sequence[UploadJob], options: UploadOptions = UploadOptions
 
 def upload_mission(link: str, items: Sequence[MissionItem], *, sysid: int = 1,
                    vehicle: str = "vehicle", options: UploadOptions = UploadOptions(),
-                   progress: bool | None = None) -> UploadResult:
+                   progress: bool | None = None,
+                   planned_firmware: str | None = None) -> UploadResult:
     """Upload one mission to one vehicle and return the result.
+
+    ``planned_firmware`` ("ardupilot" / "px4") is checked against the vehicle's HEARTBEAT as
+    in :class:`UploadJob`.
 
     Raises
     ------
     LinkError
-        The upload failed (no heartbeat, refused, timed out, verification mismatch).
+        The upload failed (no heartbeat, firmware mismatch, refused, timed out,
+        verification mismatch).
     """
-    (result,) = upload_all([UploadJob(vehicle, link, sysid, tuple(items))], options,
-                           progress=progress)
+    job = UploadJob(vehicle, link, sysid, tuple(items), planned_firmware)
+    (result,) = upload_all([job], options, progress=progress)
     if not result.ok:
         raise LinkError(result.error)
     return result
@@ -696,7 +766,7 @@ def download_mission(link: str, *, sysid: int = 1, vehicle: str = "vehicle",
     """Download the mission a vehicle holds (ArduPilot: item 0 is its current home)."""
     shared = SharedLink(link, options)
     try:
-        session = VehicleSession(shared, sysid, vehicle, options, progress=False)
+        session = VehicleSession(shared, sysid, vehicle, options)
         session.wait_heartbeat()
         return session.download()
     finally:

@@ -11,6 +11,10 @@ ids; without it every ``<vehicle>.waypoints`` or ``.plan`` there is a vehicle, n
 connection; a bare ``--link CONN`` serves every vehicle without one (several vehicles behind
 one MAVProxy or SITL output, told apart by system id).  ``--sysid VEHICLE=N`` or, for one
 file, ``--sysid N`` overrides the system id.
+
+The firmware each mission was planned for (``plan.json``'s ``firmware``, else a ``.plan``'s
+``firmwareType`` 3 or 12) is checked against the vehicle's HEARTBEAT: a vehicle running the
+other firmware fails before anything is sent, unless ``--allow-firmware-mismatch``.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import GcsPlannerError, LinkError, MissionFileError
+from ..export.plan import FIRMWARE_TYPES
 
 HELP = "upload missions to vehicles over MAVLink 2 and verify them (one line per vehicle)"
 
@@ -59,6 +64,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="MAVLink 2 signing secret (32 bytes, raw or 64 hex digits)")
     parser.add_argument("--gcs-sysid", type=int, default=255,
                         help="our own MAVLink system id (default 255)")
+    parser.add_argument("--allow-firmware-mismatch", action="store_true",
+                        help="upload even to a vehicle whose HEARTBEAT names another firmware "
+                             "than the mission was planned for (default: that vehicle fails)")
     parser.add_argument("--json", action="store_true",
                         help="print the results as JSON instead of one line per vehicle")
 
@@ -89,8 +97,11 @@ def _parse_sysid(text: str, where: str) -> int:
     return value
 
 
-def _plan_vehicles(directory: Path) -> list[tuple[str, Path, int]]:
-    """Vehicles of a plan output directory: (name, mission file, sysid)."""
+def _plan_vehicles(directory: Path) -> list[tuple[str, Path, int, str | None]]:
+    """Vehicles of a plan output directory: (name, mission file, sysid, planned firmware).
+
+    The firmware is plan.json's; None without one (older plan.json files, no plan.json).
+    """
     index = directory / "plan.json"
     if index.is_file():
         try:
@@ -109,7 +120,13 @@ def _plan_vehicles(directory: Path) -> list[tuple[str, Path, int]]:
                     sysid = _parse_sysid(str(sysid), f"{index}: vehicles[{i}].sysid")
                 else:
                     sysid = i + 1  # the plan command's rule: index + 1 in mission order
-                out.append((name, _vehicle_file(directory, name, v), sysid))
+                path = _vehicle_file(directory, name, v)
+                firmware = v.get("firmware")
+                if firmware is not None and firmware not in FIRMWARE_TYPES:
+                    raise MissionFileError(f"{index}: vehicles[{i}].firmware {firmware!r} "
+                                           f"is not one of {', '.join(FIRMWARE_TYPES)}; "
+                                           "re-run 'gcs-planner plan'")
+                out.append((name, path, sysid, firmware))
             return out
     files = sorted(p for p in directory.iterdir() if p.suffix == ".waypoints")
     if not files:
@@ -117,7 +134,23 @@ def _plan_vehicles(directory: Path) -> list[tuple[str, Path, int]]:
     if not files:
         raise MissionFileError(f"{directory}: no plan.json, .waypoints or .plan files; run "
                                "'gcs-planner plan MISSION --out DIR' first")
-    return [(p.stem, p, i + 1) for i, p in enumerate(files)]
+    return [(p.stem, p, i + 1, None) for i, p in enumerate(files)]
+
+
+def _plan_file_firmware(path: Path) -> str | None:
+    """The firmware a QGroundControl ``.plan`` was made for, from ``mission.firmwareType``.
+
+    None for other files and for any type but 3 (ArduPilot) and 12 (PX4): QGroundControl
+    writes 0 (MAV_AUTOPILOT_GENERIC) for a plan meant for any firmware.  The file has been
+    read with :func:`~gcs_planner.export.read_mission_file`, which checked its structure.
+    """
+    if path.suffix != ".plan":
+        return None
+    try:
+        kind = json.loads(path.read_text(encoding="utf-8"))["mission"]["firmwareType"]
+    except (OSError, ValueError) as exc:  # changed on disk since it was read
+        raise MissionFileError(f"{path}: cannot read it as a .plan ({exc})") from None
+    return next((name for name, code in FIRMWARE_TYPES.items() if code == kind), None)
 
 
 def _vehicle_file(directory: Path, name: str, entry: dict[str, Any]) -> Path:
@@ -171,7 +204,7 @@ def resolve_jobs(source: Path, links: list[str],
         if len(bare_ids) > 1:
             raise GcsPlannerError("more than one --sysid for a single mission file")
         sysid = _parse_sysid(bare_ids[0], "--sysid") if bare_ids else 1
-        vehicles = [(source.stem, source, sysid)]
+        vehicles = [(source.stem, source, sysid, None)]
     names = {v[0] for v in vehicles}
     for flag, named in (("--link", named_links), ("--sysid", named_ids)):
         unknown = sorted(set(named) - names)
@@ -179,14 +212,17 @@ def resolve_jobs(source: Path, links: list[str],
             raise GcsPlannerError(f"{flag} names unknown vehicle(s) {', '.join(unknown)}; "
                                   f"the vehicles are {', '.join(sorted(names))}")
     jobs, skipped = [], []
-    for name, path, sysid in vehicles:
+    for name, path, sysid, firmware in vehicles:
         link = named_links.get(name) or (bare_links[0] if bare_links else None)
         if link is None:  # every --link names a vehicle, and not this one
             skipped.append(name)
             continue
         if name in named_ids:
             sysid = _parse_sysid(named_ids[name], f"--sysid {name}")
-        jobs.append(UploadJob(name, link, sysid, tuple(read_mission_file(path))))
+        items = tuple(read_mission_file(path))
+        if firmware is None:
+            firmware = _plan_file_firmware(path)
+        jobs.append(UploadJob(name, link, sysid, items, firmware))
     return jobs, skipped
 
 
@@ -200,7 +236,7 @@ def run(args: argparse.Namespace) -> int:
         ack_timeout_s=args.ack_timeout, retries=args.retries, attempts=args.attempts,
         heartbeat_timeout_s=args.heartbeat_timeout, clear_first=args.clear,
         verify=args.verify, set_current=args.set_current, gcs_sysid=args.gcs_sysid,
-        signing_key=key)
+        signing_key=key, allow_firmware_mismatch=args.allow_firmware_mismatch)
     jobs, skipped = resolve_jobs(args.source, args.link, args.sysid)
     if skipped:
         print(f"gcs-planner upload: not uploading {', '.join(skipped)} (no --link for them)",
