@@ -115,7 +115,7 @@ class ProgressGroup:
     def __exit__(self, *exc: object) -> None:
         with self._lock:
             if self.enabled and self._tasks:
-                self._emit(self._line(), final=True)
+                self._emit(self._line())
 
     def add(self, name: str) -> None:
         """Show ``name`` (in the order added) before its total is known."""
@@ -149,7 +149,7 @@ class ProgressGroup:
     def note(self, text: str) -> None:
         """Print ``text`` on its own line, the bar redrawn below it."""
         with self._lock:
-            self._emit(text, final=True)
+            self._emit(text)
             self._draw(force=True)
 
     # -- drawing (the caller holds the lock) ------------------------------------------------
@@ -179,7 +179,7 @@ class ProgressGroup:
         self.stream.flush()
         self._drawn = len(line)
 
-    def _emit(self, text: str, final: bool = False) -> None:
+    def _emit(self, text: str) -> None:
         """Write ``text`` as a whole line (over the TTY bar, when one is drawn)."""
         if self._tty and self._drawn:
             text = "\r" + text.ljust(self._drawn)
