@@ -156,8 +156,10 @@ class ProgressGroup:
 
     def _task_text(self, name: str) -> str:
         task = self._tasks[name]
-        text = f"{name} {task.done}/{task.total}" if task.total is not None else f"{name} waiting"
-        return text + " FAILED" if task.failed else text
+        count = "" if task.total is None else f" {task.done}/{task.total}"
+        if task.failed:
+            return f"{name}{count} FAILED"
+        return f"{name}{count or ' waiting'}"
 
     def _line(self) -> str:
         done = sum(t.done for t in self._tasks.values())

@@ -637,4 +637,4 @@ def test_progress_line_on_a_terminal_is_one_line_for_all():
     assert text.count("\n") == 2  # the note and the final line
     final = text.split("\r")[-1]
     assert final.startswith(f"upload [{'#' * 20}] 130/130")
-    assert "a 50/50  b 80/80  c waiting FAILED" in final
+    assert "a 50/50  b 80/80  c FAILED" in final
