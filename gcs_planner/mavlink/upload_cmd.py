@@ -26,7 +26,6 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import GcsPlannerError, LinkError, MissionFileError
-from ..export.plan import FIRMWARE_TYPES
 
 HELP = "upload missions to vehicles over MAVLink 2 and verify them (one line per vehicle)"
 
@@ -102,6 +101,8 @@ def _plan_vehicles(directory: Path) -> list[tuple[str, Path, int, str | None]]:
 
     The firmware is plan.json's; None without one (older plan.json files, no plan.json).
     """
+    from ..export import FIRMWARE_TYPES
+
     index = directory / "plan.json"
     if index.is_file():
         try:
@@ -144,6 +145,8 @@ def _plan_file_firmware(path: Path) -> str | None:
     writes 0 (MAV_AUTOPILOT_GENERIC) for a plan meant for any firmware.  The file has been
     read with :func:`~gcs_planner.export.read_mission_file`, which checked its structure.
     """
+    from ..export import FIRMWARE_TYPES
+
     if path.suffix != ".plan":
         return None
     try:
