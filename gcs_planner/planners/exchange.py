@@ -45,6 +45,8 @@ TEMPERATURE = 10.0
 #: The ILS runs the exchange descent on candidates within this factor of the best J
 #: (0: only on candidates that match or beat the best, which measured best at 2 s and 10 s).
 POLISH = 0.0
+#: Length of one annealing cycle of the ILS, seconds (see _iterated_local_search).
+CYCLE_S = 2.0
 _MOVE_NAMES = ("relocate", "swap", "two_opt", "cross", "kl")
 
 
@@ -271,6 +273,11 @@ def _iterated_local_search(D: np.ndarray, st: RouteState, nl: np.ndarray, alpha:
     max_remove = min(N, max(5, min(30, N // 3)))
     max_string = 10
     t0 = time.perf_counter()
+    # long runs are split in annealing cycles of about CYCLE_S seconds, each restarting
+    # from the best plan: a longer limit then (statistically) never ends worse than a
+    # shorter one, which a single slow schedule did not guarantee
+    cycles = 1 if deadline is None else max(1, round((deadline - t0) / CYCLE_S))
+    cycle = 0
     iters = 0
     accepted = 0
     batch = 1
@@ -280,7 +287,16 @@ def _iterated_local_search(D: np.ndarray, st: RouteState, nl: np.ndarray, alpha:
             now = time.perf_counter()
             if now >= deadline:
                 break
-            frac = (now - t0) / max(deadline - t0, 1e-9)
+            frac = (now - t0) / max(deadline - t0, 1e-9) * cycles
+            if int(frac) > cycle:
+                cycle = int(frac)
+                _copy_routes(best_R, best_n, cur_R, cur_n)
+                _copy_routes(best_R, best_n, st.R, st.n)
+                cur_obj[:] = best_obj
+                for k in range(K):
+                    rebuild(D, st, k, closed)
+                refresh(st, alpha)
+            frac -= cycle
         if max_iterations is not None:
             if iters >= max_iterations:
                 break
