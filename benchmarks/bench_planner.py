@@ -21,6 +21,7 @@ Usage::
     python benchmarks/bench_planner.py --quick            # smoke run, ~1 minute
     python benchmarks/bench_planner.py                    # everything (~20 minutes)
     python benchmarks/bench_planner.py --sections random --instances 0-4
+    python benchmarks/bench_planner.py --sections random --no-ortools   # exchange only
     python benchmarks/bench_planner.py --long 120         # best-known generation
 """
 
@@ -40,6 +41,7 @@ sys.path.insert(0, str(ROOT))
 
 from gcs_planner.atomic import write_text_atomic  # noqa: E402
 from gcs_planner.planners import solve  # noqa: E402
+from gcs_planner.planners.exchange import iterative_exchange  # noqa: E402
 from gcs_planner.progress import Progress  # noqa: E402
 
 BEST_KNOWN = Path(__file__).resolve().parent / "planner_best_known.json"
@@ -213,10 +215,12 @@ def save_best(best: dict) -> None:
     write_text_atomic(BEST_KNOWN, json.dumps(dict(sorted(best.items())), indent=1) + "\n")
 
 
-def section_random(ids: list[int], t_short: float, t_long: float, t_ref: float) -> list[str]:
+def section_random(ids: list[int], t_short: float, t_long: float, t_ref: float | None
+                   ) -> list[str]:
+    """Exchange at t_short and t_long s against OR-Tools at t_ref s (None: skip it)."""
     best = load_best()
     out = [f"| instance | exchange {t_short:g} s | exchange {t_long:g} s | OR-Tools GLS "
-           f"{t_ref:g} s | best known | {t_short:g} s / OR-Tools | {t_long:g} s / best |",
+           f"{t_ref or 0:g} s | best known | {t_short:g} s / OR-Tools | {t_long:g} s / best |",
            "|---|---|---|---|---|---|---|"]
     r_ref, r_best = [], []
     with Progress(len(ids), "random") as bar:
@@ -224,10 +228,12 @@ def section_random(ids: list[int], t_short: float, t_long: float, t_ref: float) 
             name, D, K = random_instance(i)
             a = solve(D, K, 0.5, "exchange", seed=0, time_limit=t_short).objective
             b = solve(D, K, 0.5, "exchange", seed=0, time_limit=t_long).objective
-            c = solve(D, K, 0.5, "ortools", time_limit=t_ref).objective
+            c = math.nan if t_ref is None else solve(D, K, 0.5, "ortools",
+                                                     time_limit=t_ref).objective
             for J, src in ((a, f"exchange {t_short:g}s"), (b, f"exchange {t_long:g}s"),
-                           (c, f"ortools {t_ref:g}s")):
-                record_best(best, name, J, src)
+                           (c, f"ortools {t_ref or 0:g}s")):
+                if not math.isnan(J):
+                    record_best(best, name, J, src)
             bk = best[name]["J"]
             r_ref.append(a / c)
             r_best.append(b / bk)
@@ -340,10 +346,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--instances", default="all", help="random suite ids, e.g. 0-4,7")
     ap.add_argument("--long", type=float, metavar="SECONDS",
                     help="best-known generation: both solvers SECONDS per random instance")
+    ap.add_argument("--no-ortools", action="store_true",
+                    help="random section: exchange only (no OR-Tools reference runs)")
     args = ap.parse_args(argv)
 
-    # compile the numba kernels once so that the first timed run measures search, not JIT
-    solve(random_instance(0)[1], 4, 0.5, "exchange", time_limit=0.2)
+    # compile the numba kernels once (the ILS ones too: a time-limited warm-up can end before
+    # its first ILS batch) so that the first timed run measures search, not JIT
+    iterative_exchange(random_instance(0)[1], 4, 0.5, ils_iterations=20)
 
     if args.long:
         print("\n".join(section_long(parse_ids(args.instances, 20), args.long)))
@@ -353,7 +362,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"\n### {sec}\n", flush=True)
         if sec == "random":
             ids = [0, 5, 19] if q else parse_ids(args.instances, 20)
-            lines = section_random(ids, *((0.5, 1.0, 2.0) if q else (2.0, 10.0, 30.0)))
+            t_short, t_long, t_ref = (0.5, 1.0, 2.0) if q else (2.0, 10.0, 30.0)
+            lines = section_random(ids, t_short, t_long, None if args.no_ortools else t_ref)
         elif sec == "mtsplib":
             cases = [("eil51", 3)] if q else list(MTSP_BEST)
             lines = section_mtsplib(cases, *((1.0, 1.0) if q else (10.0, 5.0)))

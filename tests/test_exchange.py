@@ -124,6 +124,20 @@ def test_same_seed_same_result_and_anytime_never_worse():
     assert evaluate(D, a.routes, 0.5)[0] <= plain.objective + 1e-9
 
 
+@pytest.mark.parametrize("closed", [False, True])
+def test_anytime_moves_keep_every_task_once_and_exact_objective(closed):
+    # thousands of ILS iterations, a tenth of them block moves (reversed blocks included),
+    # on asymmetric and clustered matrices: the plan stays a partition, never worse than
+    # the local optimum it started from
+    for seed in range(3):
+        D = matrix(200 + seed, 4 + 45, asymmetric=seed != 1, clustered=seed != 2)
+        res = iterative_exchange(D, 4, 0.5, closed, seed=seed, ils_iterations=3000)
+        assert sorted(t for r in res.routes for t in r) == list(range(4, 49))
+        J = evaluate(D, res.routes, 0.5, closed)[0]
+        assert J <= res.stats["local_optimum_J"] * (1 + 1e-12)
+        assert J < solve(D, 4, 0.5, "lpt_balanced", closed=closed).objective
+
+
 def test_ortools_reference_optimises_the_same_objective():
     D = matrix(5, 2 + 6, asymmetric=True)
     for closed, alpha in ((False, 0.5), (True, 0.5), (False, 1.0)):

@@ -13,9 +13,10 @@ Registered methods:
     With ``time_limit`` set the planner goes on past the local optimum with an iterated local
     search (beyond the paper): ruin-and-recreate in the style of SISR (Christiaens and Vanden
     Berghe 2020: remove strings of tasks around a random task, reinsert them greedily with
-    blinks), simulated-annealing acceptance, the same exchange descent on every candidate
-    that matches or beats the best plan, keeping the best plan, which is therefore never
-    worse than the plain local optimum.
+    blinks), with a share ``BLOCK_MOVE`` of the iterations moving a whole string (of the
+    longest route half of the time) into another route instead, simulated-annealing
+    acceptance, the same exchange descent on every candidate that matches or beats the best
+    plan, keeping the best plan, which is therefore never worse than the plain local optimum.
 
 Without a time limit the result is deterministic; with one it is deterministic for a given
 seed and number of ILS iterations (the iterations that fit in the time vary with load).
@@ -47,6 +48,8 @@ TEMPERATURE = 10.0
 POLISH = 0.0
 #: Length of one annealing cycle of the ILS, seconds (see _iterated_local_search).
 CYCLE_S = 2.0
+#: Share of the ILS iterations that are block moves instead of a ruin-and-recreate.
+BLOCK_MOVE = 0.1
 _MOVE_NAMES = ("relocate", "swap", "two_opt", "cross", "kl")
 
 
@@ -130,8 +133,87 @@ def _seed(seed):
 
 
 @njit(cache=True)
-def _ruin_recreate(D, st, nl, closed, alpha, max_remove, max_string, removed, mark, ruined):
+def _remove_string(D, st, r, u, length, closed, removed, mark, cnt):
+    """Remove ``length`` consecutive tasks of route r including task u (random offset)."""
+    pu = st.pos[u]
+    lo = max(1, pu - length + 1)
+    hi = min(pu, st.n[r] - length + 1)
+    s = np.random.randint(lo, hi + 1)
+    for m in range(length):
+        v = st.R[r, s + m]
+        removed[cnt] = v
+        cnt += 1
+        mark[v] = 1
+    for m in range(s, st.n[r] - length + 1):
+        st.R[r, m] = st.R[r, m + length]
+    st.n[r] -= length
+    rebuild(D, st, r, closed)
+    return cnt
+
+
+@njit(cache=True)
+def _block_move(D, st, closed, alpha, max_len, buf):
+    """Move a random string (2 to ``max_len`` tasks) of a route, kept in order, to another.
+
+    The source is the longest route half of the time, else a random one; the string goes to
+    the position and orientation of the best (J, makespan, total).  Task by task the
+    recreate cannot see that a group of tasks shares one detour into another route's
+    region, so it never moves a cluster off a critical route (r15 and r17 of the benchmark
+    stayed 2 to 4 % above their best known for that): this move does.
+    Returns False (nothing done) when the source route has fewer than two tasks.
+    """
+    K = st.L.shape[0]
+    # half of the moves leave the longest route (the makespan term), half a random one
+    r = st.topi[0] if np.random.random() < 0.5 else np.random.randint(K)
+    if st.n[r] < 2 or K < 2:
+        return False
+    length = np.random.randint(2, min(max_len, st.n[r]) + 1)
+    s = np.random.randint(1, st.n[r] - length + 2)
+    e = s + length - 1
+    fwd = st.pre[r, e] - st.pre[r, s]
+    bwd = st.rpre[r, e] - st.rpre[r, s]
+    buf[:length] = st.R[r, s:e + 1]
+    for m in range(s, st.n[r] - length + 1):
+        st.R[r, m] = st.R[r, m + length]
+    st.n[r] -= length
+    rebuild(D, st, r, closed)
+    refresh(st, alpha)
+    a, z = buf[0], buf[length - 1]
+    sc = snapshot(st, alpha)
+    bk = -1
+    bq = -1
+    brev = False
+    bJ = 0.0
+    bm = 0.0
+    bt = 0.0
+    for k in range(K):
+        if k == r:
+            continue
+        for q in range(st.n[k] + 1):
+            x = st.R[k, q]
+            y = st.R[k, q + 1] if q < st.n[k] else (k if closed else -1)
+            for rev in (False, True):
+                h, t, inner = (z, a, bwd) if rev else (a, z, fwd)
+                c = D[x, h] + inner + (D[t, y] - D[x, y] if y >= 0 else 0.0)
+                J, ms, tt = score(sc, st.L, k, st.L[k] + c, -1, 0.0)
+                if bk < 0 or better(J, ms, tt, bJ, bm, bt):
+                    bk, bq, brev, bJ, bm, bt = k, q, rev, J, ms, tt
+    for p in range(st.n[bk], bq, -1):
+        st.R[bk, p + length] = st.R[bk, p]
+    for m in range(length):
+        st.R[bk, bq + 1 + m] = buf[length - 1 - m] if brev else buf[m]
+    st.n[bk] += length
+    rebuild(D, st, bk, closed)
+    refresh(st, alpha)
+    return True
+
+
+@njit(cache=True)
+def _ruin_recreate(D, st, nl, closed, alpha, max_remove, max_string, block_p, removed, mark,
+                   ruined):
     """Remove strings of tasks around a random task, reinsert them greedily by J.
+
+    With probability ``block_p`` the iteration is a :func:`_block_move` instead.
 
     Up to ``max_remove`` tasks are removed as strings of at most ``max_string`` consecutive
     tasks, at most one string per route, taken around the random task and its nearest
@@ -145,7 +227,12 @@ def _ruin_recreate(D, st, nl, closed, alpha, max_remove, max_string, removed, ma
     t0 = np.random.randint(K, M)
     ruined[:] = 0
     cnt = 0
+    if np.random.random() < block_p and _block_move(D, st, closed, alpha, 3 * max_string,
+                                                    removed):
+        return
     for h in range(-1, nl.shape[1]):
+        if cnt >= target:
+            break
         u = t0 if h < 0 else nl[t0, h]
         if mark[u] == 1:
             continue
@@ -153,22 +240,8 @@ def _ruin_recreate(D, st, nl, closed, alpha, max_remove, max_string, removed, ma
         if ruined[r] == 1:
             continue
         length = np.random.randint(1, min(max_string, st.n[r], target - cnt) + 1)
-        pu = st.pos[u]
-        lo = max(1, pu - length + 1)
-        hi = min(pu, st.n[r] - length + 1)
-        s = np.random.randint(lo, hi + 1)
-        for m in range(length):
-            v = st.R[r, s + m]
-            removed[cnt] = v
-            cnt += 1
-            mark[v] = 1
-        for m in range(s, st.n[r] - length + 1):
-            st.R[r, m] = st.R[r, m + length]
-        st.n[r] -= length
-        rebuild(D, st, r, closed)
+        cnt = _remove_string(D, st, r, u, length, closed, removed, mark, cnt)
         ruined[r] = 1
-        if cnt >= target:
-            break
     refresh(st, alpha)
     todo = removed[:cnt]
     if np.random.random() < 0.5:
@@ -217,7 +290,7 @@ def _copy_routes(src_R, src_n, dst_R, dst_n):
 
 @njit(cache=True)
 def _ils_batch(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts, n_iter, temp,
-               polish, max_remove, max_string, cur_R, cur_n, cur_obj, best_R, best_n,
+               polish, max_remove, max_string, block_p, cur_R, cur_n, cur_obj, best_R, best_n,
                best_obj):
     """``n_iter`` iterations of ruin-and-recreate with SA acceptance at ``temp``.
 
@@ -232,7 +305,8 @@ def _ils_batch(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts, n_iter, t
     ruined = np.zeros(K, np.int64)
     accepted = 0
     for _ in range(n_iter):
-        _ruin_recreate(D, st, nl, closed, alpha, max_remove, max_string, removed, mark, ruined)
+        _ruin_recreate(D, st, nl, closed, alpha, max_remove, max_string, block_p, removed,
+                       mark, ruined)
         if st.obj[0] <= best_obj[0] * (1.0 + polish):
             descent(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts)
         o = st.obj
@@ -305,7 +379,8 @@ def _iterated_local_search(D: np.ndarray, st: RouteState, nl: np.ndarray, alpha:
         temp = t_hot * (t_cold / t_hot) ** frac
         tb = time.perf_counter()
         accepted += _ils_batch(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts, batch,
-                               temp, POLISH, max_remove, max_string, cur_R, cur_n, cur_obj,
+                               temp, POLISH, max_remove, max_string, BLOCK_MOVE, cur_R, cur_n,
+                               cur_obj,
                                best_R, best_n, best_obj)
         iters += batch
         if deadline is not None:
