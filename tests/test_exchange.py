@@ -139,6 +139,7 @@ def test_anytime_moves_keep_every_task_once_and_exact_objective(closed):
 
 
 def test_ortools_reference_optimises_the_same_objective():
+    pytest.importorskip("ortools", reason="OR-Tools is the bench extra: pip install -e '.[bench]'")
     D = matrix(5, 2 + 6, asymmetric=True)
     for closed, alpha in ((False, 0.5), (True, 0.5), (False, 1.0)):
         sol = solve(D, 2, alpha, "ortools", time_limit=0.5, closed=closed)
