@@ -212,7 +212,11 @@ def record_best(best: dict, name: str, J: float, source: str) -> bool:
 
 
 def save_best(best: dict) -> None:
-    write_text_atomic(BEST_KNOWN, json.dumps(dict(sorted(best.items())), indent=1) + "\n")
+    """Write ``best`` merged with the file as it is now (another run may have improved it)."""
+    merged = load_best()
+    for name, rec in best.items():
+        record_best(merged, name, rec["J"], rec["source"])
+    write_text_atomic(BEST_KNOWN, json.dumps(dict(sorted(merged.items())), indent=1) + "\n")
 
 
 def section_random(ids: list[int], t_short: float, t_long: float, t_ref: float | None
@@ -246,19 +250,27 @@ def section_random(ids: list[int], t_short: float, t_long: float, t_ref: float |
     return out
 
 
-def section_long(ids: list[int], seconds: float) -> list[str]:
-    best = load_best()
-    out = ["| instance | exchange (seed 1) | OR-Tools GLS | best known |", "|---|---|---|---|"]
+def section_long(ids: list[int], seconds: float, solvers: list[str]) -> list[str]:
+    """Best-known generation: each of ``solvers`` for ``seconds`` on every instance of ids.
+
+    Exchange runs with seed 1 (the timed runs use seed 0).  The file is merged after every
+    instance, so runs of different solvers may go on side by side (one per core).
+    """
+    label = {"exchange": "exchange (seed 1)", "ortools": "OR-Tools GLS"}
+    out = ["| instance | " + " | ".join(label[s] for s in solvers) + " | best known |",
+           "|---|" + "---|" * len(solvers) + "---|"]
     with Progress(len(ids), "long") as bar:
         for i in ids:
             name, D, K = random_instance(i)
-            js = [solve(D, K, 0.5, "exchange", seed=1, time_limit=seconds).objective,
-                  solve(D, K, 0.5, "ortools", time_limit=seconds).objective]
-            for J, src in zip(js, ("exchange seed 1", "ortools")):
-                record_best(best, name, J, f"{src} {seconds:g}s")
+            js = [solve(D, K, 0.5, s, seed=1, time_limit=seconds).objective for s in solvers]
+            best = {}
+            for J, s in zip(js, solvers):
+                record_best(best, name, J, f"{label[s].replace('(', '').replace(')', '')} "
+                                           f"{seconds:g}s")
             save_best(best)
-            out.append(f"| {name} | {js[0]:.1f} | {js[1]:.1f} | "
-                       f"{best[name]['J']:.1f} ({best[name]['source']}) |")
+            bk = load_best()[name]
+            out.append(f"| {name} | " + " | ".join(f"{J:.1f}" for J in js)
+                       + f" | {bk['J']:.1f} ({bk['source']}) |")
             bar.update()
     return out
 
@@ -345,7 +357,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sections", default="random,mtsplib,exact,speed")
     ap.add_argument("--instances", default="all", help="random suite ids, e.g. 0-4,7")
     ap.add_argument("--long", type=float, metavar="SECONDS",
-                    help="best-known generation: both solvers SECONDS per random instance")
+                    help="best-known generation: SECONDS per solver and random instance")
+    ap.add_argument("--solvers", default="exchange,ortools",
+                    help="--long: which solvers (exchange, ortools; default both)")
     ap.add_argument("--no-ortools", action="store_true",
                     help="random section: exchange only (no OR-Tools reference runs)")
     args = ap.parse_args(argv)
@@ -355,7 +369,8 @@ def main(argv: list[str] | None = None) -> int:
     iterative_exchange(random_instance(0)[1], 4, 0.5, ils_iterations=20)
 
     if args.long:
-        print("\n".join(section_long(parse_ids(args.instances, 20), args.long)))
+        print("\n".join(section_long(parse_ids(args.instances, 20), args.long,
+                                     args.solvers.split(","))))
         return 0
     q = args.quick
     for sec in args.sections.split(","):

@@ -13,9 +13,10 @@ Registered methods:
     With ``time_limit`` set the planner goes on past the local optimum with an iterated local
     search (beyond the paper): ruin-and-recreate in the style of SISR (Christiaens and Vanden
     Berghe 2020: remove strings of tasks around a random task, reinsert them greedily with
-    blinks), with a share ``BLOCK_MOVE`` of the iterations moving a whole string (of the
-    longest route half of the time) into another route instead, simulated-annealing
-    acceptance, the same exchange descent on every candidate that matches or beats the best
+    blinks at the positions next to their nearest neighbours), with shares of the
+    iterations moving a whole string (of the longest route half of the time) into another
+    route instead (``BLOCK_MOVE``), swapping two vehicles' task sequences (``ROUTE_SWAP``)
+    or emptying a whole route (``ROUTE_RUIN``), simulated-annealing acceptance, the same exchange descent on every candidate that matches or beats the best
     plan, keeping the best plan, which is therefore never worse than the plain local optimum.
 
 Without a time limit the result is deterministic; with one it is deterministic for a given
@@ -49,7 +50,15 @@ POLISH = 0.0
 #: Length of one annealing cycle of the ILS, seconds (see _iterated_local_search).
 CYCLE_S = 2.0
 #: Share of the ILS iterations that are block moves instead of a ruin-and-recreate.
-BLOCK_MOVE = 0.1
+BLOCK_MOVE = 0.3
+#: Share of the ILS iterations whose ruin empties a whole route (see _ruin_route).
+ROUTE_RUIN = 0.05
+#: Share of the ILS iterations that swap two vehicles' task sequences (see _route_swap).
+ROUTE_SWAP = 0.05
+#: Tasks removed by one ruin at most (and at most a third of them).
+MAX_REMOVE = 30
+#: Length of one removed string at most (block moves: three times as long).
+MAX_STRING = 10
 _MOVE_NAMES = ("relocate", "swap", "two_opt", "cross", "kl")
 
 
@@ -209,17 +218,92 @@ def _block_move(D, st, closed, alpha, max_len, buf):
 
 
 @njit(cache=True)
-def _ruin_recreate(D, st, nl, closed, alpha, max_remove, max_string, block_p, removed, mark,
-                   ruined):
+def _oriented(D, st, u, v, closed, out):
+    """Write route u's tasks into ``out`` in the orientation flying shorter from start v."""
+    n = st.n[u]
+    a, z = st.R[u, 1], st.R[u, n]
+    fwd = D[v, a] + st.pre[u, n] - st.pre[u, 1] + (D[z, v] if closed else 0.0)
+    bwd = D[v, z] + st.rpre[u, n] - st.rpre[u, 1] + (D[a, v] if closed else 0.0)
+    for m in range(n):
+        out[m] = st.R[u, n - m] if bwd < fwd else st.R[u, 1 + m]
+
+
+@njit(cache=True)
+def _route_swap(D, st, closed, alpha, buf):
+    """Give two random vehicles each other's tasks, each flown in its shorter orientation.
+
+    Which vehicle serves which region is decided early and then defended by every other
+    move: exchanging two clusters between vehicles task by task passes through much worse
+    plans (r13 of the benchmark sat 0.8 % above its best known for that).  Returns False
+    when both routes are empty.
+    """
+    K = st.L.shape[0]
+    if K < 2:
+        return False
+    r1 = np.random.randint(K)
+    r2 = np.random.randint(K - 1)
+    r2 += r2 >= r1
+    n1, n2 = st.n[r1], st.n[r2]
+    if n1 + n2 == 0:
+        return False
+    if n1 > 0:
+        _oriented(D, st, r1, r2, closed, buf)
+    if n2 > 0:
+        _oriented(D, st, r2, r1, closed, buf[n1:])
+    st.R[r2, 1:n1 + 1] = buf[:n1]
+    st.R[r1, 1:n2 + 1] = buf[n1:n1 + n2]
+    st.n[r1], st.n[r2] = n2, n1
+    rebuild(D, st, r1, closed)
+    rebuild(D, st, r2, closed)
+    refresh(st, alpha)
+    return True
+
+
+@njit(cache=True)
+def _ruin_route(D, st, closed, removed, mark):
+    """Remove every task of one route (the shortest half of the time); returns the count.
+
+    Plans differing in the number of vehicles used lie in different basins: emptying a
+    route by single moves passes through plans that are all worse.  Does nothing (returns
+    0) when fewer than two routes have tasks.
+    """
+    K = st.L.shape[0]
+    used = 0
+    r = -1
+    for k in range(K):
+        if st.n[k] > 0:
+            used += 1
+            if r < 0 or st.L[k] < st.L[r]:
+                r = k
+    if used < 2:
+        return 0
+    if np.random.random() < 0.5:
+        pick = np.random.randint(used)
+        for k in range(K):
+            if st.n[k] > 0:
+                if pick == 0:
+                    r = k
+                    break
+                pick -= 1
+    return _remove_string(D, st, r, st.R[r, 1], st.n[r], closed, removed, mark, 0)
+
+
+@njit(cache=True)
+def _ruin_recreate(D, st, nl, closed, alpha, max_remove, max_string, block_p, swap_p,
+                   route_p, removed, mark, ruined):
     """Remove strings of tasks around a random task, reinsert them greedily by J.
 
-    With probability ``block_p`` the iteration is a :func:`_block_move` instead.
+    With probability ``block_p`` the iteration is a :func:`_block_move` instead, with
+    ``swap_p`` a :func:`_route_swap`; with ``route_p`` the ruin empties a whole route
+    (:func:`_ruin_route`).
 
     Up to ``max_remove`` tasks are removed as strings of at most ``max_string`` consecutive
     tasks, at most one string per route, taken around the random task and its nearest
     neighbours.  They are reinserted one by one (in random order, or farthest from every
-    start first) at the position giving the best (J, makespan, total), each position being
-    skipped with probability 0.01 ("blinks"), which diversifies the reinsertion.
+    start first) at the position giving the best (J, makespan, total) among the head and
+    end of every route and the positions next to the task's nearest neighbours, each
+    position being skipped with probability 0.01 ("blinks"), which diversifies the
+    reinsertion.
     """
     K = st.L.shape[0]
     M = D.shape[0]
@@ -227,11 +311,16 @@ def _ruin_recreate(D, st, nl, closed, alpha, max_remove, max_string, block_p, re
     t0 = np.random.randint(K, M)
     ruined[:] = 0
     cnt = 0
-    if np.random.random() < block_p and _block_move(D, st, closed, alpha, 3 * max_string,
-                                                    removed):
+    roll = np.random.random()
+    if roll < block_p and _block_move(D, st, closed, alpha, 3 * max_string, removed):
         return
+    roll -= block_p
+    if 0.0 <= roll < swap_p and _route_swap(D, st, closed, alpha, removed):
+        return
+    if swap_p <= roll < swap_p + route_p:
+        cnt = _ruin_route(D, st, closed, removed, mark)
     for h in range(-1, nl.shape[1]):
-        if cnt >= target:
+        if cnt >= target or cnt > 0 and h < 0:
             break
         u = t0 if h < 0 else nl[t0, h]
         if mark[u] == 1:
@@ -262,16 +351,26 @@ def _ruin_recreate(D, st, nl, closed, alpha, max_remove, max_string, block_p, re
         bm = 0.0
         bt = 0.0
         sc = snapshot(st, alpha)
-        for k in range(K):
-            for q in range(st.n[k] + 1):
-                if bk >= 0 and np.random.random() < 0.01:
+        # granular: the head and the end of every route and both sides of every neighbour
+        # still in a route (all positions cost twice the time per iteration, and in the
+        # same time gave worse plans)
+        for h in range(-2 * K, 2 * nl.shape[1]):
+            if h < 0:
+                k = (h + 2 * K) >> 1
+                q = 0 if h & 1 else st.n[k]
+            else:
+                u = nl[t, h >> 1]
+                if mark[u] == 1:
                     continue
-                x = st.R[k, q]
-                y = st.R[k, q + 1] if q < st.n[k] else (k if closed else -1)
-                c = D[x, t] + (D[t, y] - D[x, y] if y >= 0 else 0.0)
-                J, ms, tt = score(sc, st.L, k, st.L[k] + c, -1, 0.0)
-                if bk < 0 or better(J, ms, tt, bJ, bm, bt):
-                    bk, bq, bJ, bm, bt = k, q, J, ms, tt
+                k, q = st.rof[u], st.pos[u] - (h & 1)
+            if bk >= 0 and np.random.random() < 0.01:
+                continue
+            x = st.R[k, q]
+            y = st.R[k, q + 1] if q < st.n[k] else (k if closed else -1)
+            c = D[x, t] + (D[t, y] - D[x, y] if y >= 0 else 0.0)
+            J, ms, tt = score(sc, st.L, k, st.L[k] + c, -1, 0.0)
+            if bk < 0 or better(J, ms, tt, bJ, bm, bt):
+                bk, bq, bJ, bm, bt = k, q, J, ms, tt
         for p in range(st.n[bk], bq, -1):
             st.R[bk, p + 1] = st.R[bk, p]
         st.R[bk, bq + 1] = t
@@ -290,8 +389,8 @@ def _copy_routes(src_R, src_n, dst_R, dst_n):
 
 @njit(cache=True)
 def _ils_batch(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts, n_iter, temp,
-               polish, max_remove, max_string, block_p, cur_R, cur_n, cur_obj, best_R, best_n,
-               best_obj):
+               polish, max_remove, max_string, block_p, swap_p, route_p, cur_R, cur_n,
+               cur_obj, best_R, best_n, best_obj):
     """``n_iter`` iterations of ruin-and-recreate with SA acceptance at ``temp``.
 
     The exchange descent (the costly part) polishes only the promising candidates: those
@@ -305,8 +404,8 @@ def _ils_batch(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts, n_iter, t
     ruined = np.zeros(K, np.int64)
     accepted = 0
     for _ in range(n_iter):
-        _ruin_recreate(D, st, nl, closed, alpha, max_remove, max_string, block_p, removed,
-                       mark, ruined)
+        _ruin_recreate(D, st, nl, closed, alpha, max_remove, max_string, block_p, swap_p,
+                       route_p, removed, mark, ruined)
         if st.obj[0] <= best_obj[0] * (1.0 + polish):
             descent(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts)
         o = st.obj
@@ -344,8 +443,8 @@ def _iterated_local_search(D: np.ndarray, st: RouteState, nl: np.ndarray, alpha:
     start_J = float(st.obj[0])
     t_hot = TEMPERATURE * max(start_J, 1e-12) / N
     t_cold = t_hot / 100.0
-    max_remove = min(N, max(5, min(30, N // 3)))
-    max_string = 10
+    max_remove = min(N, max(5, min(MAX_REMOVE, N // 3)))
+    max_string = MAX_STRING
     t0 = time.perf_counter()
     # long runs are split in annealing cycles of about CYCLE_S seconds, each restarting
     # from the best plan: a longer limit then (statistically) never ends worse than a
@@ -379,8 +478,8 @@ def _iterated_local_search(D: np.ndarray, st: RouteState, nl: np.ndarray, alpha:
         temp = t_hot * (t_cold / t_hot) ** frac
         tb = time.perf_counter()
         accepted += _ils_batch(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts, batch,
-                               temp, POLISH, max_remove, max_string, BLOCK_MOVE, cur_R, cur_n,
-                               cur_obj,
+                               temp, POLISH, max_remove, max_string, BLOCK_MOVE, ROUTE_SWAP,
+                               ROUTE_RUIN, cur_R, cur_n, cur_obj,
                                best_R, best_n, best_obj)
         iters += batch
         if deadline is not None:
