@@ -13,8 +13,10 @@ Sections (all measured side by side in one run, markdown tables on stdout):
   Stage A + B alone as the reference measured in the same run.
 
 ``--long SECONDS`` instead runs exchange (seed 1, the timed runs use seed 0) and OR-Tools
-GLS for SECONDS each on every random instance and records the best J found so far in the
-best-known file (every random-section run also records its own results there).
+GLS (``--solvers`` picks one or both) for SECONDS each on every random instance and records
+the best J found so far in the best-known file (every random-section run also records its
+own results there).  The file is merged on every save, so long runs may share it, one per
+core (e.g. ``--instances 0-9`` and ``--instances 10-19``).
 
 Usage::
 
@@ -23,6 +25,7 @@ Usage::
     python benchmarks/bench_planner.py --sections random --instances 0-4
     python benchmarks/bench_planner.py --sections random --no-ortools   # exchange only
     python benchmarks/bench_planner.py --long 120         # best-known generation
+    python benchmarks/bench_planner.py --long 120 --solvers ortools --instances 0-9
 """
 
 from __future__ import annotations
