@@ -59,6 +59,9 @@ ROUTE_SWAP = 0.05
 MAX_REMOVE = 30
 #: Length of one removed string at most (block moves: three times as long).
 MAX_STRING = 10
+#: Probability that the recreate skips a position ("blinks" of SISR).
+BLINK = 0.01
+_LOG_1M_BLINK = np.log(1.0 - BLINK)
 _MOVE_NAMES = ("relocate", "swap", "two_opt", "cross", "kl")
 
 
@@ -302,7 +305,7 @@ def _ruin_recreate(D, st, nl, closed, alpha, max_remove, max_string, block_p, sw
     neighbours.  They are reinserted one by one (in random order, or farthest from every
     start first) at the position giving the best (J, makespan, total) among the head and
     end of every route and the positions next to the task's nearest neighbours, each
-    position being skipped with probability 0.01 ("blinks"), which diversifies the
+    position being skipped with probability ``BLINK`` ("blinks"), which diversifies the
     reinsertion.
     """
     K = st.L.shape[0]
@@ -343,6 +346,7 @@ def _ruin_recreate(D, st, nl, closed, alpha, max_remove, max_string, block_p, sw
                 v = min(v, D[k, todo[m]])
             far[m] = -v
         todo = todo[np.argsort(far)]
+    skip = int(np.log(1.0 - np.random.random()) / _LOG_1M_BLINK)
     for m in range(cnt):
         t = todo[m]
         bk = -1
@@ -363,8 +367,13 @@ def _ruin_recreate(D, st, nl, closed, alpha, max_remove, max_string, block_p, sw
                 if mark[u] == 1:
                     continue
                 k, q = st.rof[u], st.pos[u] - (h & 1)
-            if bk >= 0 and np.random.random() < 0.01:
-                continue
+            if bk >= 0:
+                skip -= 1
+                if skip < 0:
+                    # a blink; the gap to the next one is geometric (one draw per blink,
+                    # not one per position: the draws were a third of the recreate's time)
+                    skip = int(np.log(1.0 - np.random.random()) / _LOG_1M_BLINK)
+                    continue
             x = st.R[k, q]
             y = st.R[k, q + 1] if q < st.n[k] else (k if closed else -1)
             c = D[x, t] + (D[t, y] - D[x, y] if y >= 0 else 0.0)
