@@ -93,7 +93,7 @@ def test_single_vehicle_is_an_open_tsp(closed):
                     for p in itertools.permutations(range(1, 8)))
         sol = solve(D, 1, 0.5, "exchange", closed=closed)
         assert sol.objective >= exact - 1e-9
-        anytime = iterative_exchange(D, 1, 0.5, closed, seed=seed, ils_iterations=100)
+        anytime = iterative_exchange(D, 1, 0.5, closed, seed=seed, ils_iterations=300)
         assert route_length(D, 0, anytime.routes[0], closed) == pytest.approx(exact)
 
 

@@ -164,21 +164,15 @@ def _remove_string(D, st, r, u, length, closed, removed, mark, cnt):
 
 
 @njit(cache=True)
-def _block_move(D, st, closed, alpha, max_len, buf):
-    """Move a random string (2 to ``max_len`` tasks) of a route, kept in order, to another.
+def _move_string(D, st, closed, alpha, r, max_len, only, buf):
+    """Move a random string (2 to ``max_len`` tasks) of route r, in order or reversed, to
+    the best (J, makespan, total) position of another route (of route ``only`` if >= 0).
 
-    The source is the longest route half of the time, else a random one; the string goes to
-    the position and orientation of the best (J, makespan, total).  Task by task the
-    recreate cannot see that a group of tasks shares one detour into another route's
-    region, so it never moves a cluster off a critical route (r15 and r17 of the benchmark
-    stayed 2 to 4 % above their best known for that): this move does.
-    Returns False (nothing done) when the source route has fewer than two tasks.
+    Returns the target route, or -1 (nothing done) when route r has fewer than two tasks.
     """
     K = st.L.shape[0]
-    # half of the moves leave the longest route (the makespan term), half a random one
-    r = st.topi[0] if np.random.random() < 0.5 else np.random.randint(K)
-    if st.n[r] < 2 or K < 2:
-        return False
+    if st.n[r] < 2 or r == only:
+        return -1
     length = np.random.randint(2, min(max_len, st.n[r]) + 1)
     s = np.random.randint(1, st.n[r] - length + 2)
     e = s + length - 1
@@ -199,7 +193,7 @@ def _block_move(D, st, closed, alpha, max_len, buf):
     bm = 0.0
     bt = 0.0
     for k in range(K):
-        if k == r:
+        if k == r or only >= 0 and k != only:
             continue
         for q in range(st.n[k] + 1):
             x = st.R[k, q]
@@ -217,6 +211,32 @@ def _block_move(D, st, closed, alpha, max_len, buf):
     st.n[bk] += length
     rebuild(D, st, bk, closed)
     refresh(st, alpha)
+    return bk
+
+
+@njit(cache=True)
+def _block_move(D, st, closed, alpha, max_len, buf):
+    """Move a string of tasks of one route into another (:func:`_move_string`).
+
+    The source is the longest route half of the time, else a random one.  Task by task the
+    recreate cannot see that a group of tasks shares one detour into another route's
+    region, so it never moves a cluster off a critical route (r15 and r17 of the benchmark
+    stayed 2 to 4 % above their best known for that): this move does.  When it leaves the
+    longest route, half of the time a string of the then longest route follows it into the
+    same target: with two critical routes, moving a string off one alone gains nothing
+    (r07 kept three routes of 11.3, 9.9 and 11.1 km where the best plan flies five).
+    Returns False (nothing done) when the source route has fewer than two tasks.
+    """
+    K = st.L.shape[0]
+    if K < 2:
+        return False
+    longest = np.random.random() < 0.5
+    k = _move_string(D, st, closed, alpha, st.topi[0] if longest else np.random.randint(K),
+                     max_len, -1, buf)
+    if k < 0:
+        return False
+    if longest and np.random.random() < 0.5:
+        _move_string(D, st, closed, alpha, st.topi[0], max_len, k, buf)
     return True
 
 
@@ -320,7 +340,8 @@ def _ruin_recreate(D, st, nl, closed, alpha, max_remove, max_string, block_p, sw
     roll -= block_p
     if 0.0 <= roll < swap_p and _route_swap(D, st, closed, alpha, removed):
         return
-    if swap_p <= roll < swap_p + route_p:
+    roll -= swap_p
+    if 0.0 <= roll < route_p:
         cnt = _ruin_route(D, st, closed, removed, mark)
     for h in range(-1, nl.shape[1]):
         if cnt >= target or cnt > 0 and h < 0:
@@ -398,8 +419,8 @@ def _copy_routes(src_R, src_n, dst_R, dst_n):
 
 @njit(cache=True)
 def _ils_batch(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts, n_iter, temp,
-               polish, max_remove, max_string, block_p, swap_p, route_p, cur_R, cur_n,
-               cur_obj, best_R, best_n, best_obj):
+               polish, max_remove, max_string, block_p, swap_p, route_p, cur_R,
+               cur_n, cur_obj, best_R, best_n, best_obj):
     """``n_iter`` iterations of ruin-and-recreate with SA acceptance at ``temp``.
 
     The exchange descent (the costly part) polishes only the promising candidates: those
