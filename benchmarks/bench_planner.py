@@ -260,6 +260,7 @@ def section_long(ids: list[int], seconds: float, solvers: list[str]) -> list[str
     instance, so runs of different solvers may go on side by side (one per core).
     """
     label = {"exchange": "exchange (seed 1)", "ortools": "OR-Tools GLS"}
+    source = {"exchange": "exchange seed 1", "ortools": "ortools"}  # as in the best-known file
     out = ["| instance | " + " | ".join(label[s] for s in solvers) + " | best known |",
            "|---|" + "---|" * len(solvers) + "---|"]
     with Progress(len(ids), "long") as bar:
@@ -268,8 +269,7 @@ def section_long(ids: list[int], seconds: float, solvers: list[str]) -> list[str
             js = [solve(D, K, 0.5, s, seed=1, time_limit=seconds).objective for s in solvers]
             best = {}
             for J, s in zip(js, solvers):
-                record_best(best, name, J, f"{label[s].replace('(', '').replace(')', '')} "
-                                           f"{seconds:g}s")
+                record_best(best, name, J, f"{source[s]} {seconds:g}s")
             save_best(best)
             bk = load_best()[name]
             out.append(f"| {name} | " + " | ".join(f"{J:.1f}" for J in js)

@@ -16,8 +16,9 @@ Registered methods:
     blinks at the positions next to their nearest neighbours), with shares of the
     iterations moving a whole string (of the longest route half of the time) into another
     route instead (``BLOCK_MOVE``), swapping two vehicles' task sequences (``ROUTE_SWAP``)
-    or emptying a whole route (``ROUTE_RUIN``), simulated-annealing acceptance, the same exchange descent on every candidate that matches or beats the best
-    plan, keeping the best plan, which is therefore never worse than the plain local optimum.
+    or emptying a whole route (``ROUTE_RUIN``), simulated-annealing acceptance, the same
+    exchange descent on every candidate that matches or beats the best plan, keeping the
+    best plan, which is therefore never worse than the plain local optimum.
 
 Without a time limit the result is deterministic; with one it is deterministic for a given
 seed and number of ILS iterations (the iterations that fit in the time vary with load).
@@ -32,7 +33,7 @@ import numpy as np
 from numba import njit
 
 from . import PlannerResult, register
-from .moves import (RouteState, _nn_order, _two_opt_nodes, better, descent, load_routes,
+from .moves import (RouteState, _insert, _nn_order, _two_opt_nodes, better, descent, load_routes,
                     make_state, neighbour_lists, rebuild, refresh, score, snapshot,
                     state_routes, zero_diagonal)
 
@@ -145,6 +146,15 @@ def _seed(seed):
 
 
 @njit(cache=True)
+def _cut(D, st, r, s, length, closed):
+    """Delete positions s .. s + length - 1 of route r and rebuild it."""
+    for m in range(s, st.n[r] - length + 1):
+        st.R[r, m] = st.R[r, m + length]
+    st.n[r] -= length
+    rebuild(D, st, r, closed)
+
+
+@njit(cache=True)
 def _remove_string(D, st, r, u, length, closed, removed, mark, cnt):
     """Remove ``length`` consecutive tasks of route r including task u (random offset)."""
     pu = st.pos[u]
@@ -156,10 +166,7 @@ def _remove_string(D, st, r, u, length, closed, removed, mark, cnt):
         removed[cnt] = v
         cnt += 1
         mark[v] = 1
-    for m in range(s, st.n[r] - length + 1):
-        st.R[r, m] = st.R[r, m + length]
-    st.n[r] -= length
-    rebuild(D, st, r, closed)
+    _cut(D, st, r, s, length, closed)
     return cnt
 
 
@@ -179,10 +186,7 @@ def _move_string(D, st, closed, alpha, r, max_len, only, buf):
     fwd = st.pre[r, e] - st.pre[r, s]
     bwd = st.rpre[r, e] - st.rpre[r, s]
     buf[:length] = st.R[r, s:e + 1]
-    for m in range(s, st.n[r] - length + 1):
-        st.R[r, m] = st.R[r, m + length]
-    st.n[r] -= length
-    rebuild(D, st, r, closed)
+    _cut(D, st, r, s, length, closed)
     refresh(st, alpha)
     a, z = buf[0], buf[length - 1]
     sc = snapshot(st, alpha)
@@ -343,18 +347,19 @@ def _ruin_recreate(D, st, nl, closed, alpha, max_remove, max_string, block_p, sw
     roll -= swap_p
     if 0.0 <= roll < route_p:
         cnt = _ruin_route(D, st, closed, removed, mark)
-    for h in range(-1, nl.shape[1]):
-        if cnt >= target or cnt > 0 and h < 0:
-            break
-        u = t0 if h < 0 else nl[t0, h]
-        if mark[u] == 1:
-            continue
-        r = st.rof[u]
-        if ruined[r] == 1:
-            continue
-        length = np.random.randint(1, min(max_string, st.n[r], target - cnt) + 1)
-        cnt = _remove_string(D, st, r, u, length, closed, removed, mark, cnt)
-        ruined[r] = 1
+    if cnt == 0:
+        for h in range(-1, nl.shape[1]):
+            u = t0 if h < 0 else nl[t0, h]
+            if mark[u] == 1:
+                continue
+            r = st.rof[u]
+            if ruined[r] == 1:
+                continue
+            length = np.random.randint(1, min(max_string, st.n[r], target - cnt) + 1)
+            cnt = _remove_string(D, st, r, u, length, closed, removed, mark, cnt)
+            ruined[r] = 1
+            if cnt >= target:
+                break
     refresh(st, alpha)
     todo = removed[:cnt]
     if np.random.random() < 0.5:
@@ -401,10 +406,7 @@ def _ruin_recreate(D, st, nl, closed, alpha, max_remove, max_string, block_p, sw
             J, ms, tt = score(sc, st.L, k, st.L[k] + c, -1, 0.0)
             if bk < 0 or better(J, ms, tt, bJ, bm, bt):
                 bk, bq, bJ, bm, bt = k, q, J, ms, tt
-        for p in range(st.n[bk], bq, -1):
-            st.R[bk, p + 1] = st.R[bk, p]
-        st.R[bk, bq + 1] = t
-        st.n[bk] += 1
+        _insert(st, bk, bq + 1, t)
         mark[t] = 0
         rebuild(D, st, bk, closed)
         refresh(st, alpha)
