@@ -33,9 +33,9 @@ import numpy as np
 from numba import njit
 
 from . import PlannerResult, register
-from .moves import (RouteState, _insert, _nn_order, _two_opt_nodes, better, descent, load_routes,
-                    make_state, neighbour_lists, rebuild, refresh, score, snapshot,
-                    state_routes, zero_diagonal)
+from .moves import (RouteState, _insert, _nn_order, _two_opt_nodes, better, descent, hot_njit,
+                    load_routes, make_state, neighbour_lists, rebuild, refresh, score,
+                    snapshot, state_routes, zero_diagonal)
 
 #: Sweeps of the five neighbourhoods at most (I_max of Algorithm 1).
 MAX_SWEEPS = 1000
@@ -145,7 +145,7 @@ def _seed(seed):
     np.random.seed(seed)
 
 
-@njit(cache=True)
+@hot_njit
 def _cut(D, st, r, s, length, closed):
     """Delete positions s .. s + length - 1 of route r and rebuild it."""
     for m in range(s, st.n[r] - length + 1):
@@ -154,7 +154,7 @@ def _cut(D, st, r, s, length, closed):
     rebuild(D, st, r, closed)
 
 
-@njit(cache=True)
+@hot_njit
 def _remove_string(D, st, r, u, length, closed, removed, mark, cnt):
     """Remove ``length`` consecutive tasks of route r including task u (random offset)."""
     pu = st.pos[u]
@@ -170,7 +170,7 @@ def _remove_string(D, st, r, u, length, closed, removed, mark, cnt):
     return cnt
 
 
-@njit(cache=True)
+@hot_njit
 def _move_string(D, st, closed, alpha, r, max_len, only, buf):
     """Move a random string (2 to ``max_len`` tasks) of route r, in order or reversed, to
     the best (J, makespan, total) position of another route (of route ``only`` if >= 0).
@@ -185,7 +185,8 @@ def _move_string(D, st, closed, alpha, r, max_len, only, buf):
     e = s + length - 1
     fwd = st.pre[r, e] - st.pre[r, s]
     bwd = st.rpre[r, e] - st.rpre[r, s]
-    buf[:length] = st.R[r, s:e + 1]
+    for m in range(length):
+        buf[m] = st.R[r, s + m]
     _cut(D, st, r, s, length, closed)
     refresh(st, alpha)
     a, z = buf[0], buf[length - 1]
@@ -218,7 +219,7 @@ def _move_string(D, st, closed, alpha, r, max_len, only, buf):
     return bk
 
 
-@njit(cache=True)
+@hot_njit
 def _block_move(D, st, closed, alpha, max_len, buf):
     """Move a string of tasks of one route into another (:func:`_move_string`).
 
@@ -244,18 +245,18 @@ def _block_move(D, st, closed, alpha, max_len, buf):
     return True
 
 
-@njit(cache=True)
-def _oriented(D, st, u, v, closed, out):
-    """Write route u's tasks into ``out`` in the orientation flying shorter from start v."""
+@hot_njit
+def _oriented(D, st, u, v, closed, out, at):
+    """Write route u's tasks into ``out[at:]`` in the orientation flying shorter from start v."""
     n = st.n[u]
     a, z = st.R[u, 1], st.R[u, n]
     fwd = D[v, a] + st.pre[u, n] - st.pre[u, 1] + (D[z, v] if closed else 0.0)
     bwd = D[v, z] + st.rpre[u, n] - st.rpre[u, 1] + (D[a, v] if closed else 0.0)
     for m in range(n):
-        out[m] = st.R[u, n - m] if bwd < fwd else st.R[u, 1 + m]
+        out[at + m] = st.R[u, n - m] if bwd < fwd else st.R[u, 1 + m]
 
 
-@njit(cache=True)
+@hot_njit
 def _route_swap(D, st, closed, alpha, buf):
     """Give two random vehicles each other's tasks, each flown in its shorter orientation.
 
@@ -274,11 +275,13 @@ def _route_swap(D, st, closed, alpha, buf):
     if n1 + n2 == 0:
         return False
     if n1 > 0:
-        _oriented(D, st, r1, r2, closed, buf)
+        _oriented(D, st, r1, r2, closed, buf, 0)
     if n2 > 0:
-        _oriented(D, st, r2, r1, closed, buf[n1:])
-    st.R[r2, 1:n1 + 1] = buf[:n1]
-    st.R[r1, 1:n2 + 1] = buf[n1:n1 + n2]
+        _oriented(D, st, r2, r1, closed, buf, n1)
+    for m in range(n1):
+        st.R[r2, 1 + m] = buf[m]
+    for m in range(n2):
+        st.R[r1, 1 + m] = buf[n1 + m]
     st.n[r1], st.n[r2] = n2, n1
     rebuild(D, st, r1, closed)
     rebuild(D, st, r2, closed)
@@ -286,7 +289,7 @@ def _route_swap(D, st, closed, alpha, buf):
     return True
 
 
-@njit(cache=True)
+@hot_njit
 def _ruin_route(D, st, closed, removed, mark):
     """Remove every task of one route (the shortest half of the time); returns the count.
 
@@ -315,9 +318,9 @@ def _ruin_route(D, st, closed, removed, mark):
     return _remove_string(D, st, r, st.R[r, 1], st.n[r], closed, removed, mark, 0)
 
 
-@njit(cache=True)
+@hot_njit
 def _ruin_recreate(D, st, nl, closed, alpha, max_remove, max_string, block_p, swap_p,
-                   route_p, removed, mark, ruined):
+                   route_p, removed, mark, ruined, far):
     """Remove strings of tasks around a random task, reinsert them greedily by J.
 
     With probability ``block_p`` the iteration is a :func:`_block_move` instead, with
@@ -365,13 +368,21 @@ def _ruin_recreate(D, st, nl, closed, alpha, max_remove, max_string, block_p, sw
     if np.random.random() < 0.5:
         np.random.shuffle(todo)
     else:
-        far = np.empty(cnt)
+        # farthest from every start first (insertion sort: cnt <= MAX_REMOVE)
         for m in range(cnt):
             v = np.inf
             for k in range(K):
                 v = min(v, D[k, todo[m]])
-            far[m] = -v
-        todo = todo[np.argsort(far)]
+            far[m] = v
+        for m in range(1, cnt):
+            t, v = todo[m], far[m]
+            p = m - 1
+            while p >= 0 and far[p] < v:
+                todo[p + 1] = todo[p]
+                far[p + 1] = far[p]
+                p -= 1
+            todo[p + 1] = t
+            far[p + 1] = v
     skip = int(np.log(1.0 - np.random.random()) / _LOG_1M_BLINK)
     for m in range(cnt):
         t = todo[m]
@@ -419,6 +430,30 @@ def _copy_routes(src_R, src_n, dst_R, dst_n):
         dst_R[k, :src_n[k] + 1] = src_R[k, :src_n[k] + 1]
 
 
+@hot_njit
+def _sync_changed(D, st, closed, alpha, cur_R, cur_n, accept):
+    """Make the current plan and the state agree again on the routes changed since the
+    last sync: copy them into the current plan (``accept``) or restore them from it.
+
+    An iteration touches a few routes; restoring all K of them on every rejected
+    candidate was 3 to 4 % of the ILS time (N = 74 to 200, K = 6 to 8).
+    """
+    for k in range(st.L.shape[0]):
+        if st.changed[k]:
+            if accept:
+                cur_n[k] = st.n[k]
+                for m in range(1, st.n[k] + 1):
+                    cur_R[k, m] = st.R[k, m]
+            else:
+                st.n[k] = cur_n[k]
+                for m in range(1, cur_n[k] + 1):
+                    st.R[k, m] = cur_R[k, m]
+                rebuild(D, st, k, closed)
+            st.changed[k] = False
+    if not accept:
+        refresh(st, alpha)
+
+
 @njit(cache=True)
 def _ils_batch(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts, n_iter, temp,
                polish, max_remove, max_string, block_p, swap_p, route_p, cur_R,
@@ -434,26 +469,24 @@ def _ils_batch(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts, n_iter, t
     removed = np.empty(M, np.int64)
     mark = np.zeros(M, np.int64)
     ruined = np.zeros(K, np.int64)
+    far = np.empty(M)
     accepted = 0
     for _ in range(n_iter):
         _ruin_recreate(D, st, nl, closed, alpha, max_remove, max_string, block_p, swap_p,
-                       route_p, removed, mark, ruined)
+                       route_p, removed, mark, ruined, far)
         if st.obj[0] <= best_obj[0] * (1.0 + polish):
             descent(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts)
         o = st.obj
         if (better(o[0], o[1], o[2], cur_obj[0], cur_obj[1], cur_obj[2])
                 or o[0] < cur_obj[0] - temp * np.log(np.random.random())):
             accepted += 1
-            _copy_routes(st.R, st.n, cur_R, cur_n)
+            _sync_changed(D, st, closed, alpha, cur_R, cur_n, True)
             cur_obj[:] = o
             if better(o[0], o[1], o[2], best_obj[0], best_obj[1], best_obj[2]):
                 _copy_routes(st.R, st.n, best_R, best_n)
                 best_obj[:] = o
         else:
-            _copy_routes(cur_R, cur_n, st.R, st.n)
-            for k in range(K):
-                rebuild(D, st, k, closed)
-            refresh(st, alpha)
+            _sync_changed(D, st, closed, alpha, cur_R, cur_n, False)
     return accepted
 
 
@@ -472,6 +505,7 @@ def _iterated_local_search(D: np.ndarray, st: RouteState, nl: np.ndarray, alpha:
     _seed(seed)
     cur_R, cur_n, cur_obj = st.R.copy(), st.n.copy(), st.obj.copy()
     best_R, best_n, best_obj = st.R.copy(), st.n.copy(), st.obj.copy()
+    st.changed[:] = False
     start_J = float(st.obj[0])
     t_hot = TEMPERATURE * max(start_J, 1e-12) / N
     t_cold = t_hot / 100.0
@@ -501,6 +535,7 @@ def _iterated_local_search(D: np.ndarray, st: RouteState, nl: np.ndarray, alpha:
                 for k in range(K):
                     rebuild(D, st, k, closed)
                 refresh(st, alpha)
+                st.changed[:] = False
             frac -= cycle
         if max_iterations is not None:
             if iters >= max_iterations:

@@ -33,6 +33,11 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+#: numba's njit without reference counting, for the hot functions that allocate nothing
+#: (numba refuses to compile an allocation in them).  A compiled function otherwise
+#: increments and decrements, atomically, the count of every array it is passed, on each
+#: call: with the route state's 15 arrays that was 30 % of the ILS time (perf, N = 161).
+hot_njit = njit(cache=True, _nrt=False)
 _EPS = 1e-9          # relative tolerance of the acceptance rule, as objective.better
 _INF = np.inf
 
@@ -48,6 +53,7 @@ class RouteState(NamedTuple):
     rof: np.ndarray      # (M,) int64
     pos: np.ndarray      # (M,) int64
     dirty: np.ndarray    # (K,) bool: route changed since its insertion table was built
+    changed: np.ndarray  # (K,) bool: route rebuilt since the caller last cleared it
     obj: np.ndarray      # (3,) float64: J, makespan, total
     topi: np.ndarray     # (3,) int64: the three longest routes (-1 when K < 3)
     topv: np.ndarray     # (3,) float64
@@ -92,7 +98,7 @@ def better(j1, m1, t1, j2, m2, t2):
     return t1 < t2 - tol
 
 
-@njit(cache=True)
+@hot_njit
 def rebuild(D, st, k, closed):
     """Recompute prefix lengths, positions and the length of route k (O(n_k))."""
     s = 0.0
@@ -112,9 +118,10 @@ def rebuild(D, st, k, closed):
         s += D[st.R[k, st.n[k]], k]
     st.L[k] = s
     st.dirty[k] = True
+    st.changed[k] = True
 
 
-@njit(cache=True)
+@hot_njit
 def refresh(st, alpha):
     """Recompute (J, makespan, total) and the three longest routes from ``L`` (O(K))."""
     K = st.L.shape[0]
@@ -139,7 +146,7 @@ def refresh(st, alpha):
     st.obj[2] = tot
 
 
-@njit(cache=True)
+@hot_njit
 def snapshot(st, alpha):
     """Scalars :func:`score` needs: (alpha, total, (route, length) of the 3 longest)."""
     return (alpha, st.obj[2], st.topi[0], st.topv[0], st.topi[1], st.topv[1],
@@ -172,7 +179,7 @@ def score(sc, L, i, Li, j, Lj):
     return alpha * tot + (1.0 - alpha) * m, m, tot
 
 
-@njit(cache=True)
+@hot_njit
 def _remove(st, k, p):
     """Remove position p of route k (arrays only; call rebuild after)."""
     for m in range(p, st.n[k]):
@@ -180,7 +187,7 @@ def _remove(st, k, p):
     st.n[k] -= 1
 
 
-@njit(cache=True)
+@hot_njit
 def _insert(st, k, q, t):
     """Insert task t at position q of route k (arrays only; call rebuild after)."""
     for m in range(st.n[k], q - 1, -1):
@@ -195,7 +202,7 @@ def _ins_cost(D, t, x, y):
     return D[x, t] + _dd(D, t, y) - _dd(D, x, y)
 
 
-@njit(cache=True)
+@hot_njit
 def _best_insertion(D, R, n, k, t, closed):
     """Cheapest position of task t in route k: (added length, node after which)."""
     best = _INF
@@ -213,7 +220,7 @@ def _best_insertion(D, R, n, k, t, closed):
 # Move kinds: new lengths (O(1)) and application
 # --------------------------------------------------------------------------------------
 
-@njit(cache=True)
+@hot_njit
 def relocate_lengths(D, R, n, L, rof, pos, closed, t, x):
     """Relocate task t to just after node x (any route, x != t).
 
@@ -234,7 +241,7 @@ def relocate_lengths(D, R, n, L, rof, pos, closed, t, x):
     return i, Li, j, L[j] + _ins_cost(D, t, x, y)
 
 
-@njit(cache=True)
+@hot_njit
 def relocate_apply(D, st, closed, alpha, t, x):
     """Apply :func:`relocate_lengths` (t goes right after x)."""
     i = st.rof[t]
@@ -251,7 +258,7 @@ def relocate_apply(D, st, closed, alpha, t, x):
     refresh(st, alpha)
 
 
-@njit(cache=True)
+@hot_njit
 def build_insertion_table(D, st, k, closed):
     """Three cheapest insertion positions of every task into route k (for swap*)."""
     K = st.L.shape[0]
@@ -293,7 +300,7 @@ def build_insertion_table(D, st, k, closed):
     st.dirty[k] = False
 
 
-@njit(cache=True)
+@hot_njit
 def _swap_side(D, R, n, L, rof, pos, insc, insx, closed, out, inn):
     """New length of out's route when out leaves and inn enters at its cheapest position.
 
@@ -321,7 +328,7 @@ def _swap_side(D, R, n, L, rof, pos, insc, insx, closed, out, inn):
     return base + best, bx
 
 
-@njit(cache=True)
+@hot_njit
 def swap_lengths(D, R, n, L, rof, pos, insc, insx, closed, ta, tb):
     """Swap tasks ta, tb of different routes, each reinserted at its cheapest position.
 
@@ -333,7 +340,7 @@ def swap_lengths(D, R, n, L, rof, pos, insc, insx, closed, ta, tb):
     return rof[ta], Li, xi, rof[tb], Lj, xj
 
 
-@njit(cache=True)
+@hot_njit
 def swap_apply(D, st, closed, alpha, ta, tb, xi, xj):
     """Apply a swap found by :func:`swap_lengths` (tb after xi in ta's route, and v.v.)."""
     i = st.rof[ta]
@@ -355,7 +362,7 @@ def swap_apply(D, st, closed, alpha, ta, tb, xi, xj):
     refresh(st, alpha)
 
 
-@njit(cache=True)
+@hot_njit
 def two_opt_length(D, R, n, pre, rpre, L, closed, k, p, q):
     """New length of route k after reversing positions p..q (1 <= p < q <= n_k)."""
     a = R[k, p - 1]
@@ -366,7 +373,7 @@ def two_opt_length(D, R, n, pre, rpre, L, closed, k, p, q):
             + (rpre[k, q] - rpre[k, p]) - (pre[k, q] - pre[k, p]))
 
 
-@njit(cache=True)
+@hot_njit
 def two_opt_apply(D, st, closed, alpha, k, p, q):
     """Reverse positions p..q of route k."""
     while p < q:
@@ -379,7 +386,7 @@ def two_opt_apply(D, st, closed, alpha, k, p, q):
     refresh(st, alpha)
 
 
-@njit(cache=True)
+@hot_njit
 def _tail_cost(D, R, n, pre, closed, src, c, head, dst):
     """Length added by appending src's tail (positions c+1..) after node head on route dst."""
     m = n[src]
@@ -391,7 +398,7 @@ def _tail_cost(D, R, n, pre, closed, src, c, head, dst):
     return D[head, dst] if closed else 0.0
 
 
-@njit(cache=True)
+@hot_njit
 def cross_lengths(D, R, n, pre, closed, i, p, j, q):
     """Tail swap (2-opt*): route i keeps 0..p and gets j's tail q+1..; j keeps 0..q, gets i's.
 
@@ -402,7 +409,7 @@ def cross_lengths(D, R, n, pre, closed, i, p, j, q):
     return Li, Lj
 
 
-@njit(cache=True)
+@hot_njit
 def cross_apply(D, st, closed, alpha, i, p, j, q, buf):
     """Apply :func:`cross_lengths`; ``buf`` is scratch of at least N ints."""
     ti = st.n[i] - p
@@ -429,7 +436,7 @@ def _is_critical(L, ms, k):
     return L[k] >= ms - _EPS * max(1.0, ms)
 
 
-@njit(cache=True)
+@hot_njit
 def scan_relocate(D, st, nl, closed, alpha, critical):
     """Best improving relocate of a task of the critical (``critical``) or other routes.
 
@@ -470,7 +477,7 @@ def scan_relocate(D, st, nl, closed, alpha, critical):
     return bt, bx
 
 
-@njit(cache=True)
+@hot_njit
 def scan_swap(D, st, nl, closed, alpha):
     """Best improving swap of a task with one of its nearest neighbours in another route.
 
@@ -502,7 +509,7 @@ def scan_swap(D, st, nl, closed, alpha):
     return ba, bb, bxi, bxj
 
 
-@njit(cache=True)
+@hot_njit
 def scan_two_opt(D, st, nl, closed, alpha):
     """Best improving intra-route 2-opt whose new edge joins nearest neighbours.
 
@@ -539,7 +546,7 @@ def scan_two_opt(D, st, nl, closed, alpha):
     return bk, bp, bq
 
 
-@njit(cache=True)
+@hot_njit
 def scan_cross(D, st, nl, closed, alpha):
     """Best improving tail swap whose new edge joins a node to a nearest neighbour task.
 
@@ -606,7 +613,7 @@ def kl_rebalance(D, st, nl, closed, alpha, depth, lock, saved):
     return False
 
 
-@njit(cache=True)
+@hot_njit
 def _save_rows(st, i, j, saved, row):
     saved[row, 0] = st.n[i]
     saved[row + 1, 0] = st.n[j]
@@ -616,7 +623,7 @@ def _save_rows(st, i, j, saved, row):
         saved[row + 1, m] = st.R[j, m]
 
 
-@njit(cache=True)
+@hot_njit
 def _restore_rows(D, st, closed, alpha, i, j, saved, row):
     st.n[i] = saved[row, 0]
     st.n[j] = saved[row + 1, 0]
@@ -896,7 +903,8 @@ def make_state(dist: np.ndarray, n_vehicles: int, routes: Sequence[Sequence[int]
         R=np.zeros((K, N + 2), np.int64), n=np.zeros(K, np.int64),
         pre=np.zeros((K, N + 2)), rpre=np.zeros((K, N + 2)), L=np.zeros(K),
         rof=np.zeros(M, np.int64), pos=np.zeros(M, np.int64), dirty=np.ones(K, np.bool_),
-        obj=np.zeros(3), topi=np.full(3, -1, np.int64), topv=np.zeros(3),
+        changed=np.ones(K, np.bool_), obj=np.zeros(3), topi=np.full(3, -1, np.int64),
+        topv=np.zeros(3),
         insc=np.zeros((M, K, 3)), insx=np.full((M, K, 3), -1, np.int64))
     load_routes(D, st, routes, alpha, closed)
     return D, st
