@@ -151,7 +151,7 @@ def _cut(D, st, r, s, length, closed):
     for m in range(s, st.n[r] - length + 1):
         st.R[r, m] = st.R[r, m + length]
     st.n[r] -= length
-    rebuild(D, st, r, closed)
+    rebuild(D, st, r, closed, s)
 
 
 @hot_njit
@@ -419,7 +419,7 @@ def _ruin_recreate(D, st, nl, closed, alpha, max_remove, max_string, block_p, sw
                 bk, bq, bJ, bm, bt = k, q, J, ms, tt
         _insert(st, bk, bq + 1, t)
         mark[t] = 0
-        rebuild(D, st, bk, closed)
+        rebuild(D, st, bk, closed, bq + 1)
         refresh(st, alpha)
 
 

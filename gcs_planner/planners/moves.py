@@ -99,13 +99,15 @@ def better(j1, m1, t1, j2, m2, t2):
 
 
 @hot_njit
-def rebuild(D, st, k, closed):
-    """Recompute prefix lengths, positions and the length of route k (O(n_k))."""
-    s = 0.0
-    r = 0.0
-    st.pre[k, 0] = 0.0
-    st.rpre[k, 0] = 0.0
-    for m in range(1, st.n[k] + 1):
+def rebuild(D, st, k, closed, start=1):
+    """Recompute prefix lengths, positions and the length of route k (O(n_k)).
+
+    Positions before ``start`` must be unchanged since the last rebuild (an insertion or a
+    cut at ``start``): their prefixes are kept, and the sums come out bit for bit the same.
+    """
+    s = st.pre[k, start - 1]
+    r = st.rpre[k, start - 1]
+    for m in range(start, st.n[k] + 1):
         a = st.R[k, m - 1]
         b = st.R[k, m]
         s += D[a, b]
