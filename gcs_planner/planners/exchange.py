@@ -423,11 +423,28 @@ def _ruin_recreate(D, st, nl, closed, alpha, max_remove, max_string, block_p, sw
         refresh(st, alpha)
 
 
-@njit(cache=True)
+@hot_njit
+def _copy_route(src_R, src_n, dst_R, dst_n, k):
+    """Copy route k of one plan (R, n arrays) into another."""
+    dst_n[k] = src_n[k]
+    for m in range(src_n[k] + 1):
+        dst_R[k, m] = src_R[k, m]
+
+
+@hot_njit
 def _copy_routes(src_R, src_n, dst_R, dst_n):
-    dst_n[:] = src_n
     for k in range(src_n.shape[0]):
-        dst_R[k, :src_n[k] + 1] = src_R[k, :src_n[k] + 1]
+        _copy_route(src_R, src_n, dst_R, dst_n, k)
+
+
+@hot_njit
+def _load_plan(D, st, closed, alpha, R, n):
+    """Make the state hold the plan (R, n): copy, rebuild every route, refresh."""
+    _copy_routes(R, n, st.R, st.n)
+    for k in range(st.L.shape[0]):
+        rebuild(D, st, k, closed)
+    refresh(st, alpha)
+    st.changed[:] = False
 
 
 @hot_njit
@@ -441,13 +458,9 @@ def _sync_changed(D, st, closed, alpha, cur_R, cur_n, accept):
     for k in range(st.L.shape[0]):
         if st.changed[k]:
             if accept:
-                cur_n[k] = st.n[k]
-                for m in range(1, st.n[k] + 1):
-                    cur_R[k, m] = st.R[k, m]
+                _copy_route(st.R, st.n, cur_R, cur_n, k)
             else:
-                st.n[k] = cur_n[k]
-                for m in range(1, cur_n[k] + 1):
-                    st.R[k, m] = cur_R[k, m]
+                _copy_route(cur_R, cur_n, st.R, st.n, k)
                 rebuild(D, st, k, closed)
             st.changed[k] = False
     if not accept:
@@ -530,12 +543,8 @@ def _iterated_local_search(D: np.ndarray, st: RouteState, nl: np.ndarray, alpha:
             if int(frac) > cycle:
                 cycle = int(frac)
                 _copy_routes(best_R, best_n, cur_R, cur_n)
-                _copy_routes(best_R, best_n, st.R, st.n)
+                _load_plan(D, st, closed, alpha, best_R, best_n)
                 cur_obj[:] = best_obj
-                for k in range(K):
-                    rebuild(D, st, k, closed)
-                refresh(st, alpha)
-                st.changed[:] = False
             frac -= cycle
         if max_iterations is not None:
             if iters >= max_iterations:
@@ -555,10 +564,7 @@ def _iterated_local_search(D: np.ndarray, st: RouteState, nl: np.ndarray, alpha:
             left = deadline - time.perf_counter()
             batch = max(1, min(int(batch * 0.02 / dt) + 1, 2 * batch,
                                int(batch * max(left, 0.0) / dt)))
-    _copy_routes(best_R, best_n, st.R, st.n)
-    for k in range(K):
-        rebuild(D, st, k, closed)
-    refresh(st, alpha)
+    _load_plan(D, st, closed, alpha, best_R, best_n)
     return {"ils_iterations": iters, "ils_accepted": accepted,
             "local_optimum_J": start_J}
 
