@@ -5,6 +5,9 @@ Sections (all measured side by side in one run, markdown tables on stdout):
 * ``random``: 20 random instances (uniform / clustered, N = 50..200, K = 4..8, alpha = 0.5,
   open routes): exchange with 2 s and 10 s against OR-Tools GLS with 30 s, and against the
   best known J of each instance (``planner_best_known.json`` beside this script).
+* ``seeds``: exchange with 10 s and seeds 0 .. S-1 (``--seeds S``, default 4) on every
+  random instance against its best known: how often one run misses the per-instance
+  target (+0.5 %), which one seed per instance cannot tell.
 * ``mtsplib``: TSPLIB mTSP instances (../shared/benchmarks/mtsplib), K depot copies,
   closed routes, alpha = 0 (min-max), exchange 10 s and OR-Tools GLS 5 s against LKH-3's
   best known values.
@@ -24,6 +27,7 @@ Usage::
     python benchmarks/bench_planner.py                    # everything (~20 minutes)
     python benchmarks/bench_planner.py --sections random --instances 0-4
     python benchmarks/bench_planner.py --sections random --no-ortools   # exchange only
+    python benchmarks/bench_planner.py --sections seeds --seeds 4     # ~15 minutes
     python benchmarks/bench_planner.py --long 120         # best-known generation
     python benchmarks/bench_planner.py --long 120 --solvers ortools --instances 0-9
 """
@@ -253,6 +257,38 @@ def section_random(ids: list[int], t_short: float, t_long: float, t_ref: float |
     return out
 
 
+def section_seeds(ids: list[int], seconds: float, seeds: int, target: float = 0.005
+                  ) -> list[str]:
+    """Exchange for ``seconds`` with seeds 0 .. seeds-1 on each instance: ratios to the best
+    known (recorded first, as in :func:`section_random`) and the runs above ``target``."""
+    best = load_best()
+    out = [f"| instance | best known | best / median / worst of {seeds} ({seconds:g} s) "
+           f"| runs above +{100 * target:g} % |", "|---|---|---|---|"]
+    ratios = []
+    with Progress(len(ids) * seeds, "seeds") as bar:
+        for i in ids:
+            name, D, K = random_instance(i)
+            js = []
+            for seed in range(seeds):
+                js.append(solve(D, K, 0.5, "exchange", seed=seed, time_limit=seconds).objective)
+                record_best(best, name, js[-1], f"exchange seed {seed} {seconds:g}s")
+                bar.update()
+            bk = best[name]["J"]
+            r = np.array(js) / bk
+            ratios.append(r)
+            out.append(f"| {name} | {bk:.1f} | {r.min():.4f} / {np.median(r):.4f} / "
+                       f"{r.max():.4f} | {(r > 1 + target).sum()} of {seeds} |")
+    save_best(best)
+    above = np.array([(r > 1 + target).mean() for r in ratios])
+    out.append(f"| **all** | | mean {np.mean(ratios):.4f} | **{int(round(above.sum() * seeds))} "
+               f"of {len(ids) * seeds}** |")
+    out.append(f"\nOne run per instance (a random-section column) leaves on average "
+               f"{above.sum():.1f} of {len(ids)} instances above +{100 * target:g} %; all "
+               f"{len(ids)} within it with probability {np.prod(1 - above):.2f} (these runs' "
+               f"frequencies, independent seeds).")
+    return out
+
+
 def section_long(ids: list[int], seconds: float, solvers: list[str]) -> list[str]:
     """Best-known generation: each of ``solvers`` for ``seconds`` on every instance of ids.
 
@@ -363,6 +399,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="best-known generation: SECONDS per solver and random instance")
     ap.add_argument("--solvers", default="exchange,ortools",
                     help="--long: which solvers (exchange, ortools; default both)")
+    ap.add_argument("--seeds", type=int, default=4, help="seeds section: seeds per instance")
     ap.add_argument("--no-ortools", action="store_true",
                     help="random section: exchange only (no OR-Tools reference runs)")
     args = ap.parse_args(argv)
@@ -382,6 +419,9 @@ def main(argv: list[str] | None = None) -> int:
             ids = [0, 5, 19] if q else parse_ids(args.instances, 20)
             t_short, t_long, t_ref = (0.5, 1.0, 2.0) if q else (2.0, 10.0, 30.0)
             lines = section_random(ids, t_short, t_long, None if args.no_ortools else t_ref)
+        elif sec == "seeds":
+            ids = [0, 12] if q else parse_ids(args.instances, 20)
+            lines = section_seeds(ids, 1.0 if q else 10.0, 2 if q else args.seeds)
         elif sec == "mtsplib":
             cases = [("eil51", 3)] if q else list(MTSP_BEST)
             lines = section_mtsplib(cases, *((1.0, 1.0) if q else (10.0, 5.0)))
