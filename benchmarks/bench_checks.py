@@ -29,7 +29,7 @@ import numpy as np
 from gcs_planner.checks import run_checks
 from gcs_planner.mission import load_mission
 from gcs_planner.pipeline import plan_mission
-from gcs_planner.separation import CLIMB, DESCENT, VehicleMission, find_conflicts, fly_mission
+from gcs_planner.separation import CLIMB, DESCENT, find_conflicts, fly_mission
 
 ROOT = Path(__file__).resolve().parent.parent
 
