@@ -157,3 +157,28 @@ def test_ortools_missing_is_a_clear_error(monkeypatch):
     monkeypatch.setattr(builtins, "__import__", no_ortools)
     with pytest.raises(PlanningError, match=r"pip install \.\[bench\]"):
         solve(matrix(0, 5), 2, 0.5, "ortools", time_limit=0.1)
+
+
+@pytest.mark.parametrize("closed", [False, True])
+def test_route_split_gives_unused_vehicles_work_and_keeps_the_state_exact(closed):
+    # one vehicle flies everything: the split hands strings of it to unused vehicles, the
+    # plan stays a partition and the compiled state matches a recomputation from scratch
+    from gcs_planner.planners.exchange import _seed, _split_routes
+    from gcs_planner.planners.moves import make_state, state_routes
+
+    D0 = matrix(31, 4 + 30, asymmetric=True, clustered=True)
+    D, st = make_state(D0, 4, [list(range(4, 34)), [], [], []], 0.5, closed)
+    _seed(5)
+    assert _split_routes(D, st, closed, 0.5, np.empty(34, np.int64))
+    routes = state_routes(st)
+    assert sum(1 for r in routes if r) >= 2
+    assert sorted(t for r in routes for t in r) == list(range(4, 34))
+    for k, r in enumerate(routes):
+        assert st.L[k] == pytest.approx(route_length(D, k, r, closed))
+    assert st.obj[0] == pytest.approx(evaluate(D, routes, 0.5, closed)[0])
+    # every vehicle flying: nothing to split into
+    D, st = make_state(D0, 4, [list(range(4 + 8 * k, 12 + 8 * k)) for k in range(3)]
+                       + [list(range(28, 34))], 0.5, closed)
+    before = state_routes(st)
+    assert not _split_routes(D, st, closed, 0.5, np.empty(34, np.int64))
+    assert state_routes(st) == before

@@ -15,8 +15,9 @@ Registered methods:
     Berghe 2020: remove strings of tasks around a random task, reinsert them greedily with
     blinks at the positions next to their nearest neighbours), with shares of the
     iterations moving a whole string (of the longest route half of the time) into another
-    route instead (``BLOCK_MOVE``), swapping two vehicles' task sequences (``ROUTE_SWAP``)
-    or emptying a whole route (``ROUTE_RUIN``), simulated-annealing acceptance, the same
+    route instead (``BLOCK_MOVE``), swapping two vehicles' task sequences (``ROUTE_SWAP``),
+    emptying a whole route (``ROUTE_RUIN``) or splitting the longest routes into unused
+    vehicles (``SPLIT``), simulated-annealing acceptance, the same
     exchange descent on every candidate that matches or beats the best plan, keeping the
     best plan, which is therefore never worse than the plain local optimum.
 
@@ -62,6 +63,9 @@ MAX_REMOVE = 30
 MAX_STRING = 10
 #: Probability that the recreate skips a position ("blinks" of SISR).
 BLINK = 0.01
+#: Share of the ILS iterations that split the longest routes into unused vehicles (see
+#: _split_routes), each followed by the exchange descent (~3 ms at N = 150, so kept rare).
+SPLIT = 0.0003
 _LOG_1M_BLINK = np.log(1.0 - BLINK)
 _MOVE_NAMES = ("relocate", "swap", "two_opt", "cross", "kl")
 
@@ -319,11 +323,67 @@ def _ruin_route(D, st, closed, removed, mark):
 
 
 @hot_njit
+def _split_routes(D, st, closed, alpha, buf):
+    """Give a string of each of the (up to three) longest routes to an unused vehicle.
+
+    A route within 20 % of the makespan hands a random string (1 to n - 1 tasks, around its
+    task nearest the vehicle) to the unused vehicle nearest to any of its tasks, flown in the
+    shorter orientation.  Plans flying fewer vehicles than the best one are a trap that no
+    one- or two-route move leaves: r07 of the benchmark (three clusters, six vehicles) kept
+    one vehicle per cluster, +1.1 % above plans splitting the clusters among five, because
+    each single split adds an approach leg and lowers the makespan only once every critical
+    route is split.  Returns False (nothing done) when no vehicle is unused or no route is
+    long enough.
+    """
+    K = st.L.shape[0]
+    ms = st.obj[1]
+    done = False
+    for ri in range(3):
+        r = st.topi[ri]
+        if r < 0 or st.n[r] < 2 or st.L[r] < 0.8 * ms:
+            continue
+        bu = -1
+        bp = -1
+        bd = np.inf
+        for u in range(K):
+            if st.n[u] != 0:
+                continue
+            for m in range(1, st.n[r] + 1):
+                d = D[u, st.R[r, m]]
+                if d < bd:
+                    bd, bu, bp = d, u, m
+        if bu < 0:
+            break
+        length = np.random.randint(1, st.n[r])
+        lo = max(1, bp - length + 1)
+        hi = min(bp, st.n[r] - length + 1)
+        s0 = np.random.randint(lo, hi + 1)
+        for m in range(length):
+            st.R[bu, 1 + m] = st.R[r, s0 + m]
+        st.n[bu] = length
+        _cut(D, st, r, s0, length, closed)
+        rebuild(D, st, bu, closed)
+        n = st.n[bu]
+        a, z = st.R[bu, 1], st.R[bu, n]
+        bwd = D[bu, z] + st.rpre[bu, n] - st.rpre[bu, 1] + (D[a, bu] if closed else 0.0)
+        if bwd < st.L[bu]:
+            for m in range(n):
+                buf[m] = st.R[bu, n - m]
+            for m in range(n):
+                st.R[bu, 1 + m] = buf[m]
+            rebuild(D, st, bu, closed)
+        done = True
+    refresh(st, alpha)
+    return done
+
+
+@hot_njit
 def _ruin_recreate(D, st, nl, closed, alpha, max_remove, max_string, block_p, swap_p,
-                   route_p, removed, mark, ruined, far):
+                   route_p, removed, mark, ruined, far, split_p):
     """Remove strings of tasks around a random task, reinsert them greedily by J.
 
-    With probability ``block_p`` the iteration is a :func:`_block_move` instead, with
+    With probability ``split_p`` the iteration is a :func:`_split_routes` instead (returns
+    True then: the caller polishes it), with ``block_p`` a :func:`_block_move`, with
     ``swap_p`` a :func:`_route_swap`; with ``route_p`` the ruin empties a whole route
     (:func:`_ruin_route`).
 
@@ -342,11 +402,14 @@ def _ruin_recreate(D, st, nl, closed, alpha, max_remove, max_string, block_p, sw
     ruined[:] = 0
     cnt = 0
     roll = np.random.random()
-    if roll < block_p and _block_move(D, st, closed, alpha, 3 * max_string, removed):
-        return
+    if roll < split_p and _split_routes(D, st, closed, alpha, removed):
+        return True
+    roll -= split_p
+    if 0.0 <= roll < block_p and _block_move(D, st, closed, alpha, 3 * max_string, removed):
+        return False
     roll -= block_p
     if 0.0 <= roll < swap_p and _route_swap(D, st, closed, alpha, removed):
-        return
+        return False
     roll -= swap_p
     if 0.0 <= roll < route_p:
         cnt = _ruin_route(D, st, closed, removed, mark)
@@ -421,6 +484,7 @@ def _ruin_recreate(D, st, nl, closed, alpha, max_remove, max_string, block_p, sw
         mark[t] = 0
         rebuild(D, st, bk, closed, bq + 1)
         refresh(st, alpha)
+    return False
 
 
 @hot_njit
@@ -470,11 +534,12 @@ def _sync_changed(D, st, closed, alpha, cur_R, cur_n, accept):
 @njit(cache=True)
 def _ils_batch(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts, n_iter, temp,
                polish, max_remove, max_string, block_p, swap_p, route_p, cur_R,
-               cur_n, cur_obj, best_R, best_n, best_obj):
+               cur_n, cur_obj, best_R, best_n, best_obj, split_p):
     """``n_iter`` iterations of ruin-and-recreate with SA acceptance at ``temp``.
 
     The exchange descent (the costly part) polishes only the promising candidates: those
-    within a factor ``1 + polish`` of the best J, so most iterations cost one
+    within a factor ``1 + polish`` of the best J, and every route split (unpolished, a
+    split plan is far worse than the plans it leads to), so most iterations cost one
     ruin-and-recreate and the search can afford tens of thousands of them.
     """
     K = st.L.shape[0]
@@ -485,9 +550,9 @@ def _ils_batch(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts, n_iter, t
     far = np.empty(M)
     accepted = 0
     for _ in range(n_iter):
-        _ruin_recreate(D, st, nl, closed, alpha, max_remove, max_string, block_p, swap_p,
-                       route_p, removed, mark, ruined, far)
-        if st.obj[0] <= best_obj[0] * (1.0 + polish):
+        split = _ruin_recreate(D, st, nl, closed, alpha, max_remove, max_string, block_p,
+                               swap_p, route_p, removed, mark, ruined, far, split_p)
+        if split or st.obj[0] <= best_obj[0] * (1.0 + polish):
             descent(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts)
         o = st.obj
         if (better(o[0], o[1], o[2], cur_obj[0], cur_obj[1], cur_obj[2])
@@ -556,7 +621,7 @@ def _iterated_local_search(D: np.ndarray, st: RouteState, nl: np.ndarray, alpha:
         accepted += _ils_batch(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts, batch,
                                temp, POLISH, max_remove, max_string, BLOCK_MOVE, ROUTE_SWAP,
                                ROUTE_RUIN, cur_R, cur_n, cur_obj,
-                               best_R, best_n, best_obj)
+                               best_R, best_n, best_obj, SPLIT)
         iters += batch
         if deadline is not None:
             # batches of ~20 ms keep the Python overhead negligible and the deadline close
