@@ -159,12 +159,17 @@ def _cut(D, st, r, s, length, closed):
 
 
 @hot_njit
+def _string_start(st, r, p, length):
+    """First position of a random string of ``length`` tasks of route r covering position p."""
+    lo = max(1, p - length + 1)
+    hi = min(p, st.n[r] - length + 1)
+    return np.random.randint(lo, hi + 1)
+
+
+@hot_njit
 def _remove_string(D, st, r, u, length, closed, removed, mark, cnt):
     """Remove ``length`` consecutive tasks of route r including task u (random offset)."""
-    pu = st.pos[u]
-    lo = max(1, pu - length + 1)
-    hi = min(pu, st.n[r] - length + 1)
-    s = np.random.randint(lo, hi + 1)
+    s = _string_start(st, r, st.pos[u], length)
     for m in range(length):
         v = st.R[r, s + m]
         removed[cnt] = v
@@ -355,23 +360,16 @@ def _split_routes(D, st, closed, alpha, buf):
         if bu < 0:
             break
         length = np.random.randint(1, st.n[r])
-        lo = max(1, bp - length + 1)
-        hi = min(bp, st.n[r] - length + 1)
-        s0 = np.random.randint(lo, hi + 1)
+        s0 = _string_start(st, r, bp, length)
         for m in range(length):
             st.R[bu, 1 + m] = st.R[r, s0 + m]
         st.n[bu] = length
         _cut(D, st, r, s0, length, closed)
         rebuild(D, st, bu, closed)
-        n = st.n[bu]
-        a, z = st.R[bu, 1], st.R[bu, n]
-        bwd = D[bu, z] + st.rpre[bu, n] - st.rpre[bu, 1] + (D[a, bu] if closed else 0.0)
-        if bwd < st.L[bu]:
-            for m in range(n):
-                buf[m] = st.R[bu, n - m]
-            for m in range(n):
-                st.R[bu, 1 + m] = buf[m]
-            rebuild(D, st, bu, closed)
+        _oriented(D, st, bu, bu, closed, buf, 0)
+        for m in range(length):
+            st.R[bu, 1 + m] = buf[m]
+        rebuild(D, st, bu, closed)
         done = True
     refresh(st, alpha)
     return done
