@@ -264,7 +264,7 @@ def section_seeds(ids: list[int], seconds: float, seeds: int, target: float = 0.
     best = load_best()
     out = [f"| instance | best known | best / median / worst of {seeds} ({seconds:g} s) "
            f"| runs above +{100 * target:g} % |", "|---|---|---|---|"]
-    ratios = []
+    ratios, missed = [], []
     with Progress(len(ids) * seeds, "seeds") as bar:
         for i in ids:
             name, D, K = random_instance(i)
@@ -276,11 +276,12 @@ def section_seeds(ids: list[int], seconds: float, seeds: int, target: float = 0.
             bk = best[name]["J"]
             r = np.array(js) / bk
             ratios.append(r)
+            missed.append(int((r > 1 + target).sum()))
             out.append(f"| {name} | {bk:.1f} | {r.min():.4f} / {np.median(r):.4f} / "
-                       f"{r.max():.4f} | {(r > 1 + target).sum()} of {seeds} |")
+                       f"{r.max():.4f} | {missed[-1]} of {seeds} |")
     save_best(best)
-    above = np.array([(r > 1 + target).mean() for r in ratios])
-    out.append(f"| **all** | | mean {np.mean(ratios):.4f} | **{int(round(above.sum() * seeds))} "
+    above = np.array(missed) / seeds
+    out.append(f"| **all** | | mean {np.mean(ratios):.4f} | **{sum(missed)} "
                f"of {len(ids) * seeds}** |")
     out.append(f"\nOne run per instance (a random-section column) leaves on average "
                f"{above.sum():.1f} of {len(ids)} instances above +{100 * target:g} %; all "
