@@ -359,7 +359,11 @@ def test_real_mavproxy_uploads_and_downloads(tmp_path, make_mission):
         finally:
             proc.stdin.close()
             proc.terminate()
-            proc.wait(timeout=5)
+            try:
+                proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:  # MAVProxy at times outlives SIGTERM
+                proc.kill()
+                proc.wait(timeout=5)
         stored = v.mission
     assert [a.command for a in stored] == [b.command for b in mission]
     # pymavlink's loader truncates degrees * 1e7 to an int (we round): within 1e-7 deg.
