@@ -4,7 +4,8 @@ Sections (all measured side by side in one run, markdown tables on stdout):
 
 * ``random``: 20 random instances (uniform / clustered, N = 50..200, K = 4..8, alpha = 0.5,
   open routes): exchange with 2 s and 10 s against OR-Tools GLS with 30 s, and against the
-  best known J of each instance (``planner_best_known.json`` beside this script).
+  best known J of each instance (``planner_best_known.json`` beside this script: J, source
+  and the plan itself, which every load checks against its instance).
 * ``seeds``: exchange with 10 s and seeds 0 .. S-1 (``--seeds S``, default 4) on every
   random instance against its best known: how often one run misses the per-instance
   target (+0.5 %), which one seed per instance cannot tell.
@@ -37,6 +38,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import sys
 import time
 from pathlib import Path
@@ -49,6 +51,7 @@ sys.path.insert(0, str(ROOT))
 from gcs_planner.atomic import write_text_atomic  # noqa: E402
 from gcs_planner.planners import solve  # noqa: E402
 from gcs_planner.planners.exchange import iterative_exchange  # noqa: E402
+from gcs_planner.planners.objective import evaluate  # noqa: E402
 from gcs_planner.progress import Progress  # noqa: E402
 
 BEST_KNOWN = Path(__file__).resolve().parent / "planner_best_known.json"
@@ -206,14 +209,36 @@ def milp_optimum(D: np.ndarray, K: int, alpha: float, closed: bool,
 # --------------------------------------------------------------------------------------
 
 def load_best() -> dict:
-    return json.loads(BEST_KNOWN.read_text()) if BEST_KNOWN.exists() else {}
+    """The best-known file, each plan checked against its instance (:func:`check_best`)."""
+    best = json.loads(BEST_KNOWN.read_text()) if BEST_KNOWN.exists() else {}
+    check_best(best)
+    return best
 
 
-def record_best(best: dict, name: str, J: float, source: str) -> bool:
-    """Keep J as the best known of ``name`` if it improves it; returns whether it did."""
+def check_best(best: dict) -> None:
+    """Raise ValueError unless each best known's plan visits every task of its random
+    instance exactly once and has the recorded J (so that anyone can verify a bar)."""
+    names = {random_instance(i)[0]: i for i in range(20)}
+    for name, rec in best.items():
+        _, D, K = random_instance(names[name])
+        routes = rec["routes"]
+        tasks = sorted(t for r in routes for t in r)
+        if len(routes) != K or tasks != list(range(K, D.shape[0])):
+            raise ValueError(f"{BEST_KNOWN.name}: {name}: the plan is not one route per "
+                             f"vehicle covering every task once")
+        J = evaluate(D, routes, 0.5)[0]
+        if abs(J - rec["J"]) > 1e-9 * J:
+            raise ValueError(f"{BEST_KNOWN.name}: {name}: the plan's J is {J:.6f}, the "
+                             f"file says {rec['J']:.6f}")
+
+
+def record_best(best: dict, name: str, J: float, routes: list[list[int]], source: str
+                ) -> bool:
+    """Keep (J, routes) as the best known of ``name`` if J improves it; returns whether
+    it did."""
     old = best.get(name)
     if old is None or J < old["J"] - 1e-9 * abs(old["J"]):
-        best[name] = {"J": J, "source": source}
+        best[name] = {"J": J, "source": source, "routes": [[int(t) for t in r] for r in routes]}
         return True
     return False
 
@@ -222,8 +247,15 @@ def save_best(best: dict) -> None:
     """Write ``best`` merged with the file as it is now (another run may have improved it)."""
     merged = load_best()
     for name, rec in best.items():
-        record_best(merged, name, rec["J"], rec["source"])
-    write_text_atomic(BEST_KNOWN, json.dumps(dict(sorted(merged.items())), indent=1) + "\n")
+        record_best(merged, name, rec["J"], rec["routes"], rec["source"])
+    write_text_atomic(BEST_KNOWN, best_text(merged))
+
+
+def best_text(best: dict) -> str:
+    """The best-known file's text: sorted JSON, one line per route (readable, small diffs)."""
+    text = json.dumps(dict(sorted(best.items())), indent=1)
+    return re.sub(r"\[\s+([\d,\s]*?)\s+\]",
+                  lambda m: "[" + re.sub(r"\s+", " ", m.group(1)) + "]", text) + "\n"
 
 
 def section_random(ids: list[int], t_short: float, t_long: float, t_ref: float | None
@@ -237,14 +269,16 @@ def section_random(ids: list[int], t_short: float, t_long: float, t_ref: float |
     with Progress(len(ids), "random") as bar:
         for i in ids:
             name, D, K = random_instance(i)
-            a = solve(D, K, 0.5, "exchange", seed=0, time_limit=t_short).objective
-            b = solve(D, K, 0.5, "exchange", seed=0, time_limit=t_long).objective
-            c = math.nan if t_ref is None else solve(D, K, 0.5, "ortools",
-                                                     time_limit=t_ref).objective
-            for J, src in ((a, f"exchange {t_short:g}s"), (b, f"exchange {t_long:g}s"),
-                           (c, f"ortools {t_ref or 0:g}s")):
-                if not math.isnan(J):
-                    record_best(best, name, J, src)
+            sols = [solve(D, K, 0.5, "exchange", seed=0, time_limit=t_short),
+                    solve(D, K, 0.5, "exchange", seed=0, time_limit=t_long)]
+            srcs = [f"exchange {t_short:g}s", f"exchange {t_long:g}s"]
+            if t_ref is not None:
+                sols.append(solve(D, K, 0.5, "ortools", time_limit=t_ref))
+                srcs.append(f"ortools {t_ref:g}s")
+            for sol, src in zip(sols, srcs):
+                record_best(best, name, sol.objective, sol.routes, src)
+            a, b = sols[0].objective, sols[1].objective
+            c = sols[2].objective if t_ref is not None else math.nan
             bk = best[name]["J"]
             r_ref.append(a / c)
             r_best.append(b / bk)
@@ -270,8 +304,10 @@ def section_seeds(ids: list[int], seconds: float, seeds: int, target: float = 0.
             name, D, K = random_instance(i)
             js = []
             for seed in range(seeds):
-                js.append(solve(D, K, 0.5, "exchange", seed=seed, time_limit=seconds).objective)
-                record_best(best, name, js[-1], f"exchange seed {seed} {seconds:g}s")
+                sol = solve(D, K, 0.5, "exchange", seed=seed, time_limit=seconds)
+                js.append(sol.objective)
+                record_best(best, name, sol.objective, sol.routes,
+                            f"exchange seed {seed} {seconds:g}s")
                 bar.update()
             bk = best[name]["J"]
             r = np.array(js) / bk
@@ -303,10 +339,11 @@ def section_long(ids: list[int], seconds: float, solvers: list[str]) -> list[str
     with Progress(len(ids), "long") as bar:
         for i in ids:
             name, D, K = random_instance(i)
-            js = [solve(D, K, 0.5, s, seed=1, time_limit=seconds).objective for s in solvers]
+            sols = [solve(D, K, 0.5, s, seed=1, time_limit=seconds) for s in solvers]
+            js = [sol.objective for sol in sols]
             best = {}
-            for J, s in zip(js, solvers):
-                record_best(best, name, J, f"{source[s]} {seconds:g}s")
+            for sol, s in zip(sols, solvers):
+                record_best(best, name, sol.objective, sol.routes, f"{source[s]} {seconds:g}s")
             save_best(best)
             bk = load_best()[name]
             out.append(f"| {name} | " + " | ".join(f"{J:.1f}" for J in js)
