@@ -55,6 +55,7 @@ from gcs_planner.planners.objective import evaluate  # noqa: E402
 from gcs_planner.progress import Progress  # noqa: E402
 
 BEST_KNOWN = Path(__file__).resolve().parent / "planner_best_known.json"
+RANDOM_SUITE = 20  # instances r00..r19 of random_instance
 MTSPLIB = ROOT.parent / "shared" / "benchmarks" / "mtsplib"
 MTSP_BEST = {  # (instance, m): best known MINMAX (LKH-3), from mtsplib/README.md
     ("eil51", 3): 159, ("eil51", 5): 118, ("eil51", 10): 112, ("berlin52", 3): 3070,
@@ -218,9 +219,9 @@ def load_best() -> dict:
 def check_best(best: dict) -> None:
     """Raise ValueError unless each best known's plan visits every task of its random
     instance exactly once and has the recorded J (so that anyone can verify a bar)."""
-    names = {random_instance(i)[0]: i for i in range(20)}
+    instances = {name: (D, K) for name, D, K in map(random_instance, range(RANDOM_SUITE))}
     for name, rec in best.items():
-        _, D, K = random_instance(names[name])
+        D, K = instances[name]
         routes = rec["routes"]
         tasks = sorted(t for r in routes for t in r)
         if len(routes) != K or tasks != list(range(K, D.shape[0])):
@@ -243,12 +244,14 @@ def record_best(best: dict, name: str, J: float, routes: list[list[int]], source
     return False
 
 
-def save_best(best: dict) -> None:
-    """Write ``best`` merged with the file as it is now (another run may have improved it)."""
+def save_best(best: dict) -> dict:
+    """Write ``best`` merged with the file as it is now (another run may have improved it);
+    returns what was written."""
     merged = load_best()
     for name, rec in best.items():
         record_best(merged, name, rec["J"], rec["routes"], rec["source"])
     write_text_atomic(BEST_KNOWN, best_text(merged))
+    return merged
 
 
 def best_text(best: dict) -> str:
@@ -344,8 +347,7 @@ def section_long(ids: list[int], seconds: float, solvers: list[str]) -> list[str
             best = {}
             for sol, s in zip(sols, solvers):
                 record_best(best, name, sol.objective, sol.routes, f"{source[s]} {seconds:g}s")
-            save_best(best)
-            bk = load_best()[name]
+            bk = save_best(best)[name]
             out.append(f"| {name} | " + " | ".join(f"{J:.1f}" for J in js)
                        + f" | {bk['J']:.1f} ({bk['source']}) |")
             bar.update()
@@ -447,18 +449,18 @@ def main(argv: list[str] | None = None) -> int:
     iterative_exchange(random_instance(0)[1], 4, 0.5, ils_iterations=20)
 
     if args.long:
-        print("\n".join(section_long(parse_ids(args.instances, 20), args.long,
+        print("\n".join(section_long(parse_ids(args.instances, RANDOM_SUITE), args.long,
                                      args.solvers.split(","))))
         return 0
     q = args.quick
     for sec in args.sections.split(","):
         print(f"\n### {sec}\n", flush=True)
         if sec == "random":
-            ids = [0, 5, 19] if q else parse_ids(args.instances, 20)
+            ids = [0, 5, 19] if q else parse_ids(args.instances, RANDOM_SUITE)
             t_short, t_long, t_ref = (0.5, 1.0, 2.0) if q else (2.0, 10.0, 30.0)
             lines = section_random(ids, t_short, t_long, None if args.no_ortools else t_ref)
         elif sec == "seeds":
-            ids = [0, 12] if q else parse_ids(args.instances, 20)
+            ids = [0, 12] if q else parse_ids(args.instances, RANDOM_SUITE)
             lines = section_seeds(ids, 1.0 if q else 10.0, 2 if q else args.seeds)
         elif sec == "mtsplib":
             cases = [("eil51", 3)] if q else list(MTSP_BEST)

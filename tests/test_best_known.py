@@ -23,7 +23,8 @@ def bench():
 
 def test_every_best_known_is_a_plan_with_its_recorded_J(bench) -> None:
     best = bench.load_best()  # checks every plan
-    assert sorted(best) == sorted(bench.random_instance(i)[0] for i in range(20))
+    names = (bench.random_instance(i)[0] for i in range(bench.RANDOM_SUITE))
+    assert sorted(best) == sorted(names)
 
 
 def _flown(rec: dict) -> list[int]:
