@@ -296,36 +296,50 @@ def section_random(ids: list[int], t_short: float, t_long: float, t_ref: float |
 
 def section_seeds(ids: list[int], seconds: float, seeds: int, target: float = 0.005
                   ) -> list[str]:
-    """Exchange for ``seconds`` with seeds 0 .. seeds-1 on each instance: ratios to the best
-    known (recorded first, as in :func:`section_random`) and the runs above ``target``."""
+    """Exchange for ``seconds`` with seeds 0 .. seeds-1 on each instance, with its default
+    parallel chains and, run right after each for the same time, one chain alone: ratios to
+    the best known (recorded first, as in :func:`section_random`) and the runs above
+    ``target``."""
     best = load_best()
+    chains = (None, 1)
     out = [f"| instance | best known | best / median / worst of {seeds} ({seconds:g} s) "
-           f"| runs above +{100 * target:g} % |", "|---|---|---|---|"]
-    ratios, missed = [], []
-    with Progress(len(ids) * seeds, "seeds") as bar:
+           f"| above +{100 * target:g} % | one chain: best / median / worst | above |",
+           "|---|---|---|---|---|---|"]
+    ratios, missed = {c: [] for c in chains}, {c: [] for c in chains}
+    with Progress(len(ids) * seeds * len(chains), "seeds") as bar:
         for i in ids:
             name, D, K = random_instance(i)
-            js = []
+            js: dict[int | None, list[float]] = {c: [] for c in chains}
             for seed in range(seeds):
-                sol = solve(D, K, 0.5, "exchange", seed=seed, time_limit=seconds)
-                js.append(sol.objective)
-                record_best(best, name, sol.objective, sol.routes,
-                            f"exchange seed {seed} {seconds:g}s")
-                bar.update()
+                for c in chains:
+                    res = iterative_exchange(D, K, 0.5, seed=seed, time_limit=seconds,
+                                             chains=c)
+                    J = evaluate(D, res.routes, 0.5)[0]
+                    js[c].append(J)
+                    record_best(best, name, J, res.routes,
+                                f"exchange seed {seed} {seconds:g}s"
+                                + ("" if c is None else f" {c} chain"))
+                    bar.update()
             bk = best[name]["J"]
-            r = np.array(js) / bk
-            ratios.append(r)
-            missed.append(int((r > 1 + target).sum()))
-            out.append(f"| {name} | {bk:.1f} | {r.min():.4f} / {np.median(r):.4f} / "
-                       f"{r.max():.4f} | {missed[-1]} of {seeds} |")
+            row = f"| {name} | {bk:.1f} |"
+            for c in chains:
+                r = np.array(js[c]) / bk
+                ratios[c].append(r)
+                missed[c].append(int((r > 1 + target).sum()))
+                row += (f" {r.min():.4f} / {np.median(r):.4f} / {r.max():.4f} | "
+                        f"{missed[c][-1]} of {seeds} |")
+            out.append(row)
     save_best(best)
-    above = np.array(missed) / seeds
-    out.append(f"| **all** | | mean {np.mean(ratios):.4f} | **{sum(missed)} "
-               f"of {len(ids) * seeds}** |")
-    out.append(f"\nOne run per instance (a random-section column) leaves on average "
-               f"{above.sum():.1f} of {len(ids)} instances above +{100 * target:g} %; all "
-               f"{len(ids)} within it with probability {np.prod(1 - above):.2f} (these runs' "
-               f"frequencies, independent seeds).")
+    row = "| **all** | |"
+    for c in chains:
+        row += f" mean {np.mean(ratios[c]):.4f} | **{sum(missed[c])} of {len(ids) * seeds}** |"
+    out.append(row)
+    for c in chains:
+        above = np.array(missed[c]) / seeds
+        out.append(f"\n{'One chain' if c == 1 else 'Default chains'}: one run per instance "
+                   f"leaves on average {above.sum():.1f} of {len(ids)} instances above "
+                   f"+{100 * target:g} %; all {len(ids)} within it with probability "
+                   f"{np.prod(1 - above):.2f} (these runs' frequencies, independent seeds).")
     return out
 
 

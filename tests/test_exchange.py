@@ -124,6 +124,33 @@ def test_same_seed_same_result_and_anytime_never_worse():
     assert evaluate(D, a.routes, 0.5)[0] <= plain.objective + 1e-9
 
 
+def test_parallel_chains_keep_the_best_chain_and_are_reproducible():
+    # chain 0 is the plain ILS with the caller's seed whether or not a second chain runs
+    # beside it (in another thread, on the soft makespan); the plan is the better chain's
+    D = matrix(12, 5 + 60)
+    one = iterative_exchange(D, 5, 0.5, seed=4, ils_iterations=400, chains=1)
+    two = iterative_exchange(D, 5, 0.5, seed=4, ils_iterations=400, chains=2)
+    again = iterative_exchange(D, 5, 0.5, seed=4, ils_iterations=400, chains=2)
+    J_one, J_two = evaluate(D, one.routes, 0.5)[0], evaluate(D, two.routes, 0.5)[0]
+    assert two.stats["chain_J"][0] == pytest.approx(J_one, rel=1e-12)
+    assert J_two == pytest.approx(min(two.stats["chain_J"]), rel=1e-12)
+    assert J_two <= J_one + 1e-9
+    assert two.stats["ils_iterations"] == 800
+    assert again.routes == two.routes
+    assert sorted(t for r in two.routes for t in r) == list(range(5, 65))
+
+
+def test_soft_makespan_tends_to_the_makespan():
+    from gcs_planner.planners.exchange import _soft_J
+    L = np.array([3.0, 9.0, 8.5, 0.0])
+    for width in (1.0, 0.1, 1e-3):
+        soft = _soft_J(L, 0.25, width)
+        assert soft >= 0.25 * L.sum() + 0.75 * 9.0
+    assert _soft_J(L, 0.25, 1e-3) == pytest.approx(0.25 * L.sum() + 0.75 * 9.0, rel=1e-9)
+    # the second-longest route is paid for while the width is comparable to the gap
+    assert _soft_J(np.array([3.0, 9.0, 8.0, 0.0]), 0.25, 1.0) < _soft_J(L, 0.25, 1.0)
+
+
 @pytest.mark.parametrize("closed", [False, True])
 def test_anytime_moves_keep_every_task_once_and_exact_objective(closed):
     # thousands of ILS iterations, a tenth of them block moves (reversed blocks included),

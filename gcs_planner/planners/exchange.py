@@ -19,15 +19,20 @@ Registered methods:
     emptying a whole route (``ROUTE_RUIN``) or splitting the longest routes into unused
     vehicles (``SPLIT``), simulated-annealing acceptance, the same
     exchange descent on every candidate that matches or beats the best plan, keeping the
-    best plan, which is therefore never worse than the plain local optimum.
+    best plan, which is therefore never worse than the plain local optimum.  Two such
+    chains run in parallel threads (``CHAINS``, one per core), the second annealing on a
+    soft makespan; the better plan wins.
 
 Without a time limit the result is deterministic; with one it is deterministic for a given
-seed and number of ILS iterations (the iterations that fit in the time vary with load).
+seed, number of chains and number of ILS iterations (the iterations that fit in the time
+vary with load).
 """
 
 from __future__ import annotations
 
+import os
 import time
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
@@ -66,6 +71,9 @@ BLINK = 0.01
 #: Share of the ILS iterations that split the longest routes into unused vehicles (see
 #: _split_routes), each followed by the exchange descent (~3 ms at N = 150, so kept rare).
 SPLIT = 0.0003
+#: Parallel ILS chains (threads) by default, at most one per available core.  Even chains
+#: anneal on J, odd ones on a soft makespan (see _soft_J); the best plan of all is kept.
+CHAINS = 2
 _LOG_1M_BLINK = np.log(1.0 - BLINK)
 _MOVE_NAMES = ("relocate", "swap", "two_opt", "cross", "kl")
 
@@ -529,11 +537,33 @@ def _sync_changed(D, st, closed, alpha, cur_R, cur_n, accept):
         refresh(st, alpha)
 
 
-@njit(cache=True)
+@hot_njit
+def _soft_J(L, alpha, width):
+    """J with the makespan replaced by a log-sum-exp of the route lengths of ``width``.
+
+    Under the max only the critical route's length counts, so a move that shortens the
+    second-longest route by a kilometre looks free to the annealing; the soft maximum pays
+    for it, which lets a chain reach the balanced plans a J-driven one rarely finds (r12:
+    four routes near the makespan instead of one).  It tends to the makespan as the
+    temperature, used as the width, falls.
+    """
+    m = L[0]
+    for k in range(1, L.shape[0]):
+        m = max(m, L[k])
+    tot = 0.0
+    e = 0.0
+    for k in range(L.shape[0]):
+        tot += L[k]
+        e += np.exp((L[k] - m) / width)
+    return alpha * tot + (1.0 - alpha) * (m + width * np.log(e))
+
+
+@njit(cache=True, nogil=True)
 def _ils_batch(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts, n_iter, temp,
                polish, max_remove, max_string, block_p, swap_p, route_p, cur_R,
-               cur_n, cur_obj, best_R, best_n, best_obj, split_p):
-    """``n_iter`` iterations of ruin-and-recreate with SA acceptance at ``temp``.
+               cur_n, cur_obj, best_R, best_n, best_obj, split_p, soft):
+    """``n_iter`` iterations of ruin-and-recreate with SA acceptance at ``temp`` (on J, or
+    with ``soft`` on :func:`_soft_J`; the best plan is always the one of least J).
 
     The exchange descent (the costly part) polishes only the promising candidates: those
     within a factor ``1 + polish`` of the best J, and every route split (unpolished, a
@@ -547,14 +577,22 @@ def _ils_batch(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts, n_iter, t
     ruined = np.zeros(K, np.int64)
     far = np.empty(M)
     accepted = 0
+    cs = _soft_J(st.L, alpha, temp) if soft else 0.0
     for _ in range(n_iter):
         split = _ruin_recreate(D, st, nl, closed, alpha, max_remove, max_string, block_p,
                                swap_p, route_p, removed, mark, ruined, far, split_p)
         if split or st.obj[0] <= best_obj[0] * (1.0 + polish):
             descent(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts)
         o = st.obj
-        if (better(o[0], o[1], o[2], cur_obj[0], cur_obj[1], cur_obj[2])
-                or o[0] < cur_obj[0] - temp * np.log(np.random.random())):
+        if soft:
+            sn = _soft_J(st.L, alpha, temp)
+            acc = sn < cs - temp * np.log(np.random.random())
+        else:
+            acc = (better(o[0], o[1], o[2], cur_obj[0], cur_obj[1], cur_obj[2])
+                   or o[0] < cur_obj[0] - temp * np.log(np.random.random()))
+        if acc:
+            if soft:
+                cs = sn
             accepted += 1
             _sync_changed(D, st, closed, alpha, cur_R, cur_n, True)
             cur_obj[:] = o
@@ -569,8 +607,9 @@ def _ils_batch(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts, n_iter, t
 def _iterated_local_search(D: np.ndarray, st: RouteState, nl: np.ndarray, alpha: float,
                            closed: bool, seed: int, deadline: float | None,
                            max_iterations: int | None, max_sweeps: int, kl_depth: int,
-                           counts: np.ndarray) -> dict[str, Any]:
-    """Run the ILS on ``st`` (a local optimum) until ``deadline`` or ``max_iterations``.
+                           counts: np.ndarray, soft: bool) -> dict[str, Any]:
+    """Run the ILS on ``st`` (a local optimum) until ``deadline`` or ``max_iterations``,
+    accepting on :func:`_soft_J` if ``soft``.
 
     The SA temperature falls geometrically from ``TEMPERATURE * J / N`` to a hundredth of
     it over the run (values tuned on the random benchmark suite, instances r04, r10, r19);
@@ -619,7 +658,7 @@ def _iterated_local_search(D: np.ndarray, st: RouteState, nl: np.ndarray, alpha:
         accepted += _ils_batch(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts, batch,
                                temp, POLISH, max_remove, max_string, BLOCK_MOVE, ROUTE_SWAP,
                                ROUTE_RUIN, cur_R, cur_n, cur_obj,
-                               best_R, best_n, best_obj, SPLIT)
+                               best_R, best_n, best_obj, SPLIT, soft)
         iters += batch
         if deadline is not None:
             # batches of ~20 ms keep the Python overhead negligible and the deadline close
@@ -632,6 +671,41 @@ def _iterated_local_search(D: np.ndarray, st: RouteState, nl: np.ndarray, alpha:
             "local_optimum_J": start_J}
 
 
+def _ils_chains(D: np.ndarray, st: RouteState, nl: np.ndarray, alpha: float, closed: bool,
+                seed: int, deadline: float | None, max_iterations: int | None,
+                max_sweeps: int, kl_depth: int, counts: np.ndarray,
+                chains: int) -> dict[str, Any]:
+    """Run ``chains`` independent ILS chains from ``st`` in threads; ``st`` ends holding the
+    best plan of all of them (ties: the lowest chain).
+
+    The compiled batches release the GIL, so the chains run in parallel on as many cores.
+    Chain c gets its own seed (``seed`` for chain 0, so one chain is the plain ILS) and,
+    when c is odd, the soft-makespan acceptance: with two chains the second explores the
+    basins the first one's acceptance on J misses.  Each chain runs ``max_iterations``.
+    """
+    states = [st] + [RouteState(*(a.copy() for a in st)) for _ in range(chains - 1)]
+    cnts = [counts] + [np.zeros_like(counts) for _ in range(chains - 1)]
+    with ThreadPoolExecutor(chains) as pool:
+        futures = [pool.submit(_iterated_local_search, D, states[c], nl, alpha, closed,
+                               (seed + 0x9E3779B1 * c) % (1 << 32), deadline,
+                               max_iterations, max_sweeps, kl_depth, cnts[c], c % 2 == 1)
+                   for c in range(chains)]
+        outs = [f.result() for f in futures]
+    chain_J = [float(x.obj[0]) for x in states]
+    b = 0
+    for c in range(1, chains):
+        o, q = states[c].obj, states[b].obj
+        if better(o[0], o[1], o[2], q[0], q[1], q[2]):
+            b = c
+    if b:
+        _load_plan(D, st, closed, alpha, states[b].R, states[b].n)
+    for c in range(1, chains):
+        counts += cnts[c]
+    return {"ils_iterations": sum(o["ils_iterations"] for o in outs),
+            "ils_accepted": sum(o["ils_accepted"] for o in outs),
+            "local_optimum_J": outs[0]["local_optimum_J"], "chain_J": chain_J}
+
+
 # --------------------------------------------------------------------------------------
 # Planners
 # --------------------------------------------------------------------------------------
@@ -640,7 +714,8 @@ def iterative_exchange(dist: np.ndarray, n_vehicles: int, alpha: float = 0.5,
                        closed: bool = False, seed: int = 0, time_limit: float | None = None,
                        *, max_sweeps: int = MAX_SWEEPS, neighbours: int = NEIGHBOURS,
                        kl_depth: int = KL_DEPTH,
-                       ils_iterations: int | None = None) -> PlannerResult:
+                       ils_iterations: int | None = None,
+                       chains: int | None = None) -> PlannerResult:
     """The Iterative Exchange planner (Algorithm 1 of the paper), optionally anytime.
 
     Parameters
@@ -666,13 +741,18 @@ def iterative_exchange(dist: np.ndarray, n_vehicles: int, alpha: float = 0.5,
         Transfers per Kernighan-Lin chain (0 disables the fifth neighbourhood).
     ils_iterations : int or None
         Stop the iterated local search after this many iterations (with or without a time
-        limit); makes an anytime run reproducible.
+        limit) in each chain; makes an anytime run reproducible.
+    chains : int or None
+        Parallel ILS chains (threads; see :func:`_ils_chains`).  None: ``CHAINS``, at most
+        one per core this process may use.  A reproducible run fixes it with the seed and
+        ``ils_iterations``.
 
     Returns
     -------
     PlannerResult
         Routes, and stats: ``start_J`` (after Stage A + B), ``local_optimum_J``, ``sweeps``,
-        ``moves`` per family, ``ils_iterations``.
+        ``moves`` per family, ``ils_iterations`` (all chains), ``chain_J`` (the best J
+        of each chain).
     """
     t_begin = time.perf_counter()
     K = n_vehicles
@@ -688,8 +768,10 @@ def iterative_exchange(dist: np.ndarray, n_vehicles: int, alpha: float = 0.5,
     stats["local_optimum_J"] = float(st.obj[0])
     if time_limit is not None or ils_iterations is not None:
         deadline = None if time_limit is None else t_begin + time_limit
-        stats.update(_iterated_local_search(D, st, nl, alpha, closed, seed, deadline,
-                                            ils_iterations, max_sweeps, kl_depth, counts))
+        if chains is None:
+            chains = min(CHAINS, len(os.sched_getaffinity(0)))
+        stats.update(_ils_chains(D, st, nl, alpha, closed, seed, deadline, ils_iterations,
+                                 max_sweeps, kl_depth, counts, max(1, chains)))
     stats["moves"] = dict(zip(_MOVE_NAMES, (int(c) for c in counts)))
     stats["iterations"] = stats["sweeps"] + stats.get("ils_iterations", 0)
     return PlannerResult(state_routes(st), stats)
