@@ -4,6 +4,10 @@ from __future__ import annotations
 
 import builtins
 import itertools
+import signal
+import subprocess
+import sys
+import time
 
 import numpy as np
 import pytest
@@ -138,6 +142,30 @@ def test_parallel_chains_keep_the_best_chain_and_are_reproducible():
     assert two.stats["ils_iterations"] == 800
     assert again.routes == two.routes
     assert sorted(t for r in two.routes for t in r) == list(range(5, 65))
+
+
+def test_ctrl_c_stops_the_parallel_chains_at_once():
+    # the chains run in threads until the deadline; an operator's Ctrl-C must not wait for it
+    code = ("import numpy as np, sys\n"
+            "from gcs_planner.planners.exchange import iterative_exchange\n"
+            "P = np.random.default_rng(0).random((84, 2)) * 1e4\n"
+            "D = np.linalg.norm(P[:, None] - P[None], axis=2)\n"
+            "iterative_exchange(D, 4, 0.5, seed=0, ils_iterations=50, chains=2)\n"
+            "print('planning', flush=True)\n"
+            "iterative_exchange(D, 4, 0.5, seed=0, time_limit=120, chains=2)\n")
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == "planning"
+        time.sleep(1.0)
+        sent = time.monotonic()
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=30)
+        assert time.monotonic() - sent < 5.0
+        assert "KeyboardInterrupt" in err
+    finally:
+        proc.kill()
+        proc.wait()
 
 
 def test_soft_makespan_tends_to_the_makespan():

@@ -31,6 +31,7 @@ vary with load).
 from __future__ import annotations
 
 import os
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
@@ -607,9 +608,10 @@ def _ils_batch(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts, n_iter, t
 def _iterated_local_search(D: np.ndarray, st: RouteState, nl: np.ndarray, alpha: float,
                            closed: bool, seed: int, deadline: float | None,
                            max_iterations: int | None, max_sweeps: int, kl_depth: int,
-                           counts: np.ndarray, soft: bool) -> dict[str, Any]:
-    """Run the ILS on ``st`` (a local optimum) until ``deadline`` or ``max_iterations``,
-    accepting on :func:`_soft_J` if ``soft``.
+                           counts: np.ndarray, soft: bool,
+                           stop: threading.Event) -> dict[str, Any]:
+    """Run the ILS on ``st`` (a local optimum) until ``deadline``, ``max_iterations`` or
+    ``stop`` is set, accepting on :func:`_soft_J` if ``soft``.
 
     The SA temperature falls geometrically from ``TEMPERATURE * J / N`` to a hundredth of
     it over the run (values tuned on the random benchmark suite, instances r04, r10, r19);
@@ -635,7 +637,7 @@ def _iterated_local_search(D: np.ndarray, st: RouteState, nl: np.ndarray, alpha:
     iters = 0
     accepted = 0
     batch = 1
-    while True:
+    while not stop.is_set():
         frac = 0.0
         if deadline is not None:
             now = time.perf_counter()
@@ -685,12 +687,20 @@ def _ils_chains(D: np.ndarray, st: RouteState, nl: np.ndarray, alpha: float, clo
     """
     states = [st] + [RouteState(*(a.copy() for a in st)) for _ in range(chains - 1)]
     cnts = [counts] + [np.zeros_like(counts) for _ in range(chains - 1)]
+    stop = threading.Event()
     with ThreadPoolExecutor(chains) as pool:
         futures = [pool.submit(_iterated_local_search, D, states[c], nl, alpha, closed,
                                (seed + 0x9E3779B1 * c) % (1 << 32), deadline,
-                               max_iterations, max_sweeps, kl_depth, cnts[c], c % 2 == 1)
+                               max_iterations, max_sweeps, kl_depth, cnts[c], c % 2 == 1,
+                               stop)
                    for c in range(chains)]
-        outs = [f.result() for f in futures]
+        try:
+            outs = [f.result() for f in futures]
+        except BaseException:
+            # Ctrl-C (or a failed chain): the pool's exit waits for the chains, so stop
+            # them at their next batch instead of at the deadline
+            stop.set()
+            raise
     chain_J = [float(x.obj[0]) for x in states]
     b = 0
     for c in range(1, chains):
