@@ -24,6 +24,21 @@ def _enabled(enabled: bool | None, stream: TextIO) -> bool:
     return env == "1" if env in ("0", "1") else stream.isatty()
 
 
+class _Throttle:
+    """Lets a redraw through at most every ``interval`` seconds (forced ones always)."""
+
+    def __init__(self, interval: float = 0.1) -> None:
+        self.interval = interval
+        self._last = 0.0
+
+    def due(self, force: bool = False) -> bool:
+        now = time.monotonic()
+        if not force and now - self._last < self.interval:
+            return False
+        self._last = now
+        return True
+
+
 class Progress:
     """Minimal progress bar: ``with Progress(total, "oracle") as bar: bar.update(1)``.
 
@@ -40,7 +55,7 @@ class Progress:
         self.stream = stream if stream is not None else sys.stderr
         self.enabled = _enabled(enabled, self.stream)
         self._start = time.monotonic()
-        self._last_draw = 0.0
+        self._throttle = _Throttle()
 
     def __enter__(self) -> Progress:
         self._draw(force=True)
@@ -58,16 +73,12 @@ class Progress:
         self._draw()
 
     def _draw(self, force: bool = False) -> None:
-        if not self.enabled:
+        if not self.enabled or not self._throttle.due(force):
             return
-        now = time.monotonic()
-        if not force and now - self._last_draw < 0.1:
-            return
-        self._last_draw = now
         width = 30
         frac = self.done / self.total if self.total else 1.0
         bar = "#" * int(frac * width)
-        elapsed = now - self._start
+        elapsed = time.monotonic() - self._start
         self.stream.write(f"\r{self.label:<12} [{bar:<{width}}] {self.done}/{self.total} {elapsed:5.1f}s")
         self.stream.flush()
 
@@ -106,7 +117,7 @@ class ProgressGroup:
         self._tasks: dict[str, _Task] = {}
         self._lock = threading.Lock()
         self._start = time.monotonic()
-        self._last_draw = 0.0
+        self._throttle = _Throttle()
         self._drawn = 0  # length of the TTY line on screen, 0 when none
 
     def __enter__(self) -> ProgressGroup:
@@ -170,12 +181,8 @@ class ProgressGroup:
                 f"{time.monotonic() - self._start:5.1f}s  {tasks}")
 
     def _draw(self, force: bool = False) -> None:
-        if not self._tty:
+        if not self._tty or not self._throttle.due(force):
             return
-        now = time.monotonic()
-        if not force and now - self._last_draw < 0.1:
-            return
-        self._last_draw = now
         line = self._line()[:shutil.get_terminal_size().columns - 1]
         self.stream.write("\r" + line.ljust(self._drawn))
         self.stream.flush()
