@@ -215,6 +215,40 @@ def test_ortools_missing_is_a_clear_error(monkeypatch):
 
 
 @pytest.mark.parametrize("closed", [False, True])
+def test_cyclic_transfer_rotates_strings_and_keeps_the_state_exact(closed):
+    # strings move along a cycle of at least three routes; every route keeps a task, the
+    # plan stays a partition and the compiled state matches a recomputation from scratch
+    from gcs_planner.planners.exchange import _cyclic_transfer, _seed
+    from gcs_planner.planners.moves import make_state, state_routes
+
+    K, N = 5, 40
+    D0 = matrix(41, K + N, asymmetric=closed)
+    start = [list(range(K + 8 * k, K + 8 * k + 8)) for k in range(K)]
+    owner, order = np.empty(K + N + 2 * K, np.int64), np.empty(K, np.int64)
+    for seed in range(20):
+        D, st = make_state(D0, K, start, 0.5, closed)
+        _seed(seed)
+        assert _cyclic_transfer(D, st, closed, 0.5, 10, np.empty(K + N, np.int64), owner,
+                                order)
+        routes = state_routes(st)
+        assert sorted(t for r in routes for t in r) == list(range(K, K + N))
+        assert all(routes)
+        moved = [k for k in range(K) if set(routes[k]) != set(start[k])]
+        assert len(moved) >= 3
+        for k, r in enumerate(routes):
+            assert st.L[k] == pytest.approx(route_length(D, k, r, closed))
+            assert all(st.rof[t] == k and st.pos[t] == m for m, t in enumerate(r, 1))
+        assert st.obj[0] == pytest.approx(evaluate(D, routes, 0.5, closed)[0])
+    # fewer than three routes with two tasks: nothing to rotate
+    D, st = make_state(D0, K, [list(range(K, K + N - 3)), [K + N - 3], [K + N - 2],
+                               [K + N - 1], []], 0.5, closed)
+    before = state_routes(st)
+    assert not _cyclic_transfer(D, st, closed, 0.5, 10, np.empty(K + N, np.int64), owner,
+                                order)
+    assert state_routes(st) == before
+
+
+@pytest.mark.parametrize("closed", [False, True])
 def test_route_split_gives_unused_vehicles_work_and_keeps_the_state_exact(closed):
     # one vehicle flies everything: the split hands strings of it to unused vehicles, the
     # plan stays a partition and the compiled state matches a recomputation from scratch

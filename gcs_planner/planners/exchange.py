@@ -16,8 +16,9 @@ Registered methods:
     blinks at the positions next to their nearest neighbours), with shares of the
     iterations moving a whole string (of the longest route half of the time) into another
     route instead (``BLOCK_MOVE``), swapping two vehicles' task sequences (``ROUTE_SWAP``),
-    emptying a whole route (``ROUTE_RUIN``) or splitting the longest routes into unused
-    vehicles (``SPLIT``), simulated-annealing acceptance, the same
+    emptying a whole route (``ROUTE_RUIN``), splitting the longest routes into unused
+    vehicles (``SPLIT``) or rotating strings along a cycle of routes (``CYCLIC``),
+    simulated-annealing acceptance, the same
     exchange descent on every candidate that matches or beats the best plan, keeping the
     best plan, which is therefore never worse than the plain local optimum.  Two such
     chains run in parallel threads (``CHAINS``, one per core), the second annealing on a
@@ -72,6 +73,10 @@ BLINK = 0.01
 #: Share of the ILS iterations that split the longest routes into unused vehicles (see
 #: _split_routes), each followed by the exchange descent (~3 ms at N = 150, so kept rare).
 SPLIT = 0.0003
+#: Share of the ILS iterations that are cyclic transfers (see _cyclic_transfer), each
+#: followed by the exchange descent: r12 went from 5 of 6 runs above +0.5 % of its best
+#: known to 1 of 10 at 0.002 (at 0.006 the descents cost too many iterations elsewhere).
+CYCLIC = 0.002
 #: Parallel ILS chains (threads) by default, at most one per available core.  Even chains
 #: anneal on J, odd ones on a soft makespan (see _soft_J); the best plan of all is kept.
 CHAINS = 2
@@ -385,12 +390,78 @@ def _split_routes(D, st, closed, alpha, buf):
 
 
 @hot_njit
+def _cyclic_transfer(D, st, closed, alpha, max_string, buf, owner, order):
+    """Cyclic transfer: along a random cycle of 3 or more routes, each hands a string to
+    the next one (Thompson and Psaraftis 1993), all at once; the caller polishes the plan.
+
+    Each route gives a string (1 to ``max_string`` tasks, at least one task kept) around
+    its task nearest to the next route, inserted task by task at the cheapest position of
+    that route.  Good plans of a uniform instance can be rotations of each other's
+    partition (r12: 83 to 105 of 145 tasks on another vehicle than in the best plan, in
+    chains of vehicles); a move changing two routes at a time climbs through far worse
+    plans to get there, this one shifts every boundary of the cycle in one step.  Returns
+    False (nothing done) when fewer than three routes have two tasks or more.
+    ``owner`` holds M + 2K integers, ``order`` K.
+    """
+    K = st.L.shape[0]
+    off = D.shape[0]
+    used = 0
+    for k in range(K):
+        if st.n[k] > 1:
+            order[used] = k
+            used += 1
+    if used < 3:
+        return False
+    for a in range(used - 1, 0, -1):
+        b = np.random.randint(a + 1)
+        order[a], order[b] = order[b], order[a]
+    m = np.random.randint(3, used + 1)
+    cnt = 0
+    for i in range(m):
+        r = order[i]
+        j = order[(i + 1) % m]
+        bp = 1
+        bd = np.inf
+        for p in range(1, st.n[r] + 1):
+            u = st.R[r, p]
+            for q in range(1, st.n[j] + 1):
+                if D[u, st.R[j, q]] < bd:
+                    bd, bp = D[u, st.R[j, q]], p
+        length = np.random.randint(1, min(max_string, st.n[r] - 1) + 1)
+        s0 = max(1, min(bp - np.random.randint(0, length), st.n[r] - length + 1))
+        for x in range(length):
+            buf[cnt] = st.R[r, s0 + x]
+            owner[cnt] = j
+            cnt += 1
+        owner[off + i] = s0          # where route order[i] is cut, and how much
+        owner[off + K + i] = length
+    for i in range(m):
+        _cut(D, st, order[i], owner[off + i], owner[off + K + i], closed)
+    for c in range(cnt):
+        t = buf[c]
+        k = owner[c]
+        bq = 0
+        bc = np.inf
+        for q in range(st.n[k] + 1):
+            x = st.R[k, q]
+            y = st.R[k, q + 1] if q < st.n[k] else (k if closed else -1)
+            cc = D[x, t] + (D[t, y] - D[x, y] if y >= 0 else 0.0)
+            if cc < bc:
+                bc, bq = cc, q
+        _insert(st, k, bq + 1, t)
+        rebuild(D, st, k, closed, bq + 1)
+    refresh(st, alpha)
+    return True
+
+
+@hot_njit
 def _ruin_recreate(D, st, nl, closed, alpha, max_remove, max_string, block_p, swap_p,
-                   route_p, removed, mark, ruined, far, split_p):
+                   route_p, removed, mark, ruined, far, split_p, cyc_p, owner, order):
     """Remove strings of tasks around a random task, reinsert them greedily by J.
 
-    With probability ``split_p`` the iteration is a :func:`_split_routes` instead (returns
-    True then: the caller polishes it), with ``block_p`` a :func:`_block_move`, with
+    With probability ``split_p`` the iteration is a :func:`_split_routes` instead, with
+    ``cyc_p`` a :func:`_cyclic_transfer` (returns True for both: the caller polishes the
+    plan), with ``block_p`` a :func:`_block_move`, with
     ``swap_p`` a :func:`_route_swap`; with ``route_p`` the ruin empties a whole route
     (:func:`_ruin_route`).
 
@@ -412,6 +483,10 @@ def _ruin_recreate(D, st, nl, closed, alpha, max_remove, max_string, block_p, sw
     if roll < split_p and _split_routes(D, st, closed, alpha, removed):
         return True
     roll -= split_p
+    if 0.0 <= roll < cyc_p and _cyclic_transfer(D, st, closed, alpha, max_string, removed,
+                                                owner, order):
+        return True
+    roll -= cyc_p
     if 0.0 <= roll < block_p and _block_move(D, st, closed, alpha, 3 * max_string, removed):
         return False
     roll -= block_p
@@ -562,14 +637,15 @@ def _soft_J(L, alpha, width):
 @njit(cache=True, nogil=True)
 def _ils_batch(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts, n_iter, temp,
                polish, max_remove, max_string, block_p, swap_p, route_p, cur_R,
-               cur_n, cur_obj, best_R, best_n, best_obj, split_p, soft):
+               cur_n, cur_obj, best_R, best_n, best_obj, split_p, soft, cyc_p):
     """``n_iter`` iterations of ruin-and-recreate with SA acceptance at ``temp`` (on J, or
     with ``soft`` on :func:`_soft_J`; the best plan is always the one of least J).
 
     The exchange descent (the costly part) polishes only the promising candidates: those
-    within a factor ``1 + polish`` of the best J, and every route split (unpolished, a
-    split plan is far worse than the plans it leads to), so most iterations cost one
-    ruin-and-recreate and the search can afford tens of thousands of them.
+    within a factor ``1 + polish`` of the best J, and every route split and cyclic
+    transfer (unpolished, such a plan is far worse than the plans it leads to), so most
+    iterations cost one ruin-and-recreate and the search can afford tens of thousands of
+    them.
     """
     K = st.L.shape[0]
     M = D.shape[0]
@@ -577,11 +653,14 @@ def _ils_batch(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts, n_iter, t
     mark = np.zeros(M, np.int64)
     ruined = np.zeros(K, np.int64)
     far = np.empty(M)
+    owner = np.empty(M + 2 * K, np.int64)
+    order = np.empty(K, np.int64)
     accepted = 0
     cs = _soft_J(st.L, alpha, temp) if soft else 0.0
     for _ in range(n_iter):
         split = _ruin_recreate(D, st, nl, closed, alpha, max_remove, max_string, block_p,
-                               swap_p, route_p, removed, mark, ruined, far, split_p)
+                               swap_p, route_p, removed, mark, ruined, far, split_p, cyc_p,
+                               owner, order)
         if split or st.obj[0] <= best_obj[0] * (1.0 + polish):
             descent(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts)
         o = st.obj
@@ -660,7 +739,7 @@ def _iterated_local_search(D: np.ndarray, st: RouteState, nl: np.ndarray, alpha:
         accepted += _ils_batch(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts, batch,
                                temp, POLISH, max_remove, max_string, BLOCK_MOVE, ROUTE_SWAP,
                                ROUTE_RUIN, cur_R, cur_n, cur_obj,
-                               best_R, best_n, best_obj, SPLIT, soft)
+                               best_R, best_n, best_obj, SPLIT, soft, CYCLIC)
         iters += batch
         if deadline is not None:
             # batches of ~20 ms keep the Python overhead negligible and the deadline close
