@@ -752,6 +752,13 @@ def _iterated_local_search(D: np.ndarray, st: RouteState, nl: np.ndarray, alpha:
             "local_optimum_J": start_J}
 
 
+def _usable_cores() -> int:
+    """Cores this process may run on (its affinity where the OS has one: Linux)."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
+
+
 def _ils_chains(D: np.ndarray, st: RouteState, nl: np.ndarray, alpha: float, closed: bool,
                 seed: int, deadline: float | None, max_iterations: int | None,
                 max_sweeps: int, kl_depth: int, counts: np.ndarray,
@@ -858,7 +865,7 @@ def iterative_exchange(dist: np.ndarray, n_vehicles: int, alpha: float = 0.5,
     if time_limit is not None or ils_iterations is not None:
         deadline = None if time_limit is None else t_begin + time_limit
         if chains is None:
-            chains = min(CHAINS, len(os.sched_getaffinity(0)))
+            chains = min(CHAINS, _usable_cores())
         stats.update(_ils_chains(D, st, nl, alpha, closed, seed, deadline, ils_iterations,
                                  max_sweeps, kl_depth, counts, max(1, chains)))
     stats["moves"] = dict(zip(_MOVE_NAMES, (int(c) for c in counts)))
