@@ -224,12 +224,12 @@ def test_cyclic_transfer_rotates_strings_and_keeps_the_state_exact(closed):
     K, N = 5, 40
     D0 = matrix(41, K + N, asymmetric=closed)
     start = [list(range(K + 8 * k, K + 8 * k + 8)) for k in range(K)]
-    owner, order = np.empty(K + N + 2 * K, np.int64), np.empty(K, np.int64)
+    owner, cyc = np.empty(K + N, np.int64), np.empty((3, K), np.int64)
     for seed in range(20):
         D, st = make_state(D0, K, start, 0.5, closed)
         _seed(seed)
         assert _cyclic_transfer(D, st, closed, 0.5, 10, np.empty(K + N, np.int64), owner,
-                                order)
+                                cyc)
         routes = state_routes(st)
         assert sorted(t for r in routes for t in r) == list(range(K, K + N))
         assert all(routes)
@@ -244,7 +244,7 @@ def test_cyclic_transfer_rotates_strings_and_keeps_the_state_exact(closed):
                                [K + N - 1], []], 0.5, closed)
     before = state_routes(st)
     assert not _cyclic_transfer(D, st, closed, 0.5, 10, np.empty(K + N, np.int64), owner,
-                                order)
+                                cyc)
     assert state_routes(st) == before
 
 

@@ -41,9 +41,9 @@ import numpy as np
 from numba import njit
 
 from . import PlannerResult, register
-from .moves import (RouteState, _insert, _nn_order, _two_opt_nodes, better, descent, hot_njit,
-                    load_routes, make_state, neighbour_lists, rebuild, refresh, score,
-                    snapshot, state_routes, zero_diagonal)
+from .moves import (RouteState, _best_insertion, _insert, _nn_order, _two_opt_nodes, better,
+                    descent, hot_njit, load_routes, make_state, neighbour_lists, rebuild,
+                    refresh, score, snapshot, state_routes, zero_diagonal)
 
 #: Sweeps of the five neighbourhoods at most (I_max of Algorithm 1).
 MAX_SWEEPS = 1000
@@ -390,7 +390,7 @@ def _split_routes(D, st, closed, alpha, buf):
 
 
 @hot_njit
-def _cyclic_transfer(D, st, closed, alpha, max_string, buf, owner, order):
+def _cyclic_transfer(D, st, closed, alpha, max_string, buf, owner, cyc):
     """Cyclic transfer: along a random cycle of 3 or more routes, each hands a string to
     the next one (Thompson and Psaraftis 1993), all at once; the caller polishes the plan.
 
@@ -401,10 +401,11 @@ def _cyclic_transfer(D, st, closed, alpha, max_string, buf, owner, order):
     chains of vehicles); a move changing two routes at a time climbs through far worse
     plans to get there, this one shifts every boundary of the cycle in one step.  Returns
     False (nothing done) when fewer than three routes have two tasks or more.
-    ``owner`` holds M + 2K integers, ``order`` K.
+    Work arrays: ``buf`` and ``owner`` (M) get each moved task and its new route, ``cyc``
+    (3, K) the cycle's routes, where each is cut and how many tasks it gives.
     """
     K = st.L.shape[0]
-    off = D.shape[0]
+    order = cyc[0]
     used = 0
     for k in range(K):
         if st.n[k] > 1:
@@ -433,30 +434,25 @@ def _cyclic_transfer(D, st, closed, alpha, max_string, buf, owner, order):
             buf[cnt] = st.R[r, s0 + x]
             owner[cnt] = j
             cnt += 1
-        owner[off + i] = s0          # where route order[i] is cut, and how much
-        owner[off + K + i] = length
+        cyc[1, i] = s0
+        cyc[2, i] = length
+    # every string is chosen before any route is cut: each route's nearest task is taken
+    # against the next route as it was
     for i in range(m):
-        _cut(D, st, order[i], owner[off + i], owner[off + K + i], closed)
+        _cut(D, st, order[i], cyc[1, i], cyc[2, i], closed)
     for c in range(cnt):
         t = buf[c]
         k = owner[c]
-        bq = 0
-        bc = np.inf
-        for q in range(st.n[k] + 1):
-            x = st.R[k, q]
-            y = st.R[k, q + 1] if q < st.n[k] else (k if closed else -1)
-            cc = D[x, t] + (D[t, y] - D[x, y] if y >= 0 else 0.0)
-            if cc < bc:
-                bc, bq = cc, q
-        _insert(st, k, bq + 1, t)
-        rebuild(D, st, k, closed, bq + 1)
+        q = st.pos[_best_insertion(D, st.R, st.n, k, t, closed)[1]] + 1
+        _insert(st, k, q, t)
+        rebuild(D, st, k, closed, q)
     refresh(st, alpha)
     return True
 
 
 @hot_njit
 def _ruin_recreate(D, st, nl, closed, alpha, max_remove, max_string, block_p, swap_p,
-                   route_p, removed, mark, ruined, far, split_p, cyc_p, owner, order):
+                   route_p, removed, mark, ruined, far, split_p, cyc_p, owner, cyc):
     """Remove strings of tasks around a random task, reinsert them greedily by J.
 
     With probability ``split_p`` the iteration is a :func:`_split_routes` instead, with
@@ -484,7 +480,7 @@ def _ruin_recreate(D, st, nl, closed, alpha, max_remove, max_string, block_p, sw
         return True
     roll -= split_p
     if 0.0 <= roll < cyc_p and _cyclic_transfer(D, st, closed, alpha, max_string, removed,
-                                                owner, order):
+                                                owner, cyc):
         return True
     roll -= cyc_p
     if 0.0 <= roll < block_p and _block_move(D, st, closed, alpha, 3 * max_string, removed):
@@ -653,14 +649,14 @@ def _ils_batch(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts, n_iter, t
     mark = np.zeros(M, np.int64)
     ruined = np.zeros(K, np.int64)
     far = np.empty(M)
-    owner = np.empty(M + 2 * K, np.int64)
-    order = np.empty(K, np.int64)
+    owner = np.empty(M, np.int64)
+    cyc = np.empty((3, K), np.int64)
     accepted = 0
     cs = _soft_J(st.L, alpha, temp) if soft else 0.0
     for _ in range(n_iter):
         split = _ruin_recreate(D, st, nl, closed, alpha, max_remove, max_string, block_p,
                                swap_p, route_p, removed, mark, ruined, far, split_p, cyc_p,
-                               owner, order)
+                               owner, cyc)
         if split or st.obj[0] <= best_obj[0] * (1.0 + polish):
             descent(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts)
         o = st.obj
