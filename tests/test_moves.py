@@ -70,7 +70,9 @@ def test_relocate_delta_matches_recomputation(params):
         x = int(rng.integers(0, K + N))
         if x == t:
             continue
-        i, Li, j, Lj = mv.relocate_lengths(Dz, s.R, s.n, s.L, s.rof, s.pos, closed, t, x)
+        gain = mv.removal_gain(Dz, s.R, s.n, s.rof[t], s.pos[t], closed)
+        c = mv.insertion_after(Dz, s.R, s.n, s.rof, s.pos, closed, t, x)
+        i, Li, j, Lj = mv.relocate_lengths(Dz, s.R, s.L, s.rof, s.pos, t, x, gain, c)
         if i < 0:       # no-op: x is t's predecessor
             assert s.R[s.rof[t], s.pos[t] - 1] == x
             continue
@@ -81,6 +83,56 @@ def test_relocate_delta_matches_recomputation(params):
         routes = check_state(D, s, K, alpha, closed)
         np.testing.assert_allclose(s.L, L_pred, rtol=1e-9, atol=1e-9)
         assert routes[s.rof[x]][s.pos[x]] == t          # t now follows x
+
+
+@settings(max_examples=200, deadline=None)
+@given(instances, st.booleans())
+def test_relocate_scan_finds_the_best_improving_candidate(params, metric):
+    # the scan skips candidates that cannot improve J without scoring them: along a whole
+    # descent it must still return the best improving relocate of its candidate set (route
+    # heads, both sides of each neighbour), recomputed from scratch, also where D breaks
+    # the triangle inequality (negative insertion costs)
+    from gcs_planner.planners.objective import better
+
+    rng, D, Dz, s, routes, K, N, closed, alpha = setup(params)
+    if not metric:
+        D = rng.random(D.shape) * 100.0
+        np.fill_diagonal(D, 0.0)
+        Dz, s = mv.make_state(D, K, routes, alpha, closed)
+    nl = mv.neighbour_lists(Dz, K, 4)
+
+    def moved(routes, t, x):
+        new = [[v for v in q if v != t] for q in routes]
+        rx = int(s.rof[x])
+        new[rx].insert(new[rx].index(x) + 1 if x >= K else 0, t)
+        J, total, makespan, _ = evaluate(D, new, alpha, closed)
+        return (J, makespan, total)
+
+    for _ in range(3 * N):
+        ms = s.obj[1]
+        chosen = []
+        for critical in (True, False):
+            best, best_move = (s.obj[0], s.obj[1], s.obj[2]), None
+            for k, r in enumerate(routes):
+                if (s.L[k] >= ms - 1e-9 * max(1.0, ms)) != critical:
+                    continue
+                for t in r:
+                    before = [int(s.R[s.rof[u], s.pos[u] - 1]) for u in nl[t]]
+                    for x in [*range(K), *(int(u) for u in nl[t]), *before]:
+                        if x != t and x != s.R[s.rof[t], s.pos[t] - 1]:
+                            o = moved(routes, t, x)
+                            if better(o, best):
+                                best, best_move = o, (t, x)
+            t, x = mv.scan_relocate(Dz, s, nl, closed, alpha, critical)
+            if best_move is None:
+                assert t < 0
+                continue
+            assert t >= 0 and moved(routes, t, x)[0] == pytest.approx(best[0], rel=1e-9)
+            chosen.append((t, x))
+        if not chosen:
+            break
+        mv.relocate_apply(Dz, s, closed, alpha, *chosen[0])    # as the descent: critical first
+        routes = mv.state_routes(s)
 
 
 @settings(max_examples=60, deadline=None)

@@ -223,24 +223,35 @@ def _best_insertion(D, R, n, k, t, closed):
 # --------------------------------------------------------------------------------------
 
 @hot_njit
-def relocate_lengths(D, R, n, L, rof, pos, closed, t, x):
-    """Relocate task t to just after node x (any route, x != t).
+def removal_gain(D, R, n, k, p, closed):
+    """Length route k saves when the task at position p leaves it (its neighbours joined)."""
+    a = R[k, p - 1]
+    b = _succ(R, n, k, p, closed)
+    return D[a, R[k, p]] + _dd(D, R[k, p], b) - _dd(D, a, b)
+
+
+@hot_njit
+def insertion_after(D, R, n, rof, pos, closed, t, x):
+    """Length the route of node x gains when task t is inserted right after x."""
+    return _ins_cost(D, t, x, _succ(R, n, rof[x], pos[x], closed))
+
+
+@hot_njit
+def relocate_lengths(D, R, L, rof, pos, t, x, gain, c):
+    """Relocate task t to just after node x (any route, x != t), given its
+    :func:`removal_gain` ``gain`` and the cost ``c`` of :func:`insertion_after` x.
 
     Returns ``(i, Li, j, Lj)``: the new lengths of the source route i and of the target
     route j, ``j = -1`` for a move inside route i; ``i = -1`` when the move is a no-op.
     """
     i = rof[t]
-    p = pos[t]
-    a = R[i, p - 1]
-    b = _succ(R, n, i, p, closed)
-    Li = L[i] - D[a, t] - _dd(D, t, b) + _dd(D, a, b)
+    Li = L[i] - gain
     j = rof[x]
-    y = _succ(R, n, j, pos[x], closed)
     if j == i:
-        if x == a or x == t:
+        if x == R[i, pos[t] - 1] or x == t:
             return -1, 0.0, -1, 0.0
-        return i, Li + _ins_cost(D, t, x, y), -1, 0.0
-    return i, Li, j, L[j] + _ins_cost(D, t, x, y)
+        return i, Li + c, -1, 0.0
+    return i, Li, j, L[j] + c
 
 
 @hot_njit
@@ -458,6 +469,7 @@ def scan_relocate(D, st, nl, closed, alpha, critical):
             continue
         for p in range(1, n[k] + 1):
             t = R[k, p]
+            gain = removal_gain(D, R, n, k, p, closed)
             for h in range(K + 2 * W):
                 if h < K:
                     x = h                       # head of route h
@@ -468,7 +480,15 @@ def scan_relocate(D, st, nl, closed, alpha, critical):
                     x = R[rof[u], pos[u] - 1]
                 if x == t:
                     continue
-                i, Li, j, Lj = relocate_lengths(D, R, n, L, rof, pos, closed, t, x)
+                c = insertion_after(D, R, n, rof, pos, closed, t, x)
+                # off a route shorter than the makespan a move cannot lower the makespan
+                # (unless it inserts at a negative cost into a critical route: D without
+                # the triangle inequality), so only a cheaper insertion than the removal
+                # saves can improve J: most candidates stop here, exactly
+                if (not critical and c >= gain
+                        and (c >= 0.0 or not _is_critical(L, st.obj[1], rof[x]))):
+                    continue
+                i, Li, j, Lj = relocate_lengths(D, R, L, rof, pos, t, x, gain, c)
                 if i < 0:
                     continue
                 J, m, tt = score(sc, L, i, Li, j, Lj)
