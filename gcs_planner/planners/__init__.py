@@ -21,12 +21,16 @@ import importlib
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
 
 from ..errors import PlanningError
+from .kernel_cache import drop_stale_kernels
 from .objective import evaluate
+
+drop_stale_kernels(Path(__file__).resolve().parent)
 
 
 @dataclass
