@@ -14,7 +14,7 @@ Sections (all measured side by side in one run, markdown tables on stdout):
   best known values.
 * ``exact``: 20 instances with N <= 10 against the exact optimum of a MILP (HiGHS).
 * ``speed``: exchange without time limit (the paper's algorithm) for growing N, with
-  Stage A + B alone as the reference measured in the same run.
+  Stage A + B alone as the reference measured in the same run (medians of 5 alternated runs).
 
 ``--long SECONDS`` instead runs exchange (seed 1, the timed runs use seed 0) and OR-Tools
 GLS (``--solvers`` picks one or both) for SECONDS each on every random instance and records
@@ -412,21 +412,27 @@ def section_exact(ids: list[int], t_ex: float) -> list[str]:
     return out
 
 
-def section_speed(sizes: list[tuple[int, int]]) -> list[str]:
+def section_speed(sizes: list[tuple[int, int]], repeats: int = 5) -> list[str]:
+    """Exchange without time limit and Stage A + B alone, alternated ``repeats`` times per
+    size (deterministic: the same plan each time); the median time of each."""
     out = ["| N | K | Stage A+B s | exchange s | sweeps | J A+B | J exchange |",
            "|---|---|---|---|---|---|---|"]
     times = []
-    with Progress(len(sizes), "speed") as bar:
+    with Progress(len(sizes) * repeats, "speed") as bar:
         for N, K in sizes:
             rng = np.random.default_rng(N)
             P = rng.random((K + N, 2)) * 10_000.0
             D = np.linalg.norm(P[:, None] - P[None], axis=2)
-            ab = solve(D, K, 0.5, "lpt_balanced")
-            ex = solve(D, K, 0.5, "exchange")
-            times.append(ex.stats["time_s"])
-            out.append(f"| {N} | {K} | {ab.stats['time_s']:.3f} | {ex.stats['time_s']:.3f} | "
+            t_ab, t_ex = [], []
+            for _ in range(repeats):
+                ab = solve(D, K, 0.5, "lpt_balanced")
+                ex = solve(D, K, 0.5, "exchange")
+                t_ab.append(ab.stats["time_s"])
+                t_ex.append(ex.stats["time_s"])
+                bar.update()
+            times.append(float(np.median(t_ex)))
+            out.append(f"| {N} | {K} | {np.median(t_ab):.4f} | {times[-1]:.4f} | "
                        f"{ex.stats['sweeps']} | {ab.objective:.0f} | {ex.objective:.0f} |")
-            bar.update()
     if len(sizes) >= 2:
         n = np.log([s[0] for s in sizes])
         slope = np.polyfit(n, np.log(times), 1)[0]
