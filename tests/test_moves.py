@@ -114,7 +114,7 @@ def test_relocate_scan_finds_the_best_improving_candidate(params, metric):
         for critical in (True, False):
             best, best_move = (s.obj[0], s.obj[1], s.obj[2]), None
             for k, r in enumerate(routes):
-                if (s.L[k] >= ms - 1e-9 * max(1.0, ms)) != critical:
+                if mv._is_critical(s.L, ms, k) != critical:
                     continue
                 for t in r:
                     before = [int(s.R[s.rof[u], s.pos[u] - 1]) for u in nl[t]]

@@ -325,7 +325,7 @@ def _swap_side(D, R, n, L, rof, pos, insc, insx, closed, out, inn):
     p = pos[out]
     a = R[i, p - 1]
     b = _succ(R, n, i, p, closed)
-    base = L[i] - D[a, out] - _dd(D, out, b) + _dd(D, a, b)
+    base = L[i] - removal_gain(D, R, n, i, p, closed)
     best = _ins_cost(D, inn, a, b)
     bx = a
     for r in range(3):
@@ -678,9 +678,7 @@ def _kl_chain(D, st, nl, closed, alpha, depth, i, j, lock, saved):
                 t = st.R[r, p]
                 if lock[t] == 1 or not _boundary(st.rof, nl, t, o):
                     continue
-                a = st.R[r, p - 1]
-                b = _succ(st.R, st.n, r, p, closed)
-                Lr = st.L[r] - D[a, t] - _dd(D, t, b) + _dd(D, a, b)
+                Lr = st.L[r] - removal_gain(D, st.R, st.n, r, p, closed)
                 c, x = _best_insertion(D, st.R, st.n, o, t, closed)
                 J, m, tt = score(sc, st.L, r, Lr, o, st.L[o] + c)
                 if bt < 0 or better(J, m, tt, cJ, cm, ct):
