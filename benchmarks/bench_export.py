@@ -15,7 +15,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from gcs_planner.export import read_plan, read_waypoints, route_items, write_plan, write_waypoints
+from gcs_planner.missionfiles import (read_plan, read_waypoints, route_items, write_plan,
+                                      write_waypoints)
 
 
 @dataclass

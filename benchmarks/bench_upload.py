@@ -25,7 +25,7 @@ import threading
 import time
 from dataclasses import dataclass
 
-from gcs_planner.export import route_items
+from gcs_planner.missionfiles import route_items
 from gcs_planner.items import MissionItem
 from gcs_planner.mavlink import FakeAutopilot, Faults, UploadOptions, upload_mission
 from gcs_planner.mavlink.mavsdk_ref import MavsdkClient

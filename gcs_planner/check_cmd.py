@@ -153,7 +153,7 @@ def _read_missions(files: list[tuple[str, Path]], mission: Mission | None,
                    delays: dict[str, float]) -> list[VehicleMission]:
     from dataclasses import replace
 
-    from .export import read_mission_fence, read_mission_file
+    from .missionfiles import read_mission_fence, read_mission_file
     from .separation import VehicleMission
 
     known = {v.name: v for v in mission.vehicles} if mission is not None else {}

@@ -48,7 +48,7 @@ import scipy.ndimage
 from . import items as mi
 from .errors import DemError, MissionError
 from .mission import no_fly_xy
-from .export.items import SUPPORTED_COMMANDS, home_problem, item_problem
+from .missionfiles.items import SUPPORTED_COMMANDS, home_problem, item_problem
 from .separation import (
     ALTITUDE_FRAMES,
     CLIMB,
@@ -67,7 +67,7 @@ from .separation import (
 )
 
 if TYPE_CHECKING:
-    from .export.plan import GeoFence
+    from .missionfiles.plan import GeoFence
     from .mission import Mission, Vehicle
     from .terrain import Terrain
 

@@ -41,7 +41,7 @@ import numpy as np
 import yaml
 
 from .errors import MissionError
-from .export.plan import FIRMWARE_TYPES
+from .missionfiles.plan import FIRMWARE_TYPES
 
 if TYPE_CHECKING:
     from .space import ConfigSpace
@@ -58,7 +58,7 @@ class Vehicle:
 
     ``reserve`` is the fraction of endurance (time and range) kept back, ``capacity`` the
     number of mission items its autopilot stores, ``sysid`` its MAVLink system id.
-    ``firmware`` is its autopilot, a key of :data:`gcs_planner.export.FIRMWARE_TYPES`
+    ``firmware`` is its autopilot, a key of :data:`gcs_planner.missionfiles.FIRMWARE_TYPES`
     (``"ardupilot"`` or ``"px4"``): it decides the yaw parameter of the mission items and
     the ``firmwareType`` of its ``.plan``, and PX4 refuses terrain-frame items.
     """

@@ -110,7 +110,7 @@ def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | N
     method, alpha, seed, time_limit
         As :func:`gcs_planner.planners.solve` (``alpha`` defaults to the mission's).
     frame, end
-        As :func:`gcs_planner.export.route_items`.  The ``terrain`` frame also stitches
+        As :func:`gcs_planner.missionfiles.route_items`.  The ``terrain`` frame also stitches
         terrain-following legs (far fewer waypoints); PX4 vehicles refuse it.
     return_home : bool
         Closed routes (also when the mission sets ``return_home: true``).
@@ -130,7 +130,7 @@ def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | N
         Any other bad input or infeasible plan, with a one-line message.
     """
     from .checks import VehicleMission, deconflict, run_checks
-    from .export import route_items
+    from .missionfiles import route_items
     from .mission import locate_points, no_fly_xy
     from .oracle import compute_oracle
     from .planners import solve
@@ -153,7 +153,7 @@ def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | N
         raise MissionError(f"--time-limit {time_limit}: must be a positive number of seconds")
     px4 = [v.name for v in mission.vehicles if v.firmware == "px4"]
     if frame == "terrain" and px4:
-        # PX4 rejects MAV_FRAME_GLOBAL_TERRAIN_ALT items on upload (export.items, "Frames").
+        # PX4 rejects MAV_FRAME_GLOBAL_TERRAIN_ALT items on upload (missionfiles.items, "Frames").
         who = f"vehicle {px4[0]} runs" if len(px4) == 1 else f"vehicles {', '.join(px4)} run"
         raise MissionError(f"--frame terrain: {mission.path}: {who} PX4 (firmware: px4), which "
                            "rejects terrain-frame mission items; use --frame relative or amsl")
@@ -336,7 +336,7 @@ def _check_out_dir(out: Path, mission: Mission) -> None:
 def write_plan_dir(result: PlanResult, out: Path, summary: dict[str, Any]) -> None:
     """Write every output file into ``out`` atomically (a temporary sibling, then a rename)."""
     from .atomic import atomic_directory
-    from .export import write_plan, write_routes_geojson, write_waypoints
+    from .missionfiles import write_plan, write_routes_geojson, write_waypoints
     from .plots import save_routes_png
 
     m = result.mission

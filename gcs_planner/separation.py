@@ -39,7 +39,7 @@ from . import items as mi
 from .errors import PlanningError
 
 if TYPE_CHECKING:
-    from .export.plan import GeoFence
+    from .missionfiles.plan import GeoFence
     from .mission import Mission, Vehicle
     from .terrain import Terrain
 

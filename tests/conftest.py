@@ -28,13 +28,13 @@ def shared_dir() -> Path:
 def make_mission():
     """Factory of a planner-like mission: ``make_mission(n_waypoints, seed=0, vehicle=0)``.
 
-    The items come from :func:`gcs_planner.export.route_items` (home, take-off,
+    The items come from :func:`gcs_planner.missionfiles.route_items` (home, take-off,
     DO_CHANGE_SPEED, waypoints, RTL) around the Jacksboro demo area, with coordinates at
     full 1e-8 degree and 1 mm resolution so that precision losses show.
     """
     import numpy as np
 
-    from gcs_planner.export import route_items
+    from gcs_planner.missionfiles import route_items
 
     class _Wp:
         def __init__(self, lat: float, lon: float, alt: float, ground: float) -> None:

@@ -13,7 +13,7 @@ from test_checks import CELL, X0, Y0, flat, latlon, mission_items
 
 from gcs_planner import items as mi
 from gcs_planner.cli import main
-from gcs_planner.export import write_plan, write_waypoints
+from gcs_planner.missionfiles import write_plan, write_waypoints
 from gcs_planner.terrain import load_terrain
 
 
@@ -290,7 +290,7 @@ def test_real_dem_elsewhere_does_not_cover_the_mission(site, shared_dir, capsys)
 
 def qgc_plan(site: Path, items, polygons=(), circles=()) -> Path:
     """``survey.plan`` as QGroundControl saves a plan drawn there: its own geofence."""
-    from gcs_planner.export import plan_dict
+    from gcs_planner.missionfiles import plan_dict
 
     doc = plan_dict(items)
     doc["groundStation"] = "QGroundControl"

@@ -12,7 +12,7 @@ import pytest
 from gcs_planner import items as mi
 from gcs_planner.checks import VehicleMission, deconflict, run_checks
 from gcs_planner.errors import DemError, MissionError, PlanningError
-from gcs_planner.export import FenceCircle, FencePolygon, GeoFence
+from gcs_planner.missionfiles import FenceCircle, FencePolygon, GeoFence
 from gcs_planner.mission import Mission, NoFlyZone, Task, Vehicle
 from gcs_planner.separation import find_conflicts, fly_mission
 from gcs_planner.terrain import Terrain

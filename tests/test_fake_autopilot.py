@@ -13,7 +13,7 @@ import pytest
 from pymavlink import mavwp
 
 from gcs_planner.cli import main
-from gcs_planner.export import read_waypoints, write_waypoints
+from gcs_planner.missionfiles import read_waypoints, write_waypoints
 from gcs_planner.items import MissionItem
 from gcs_planner.mavlink import FakeAutopilot, Faults, Timing, UploadOptions, upload_mission
 from gcs_planner.mavlink.link import Link, item_to_msg, mavlink

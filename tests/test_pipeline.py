@@ -19,7 +19,7 @@ from matplotlib.path import Path as MplPath
 
 from gcs_planner import items as mi
 from gcs_planner.cli import main
-from gcs_planner.export import read_plan, read_waypoints
+from gcs_planner.missionfiles import read_plan, read_waypoints
 from gcs_planner.mission import load_mission
 from gcs_planner.terrain import load_terrain
 

@@ -16,7 +16,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from gcs_planner.errors import MissionFileError
-from gcs_planner.export import (
+from gcs_planner.missionfiles import (
     FenceCircle,
     FencePolygon,
     GeoFence,

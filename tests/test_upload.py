@@ -22,7 +22,7 @@ import pytest
 
 from gcs_planner.cli import main
 from gcs_planner.errors import GcsPlannerError, LinkError, MissionFileError
-from gcs_planner.export import read_mission_file, read_waypoints, write_plan, write_waypoints
+from gcs_planner.missionfiles import read_mission_file, read_waypoints, write_plan, write_waypoints
 from gcs_planner.items import CMD_DO_JUMP, FRAME_MISSION, MissionItem
 from gcs_planner.mavlink import (
     FakeAutopilot,

@@ -44,7 +44,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import GcsPlannerError
-from ..export.items import SUPPORTED_FRAMES as FILE_FRAMES
+from ..missionfiles.items import SUPPORTED_FRAMES as FILE_FRAMES
 from ..items import FRAME_GLOBAL, FRAME_MISSION, MissionItem
 from .link import Link, item_from_msg, item_to_msg, mavlink
 
@@ -312,7 +312,7 @@ class FakeAutopilot:
 
     def write_waypoints(self, path: str | Path) -> Path:
         """Write the stored mission (as a download returns it) as a QGC WPL 110 file."""
-        from ..export import write_waypoints
+        from ..missionfiles import write_waypoints
 
         items = self.downloadable()
         if self.firmware == "px4":  # .waypoints files need a home item first

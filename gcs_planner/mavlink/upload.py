@@ -46,7 +46,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ..errors import GcsPlannerError, LinkError, MissionFileError
-from ..export.plan import FIRMWARE_TYPES
+from ..missionfiles.plan import FIRMWARE_TYPES
 from ..items import CMD_DO_JUMP, MissionItem
 from ..progress import ProgressGroup
 from .link import (

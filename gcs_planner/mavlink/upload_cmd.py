@@ -101,7 +101,7 @@ def _plan_vehicles(directory: Path) -> list[tuple[str, Path, int, str | None]]:
 
     The firmware is plan.json's; None without one (older plan.json files, no plan.json).
     """
-    from ..export import FIRMWARE_TYPES
+    from ..missionfiles import FIRMWARE_TYPES
 
     index = directory / "plan.json"
     if index.is_file():
@@ -143,9 +143,9 @@ def _plan_file_firmware(path: Path) -> str | None:
 
     None for other files and for any type but 3 (ArduPilot) and 12 (PX4): QGroundControl
     writes 0 (MAV_AUTOPILOT_GENERIC) for a plan meant for any firmware.  The file has been
-    read with :func:`~gcs_planner.export.read_mission_file`, which checked its structure.
+    read with :func:`~gcs_planner.missionfiles.read_mission_file`, which checked its structure.
     """
-    from ..export import FIRMWARE_TYPES
+    from ..missionfiles import FIRMWARE_TYPES
 
     if path.suffix != ".plan":
         return None
@@ -187,7 +187,7 @@ def resolve_jobs(source: Path, links: list[str],
     MissionFileError
         A mission file that cannot be read.
     """
-    from ..export import read_mission_file
+    from ..missionfiles import read_mission_file
     from .upload import UploadJob
 
     if not source.exists():

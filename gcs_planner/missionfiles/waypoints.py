@@ -62,7 +62,7 @@ def format_waypoints(items: Sequence[MissionItem], where: str = "mission") -> st
     Raises
     ------
     MissionFileError
-        If an item breaks :func:`~gcs_planner.export.items.item_problem`, the sequence
+        If an item breaks :func:`~gcs_planner.missionfiles.items.item_problem`, the sequence
         numbers are not 0..n-1 or there is no home item.
     """
     check_items(items, where)
@@ -84,7 +84,7 @@ def write_waypoints(path: str | os.PathLike[str], items: Sequence[MissionItem]) 
     path : path-like
         Destination (conventionally ``<vehicle>.waypoints``); its directory must exist.
     items : sequence of MissionItem
-        Home (seq 0) first, as :func:`~gcs_planner.export.items.route_items` makes them.
+        Home (seq 0) first, as :func:`~gcs_planner.missionfiles.items.route_items` makes them.
 
     Returns
     -------

@@ -169,7 +169,7 @@ def write_plan(
     path : path-like
         Destination (conventionally ``<vehicle>.plan``); its directory must exist.
     items : sequence of MissionItem
-        Home (seq 0) first, as for :func:`~gcs_planner.export.waypoints.write_waypoints`;
+        Home (seq 0) first, as for :func:`~gcs_planner.missionfiles.waypoints.write_waypoints`;
         home becomes ``plannedHomePosition``, the others the mission's SimpleItems.
     no_fly : sequence
         No-fly zones written as exclusion polygons (``inclusion: false``): objects with a
@@ -357,7 +357,7 @@ def read_plan(path: str | os.PathLike[str]) -> list[MissionItem]:
     list of MissionItem
         ``plannedHomePosition`` as item 0 (NAV_WAYPOINT, frame 0, current 1), then the
         SimpleItems as seq 1..n, so that :func:`read_plan` and
-        :func:`~gcs_planner.export.waypoints.read_waypoints` return the same list for the
+        :func:`~gcs_planner.missionfiles.waypoints.read_waypoints` return the same list for the
         same mission.  DO_JUMP targets are translated from ``doJumpId`` to sequence numbers
         as QGroundControl does.
 

@@ -1,4 +1,4 @@
-"""Mission export: item layout, altitude frames, QGC WPL 110 / .plan / GeoJSON files.
+"""Mission files (missionfiles): item layout, altitude frames, QGC WPL 110 / .plan / GeoJSON.
 
 The files are checked with the tools operators load them with: pymavlink's ``mavwp``
 loader (MAVProxy) for ``.waypoints`` and MAVSDK's ``import_qgroundcontrol_mission`` for
@@ -17,7 +17,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from gcs_planner.errors import MissionFileError, PlanningError
-from gcs_planner.export import (
+from gcs_planner.missionfiles import (
     plan_dict,
     read_mission_file,
     read_plan,
