@@ -396,6 +396,8 @@ def _leg(path: FlownPath, g: int) -> str:
         return f"hold at item {path.seg_item[g]}"
     if kind in (CLIMB, DESCENT):
         return f"{'climb' if kind == CLIMB else 'descent'} to item {path.seg_item[g]}"
+    if path.seg_from[g] < 0:
+        return f"leg from the resume point to item {path.seg_item[g]}"
     return f"leg {path.seg_from[g]}->{path.seg_item[g]}"
 
 

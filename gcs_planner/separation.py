@@ -15,7 +15,10 @@ parameterised in time:
 - NAV_LAND flies to its position (if given) at the current altitude and descends vertically;
   NAV_RETURN_TO_LAUNCH flies home at the current altitude and descends; the mission ends there;
 - time on a leg is ``max(3D length / speed, |climb| / climb rate)``; DO_CHANGE_SPEED sets the
-  speed of the following legs; waypoint hold times and loiters add time at the point.
+  speed of the following legs; waypoint hold times and loiters add time at the point;
+- a mission picked up in the air (:class:`Resume`: a set-current while flying, a mission
+  uploaded to a vehicle on its way, a re-plan) starts where the vehicle is, already airborne,
+  and flies straight to the item it resumes at, then on through the items after it.
 
 Separation flies every vehicle on a common clock (each takes off at its start delay) and finds
 every pair closer than ``min_separation_m`` horizontally while closer than ``min_vertical_m``
@@ -46,6 +49,7 @@ if TYPE_CHECKING:
 __all__ = [
     "Conflict",
     "FlownPath",
+    "Resume",
     "VehicleMission",
     "deconflict",
     "find_conflicts",
@@ -72,6 +76,31 @@ ALTITUDE_FRAMES = mi.AMSL_FRAMES | mi.RELATIVE_FRAMES | mi.TERRAIN_FRAMES
 
 
 @dataclass(frozen=True)
+class Resume:
+    """Where a vehicle already in the air picks its mission up.
+
+    ArduPilot, given MISSION_SET_CURRENT ``seq`` while flying in AUTO, flies straight from
+    where it is to item ``seq`` and carries on from there (DO_ commands from ``seq`` up to the
+    next navigation item run first).
+
+    Attributes
+    ----------
+    seq : int
+        The item it flies to next (0 restarts the mission at item 1, as ArduPilot does).
+    lat_deg, lon_deg, alt_amsl_m : float
+        Where it is now.
+    speed_mps : float, optional
+        Its speed setting now (a DO_CHANGE_SPEED run before ``seq``); default the vehicle's.
+    """
+
+    seq: int
+    lat_deg: float
+    lon_deg: float
+    alt_amsl_m: float
+    speed_mps: float | None = None
+
+
+@dataclass(frozen=True)
 class VehicleMission:
     """One vehicle's mission items, as read from a file or built by the planner.
 
@@ -88,6 +117,9 @@ class VehicleMission:
     fence : GeoFence, optional
         The geofence that goes with the items (a ``.plan``'s own): its exclusion zones are
         checked as no-fly zones, its inclusion zones as zones to stay inside.
+    resume : Resume, optional
+        The vehicle is already in the air and picks the mission up there (a re-plan
+        uploaded while flying): it is flown from that point, not from the take-off at home.
     """
 
     name: str
@@ -95,6 +127,7 @@ class VehicleMission:
     vehicle: Vehicle | None = None
     source: Path | None = None
     fence: GeoFence | None = None
+    resume: Resume | None = None
 
 
 @dataclass(frozen=True)
@@ -113,11 +146,13 @@ class FlownPath:
     ground_m : ndarray (S,)
         Terrain height under each sample (NaN outside the DEM or over nodata).
     t_s : ndarray (S,)
-        Time since the vehicle's takeoff began (start delay not included), non-decreasing.
+        Time since the vehicle's takeoff began (start delay not included), non-decreasing;
+        for a resumed mission, since the resume.
     seg : ndarray (S,) int
         Segment index of each sample.
     seg_kind, seg_from, seg_item : ndarray (G,) int
-        Kind (CRUISE, CLIMB, DESCENT, HOLD), the seq flown from and the seq flown to.
+        Kind (CRUISE, CLIMB, DESCENT, HOLD), the seq flown from (-1: the resume position) and
+        the seq flown to.
     airborne : ndarray (S,) bool
         False on the ground before takeoff and after landing.
     length_m : float
@@ -198,7 +233,8 @@ def fly_mission(vm: VehicleMission, terrain: Terrain, vehicle: Vehicle,
     ----------
     vm : VehicleMission
         Items; item 0 is home.  Items the model does not fly (unknown commands, DO_JUMP,
-        positions out of range) are skipped: the sanity check reports them.
+        positions out of range) are skipped: the sanity check reports them.  With
+        ``vm.resume`` the flight starts in the air at the resume point (see :class:`Resume`).
     terrain : Terrain
         Ground heights (for terrain-frame altitudes and the clearance under each sample).
     vehicle : Vehicle
@@ -221,12 +257,18 @@ def fly_mission(vm: VehicleMission, terrain: Terrain, vehicle: Vehicle,
         raise PlanningError(f"vehicle {vm.name}: item 0 is not a home position; "
                             "the mission file must start with the home item")
     step = float(step_m) if step_m else terrain.cell_m / 2.0
-    speed = float(vehicle.speed_mps)
+    resume = vm.resume
+    speed = float(resume.speed_mps if resume is not None and resume.speed_mps
+                  else vehicle.speed_mps)
     climb = float(vehicle.climb_rate_mps)
-    lat = np.array([it.lat_deg if has_position(it) else items[0].lat_deg for it in items])
-    lon = np.array([it.lon_deg if has_position(it) else items[0].lon_deg for it in items])
-    xs, ys = terrain.to_xy(lat, lon)
-    # The vehicle is only ever at home or at an item's position: one height lookup for all.
+    lat = [it.lat_deg if has_position(it) else items[0].lat_deg for it in items]
+    lon = [it.lon_deg if has_position(it) else items[0].lon_deg for it in items]
+    if resume is not None:  # one more position after the items': where the vehicle is
+        lat.append(resume.lat_deg)
+        lon.append(resume.lon_deg)
+    xs, ys = terrain.to_xy(np.array(lat), np.array(lon))
+    # The vehicle is only ever at home, at an item's position or at the resume point: one
+    # height lookup for all.
     gs = terrain.height(xs, ys)
 
     home = items[0]
@@ -241,6 +283,8 @@ def fly_mission(vm: VehicleMission, terrain: Terrain, vehicle: Vehicle,
     at, cz = 0, home_amsl          # index of the item whose position the vehicle is at, AMSL
     cur_seq = home.seq
     airborne = False
+    if resume is not None:
+        at, cz, cur_seq, airborne = len(items), float(resume.alt_amsl_m), -1, True
 
     def target_alt(it: mi.MissionItem, p: int) -> tuple[float, bool, float]:
         """(altitude in its reference, terrain-referenced?, AMSL) of ``it`` at position ``p``."""
@@ -260,7 +304,7 @@ def fly_mission(vm: VehicleMission, terrain: Terrain, vehicle: Vehicle,
     def vertical(kind: int, to_seq: int, z1: float) -> None:
         add(kind, to_seq, at, cz, z1, False, z1)
 
-    order, jump_notes = _execution_order(items)
+    order, jump_notes = _execution_order(items, 1 if resume is None else resume.seq)
     notes += jump_notes
     for pos, idx in enumerate(order):
         it = items[idx]
@@ -320,15 +364,18 @@ def fly_mission(vm: VehicleMission, terrain: Terrain, vehicle: Vehicle,
                          "are never flown")
         break
 
+    if resume is not None and not segs:  # nothing left to fly: it holds where it is
+        add(HOLD, resume.seq, at, cz, cz, False, cz)
     return _sample(vm.name, segs, terrain, step, climb, home_amsl, airborne, tuple(notes),
-                   (float(xs[0]), float(ys[0])))
+                   (float(xs[0]), float(ys[0])), starts_airborne=resume is not None)
 
 
 MAX_EXECUTED_ITEMS = 100_000
 
 
-def _execution_order(items: Sequence[mi.MissionItem]) -> tuple[list[int], list[str]]:
-    """Indices of the items after home in the order the autopilot runs them.
+def _execution_order(items: Sequence[mi.MissionItem],
+                     start: int = 1) -> tuple[list[int], list[str]]:
+    """Indices of the items after home in the order the autopilot runs them, from ``start``.
 
     DO_JUMP (param1 = target seq, param2 = repeat count, -1 = forever) is unrolled as
     ArduPilot runs it; a loop that repeats forever is flown once more and noted.
@@ -337,7 +384,7 @@ def _execution_order(items: Sequence[mi.MissionItem]) -> tuple[list[int], list[s
     remaining: dict[int, int] = {}
     order: list[int] = []
     notes: list[str] = []
-    pc = 1
+    pc = max(int(start), 1)
     while pc < len(items) and len(order) < MAX_EXECUTED_ITEMS:
         it = items[pc]
         if it.command != mi.CMD_DO_JUMP:
@@ -443,7 +490,7 @@ def _sorted_unique(seg: np.ndarray, frac: np.ndarray) -> tuple[np.ndarray, np.nd
 
 def _sample(name: str, segs: list[tuple], terrain: Terrain, step_m: float, climb_mps: float,
             home_amsl: float, end_airborne: bool, notes: tuple[str, ...],
-            home_xy: tuple[float, float]) -> FlownPath:
+            home_xy: tuple[float, float], starts_airborne: bool = False) -> FlownPath:
     """Sample the segment table (vectorised over segments) and put it on the clock."""
     flown = bool(segs)
     if not flown:  # nothing flown: the vehicle sits at home
@@ -477,7 +524,7 @@ def _sample(name: str, segs: list[tuple], terrain: Terrain, step_m: float, climb
     t = np.concatenate(([0.0], np.cumsum(dt)))
 
     airborne = np.full(seg.size, flown)
-    airborne[0] = False
+    airborne[0] = starts_airborne
     if not end_airborne:
         airborne[-1] = False
     return FlownPath(
@@ -551,7 +598,8 @@ def _state(path: FlownPath, delay_s: float, grid: np.ndarray) -> _State:
     z = np.interp(tt, path.t_s, path.z_m)
     idx = np.clip(np.searchsorted(path.t_s, tt, side="right") - 1, 0, path.t_s.size - 1)
     flying = path.airborne.any()
-    airborne = flying & (tt > 0) & ((tt < path.duration_s) | path.ends_airborne)
+    started = (tt > 0) | (bool(path.airborne[0]) & (tt >= 0))  # a resumed flight is up at 0
+    airborne = flying & started & ((tt < path.duration_s) | path.ends_airborne)
     return _State(path.name, x, y, z, airborne, path.seg_item[path.seg[idx]])
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import replace
 from pathlib import Path
 
@@ -14,7 +15,7 @@ from gcs_planner.checks import VehicleMission, deconflict, run_checks
 from gcs_planner.errors import DemError, MissionError, PlanningError
 from gcs_planner.missionfiles import FenceCircle, FencePolygon, GeoFence
 from gcs_planner.mission import Mission, NoFlyZone, Task, Vehicle
-from gcs_planner.separation import find_conflicts, fly_mission
+from gcs_planner.separation import CRUISE, Resume, find_conflicts, fly_mission
 from gcs_planner.terrain import Terrain
 
 CELL = 20.0
@@ -417,6 +418,52 @@ def test_do_jump_loop_is_flown_repeatedly():
     thrice = fly_mission(VehicleMission("u", items), t, Vehicle("u", 0, 0)).length_m
     loop = 400 + 400                  # 3 -> 2 is the jump's leg, then 2 -> 3
     assert thrice - once == pytest.approx(2 * loop, rel=1e-3)
+
+
+def test_resumed_mission_starts_in_the_air_where_the_vehicle_is():
+    # Flying at 60 m over (500, 1000), told to carry on at item 3: straight to it, then home.
+    t = terrain_of(flat())
+    items = mission_items(t, (100, 1000), [(900, 1000, 60), (900, 600, 60), (100, 600, 60)])
+    lat, lon = latlon(t, 500, 1000)
+    v = Vehicle("u", 0, 0, speed_mps=10.0)
+    resumed = VehicleMission("u", items, resume=Resume(3, lat, lon, GROUND + 60.0))
+    path = fly_mission(resumed, t, v)
+    assert path.airborne[0] and path.t_s[0] == 0.0
+    assert (path.x_m[0] - X0, Y0 - path.y_m[0]) == pytest.approx((500, 1000), abs=0.01)
+    assert path.z_m[0] == pytest.approx(GROUND + 60.0)
+    first = np.flatnonzero(path.seg == 0)
+    assert path.seg_from[0] == -1 and path.seg_item[0] == 3 and path.seg_kind[0] == CRUISE
+    # 500 m diagonal to (900, 600), 800 m to item 4, RTL 400 m home, then 60 m down.
+    assert path.length_m == pytest.approx(math.hypot(400, 400) + 800 + 400 + 60, rel=1e-6)
+    assert (path.x_m[first[-1]] - X0, Y0 - path.y_m[first[-1]]) == pytest.approx((900, 600))
+    assert not path.airborne[-1]
+    # Nothing before item 3 is flown, and the checks report the resumed leg by name.
+    assert 2 not in set(path.seg_item)
+    report = run_checks([resumed], t, mission_of(vehicles=(v,)))
+    assert report.passed
+    low = replace(resumed, resume=Resume(3, lat, lon, GROUND + 5.0))
+    fails = run_checks([low], t, mission_of(vehicles=(v,))).failed("clearance")
+    assert fails and "leg from the resume point to item 3" in fails[0].message
+
+
+def test_resumed_mission_with_nothing_left_holds_in_the_air():
+    t = terrain_of(flat())
+    items = mission_items(t, (100, 1000), [(900, 1000, 60)], end=None)
+    lat, lon = latlon(t, 500, 1000)
+    path = fly_mission(VehicleMission("u", items, resume=Resume(9, lat, lon, GROUND + 60)),
+                       t, Vehicle("u", 0, 0))
+    assert path.duration_s == 0.0 and path.airborne.all() and path.length_m == 0.0
+
+
+def test_resumed_vehicles_are_traffic_from_the_first_instant():
+    t = terrain_of(flat())
+    a = mission_items(t, (200, 1000), [(1800, 1000, 40)])
+    lat, lon = latlon(t, 1000, 1000)
+    # Both resumed at the same point and altitude: a conflict at t = 0.
+    vms = [VehicleMission(n, a, resume=Resume(2, lat, lon, GROUND + 40)) for n in "ab"]
+    paths = [fly_mission(vm, t, Vehicle(vm.name, 0, 0)) for vm in vms]
+    c = find_conflicts(paths, [0.0, 0.0], min_separation_m=30, min_vertical_m=15)
+    assert c and c[0].t_start_s == 0.0
 
 
 def test_no_minimum_clearance_is_an_error():
