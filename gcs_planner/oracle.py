@@ -26,7 +26,7 @@ import io
 import os
 import sys
 import zipfile
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -367,37 +367,18 @@ def compute_oracle(space: ConfigSpace, points_xy: np.ndarray, names: Sequence[st
                                   points_z_m=points_z, legs_m=legs, from_cache=True,
                                   **{k: v for k, v in hit.items() if k != "points_xy"})
 
-    move_mask = space.move_mask.ravel()
-    step, horizontal_sq = space.move_steps
-    altitude = space.altitude_m.ravel()
-    # Every move is at least one cell long.  The bucket width is a hair under that so that
-    # float rounding in d / width can never put two dependent nodes into one bucket.
-    width = float(space.terrain.cell_m) * (1.0 - 1e-9)
-    free_alt = altitude[~space.blocked.ravel()]
-    rise = float(free_alt.max() - free_alt.min()) if free_alt.size else 0.0
-    n_buckets = int(np.sqrt(horizontal_sq.max() + rise * rise) / width) + 3  # 1 spare
-    max_entries = int(np.bitwise_count(move_mask).sum()) + 1
     order = search_order(points_xy)
     rank = np.argsort(order)
     ranked_cells = cells[order]
     grid_dist = np.zeros((m, m))  # in rank order, upper triangle
     pieces: list[np.ndarray] = [np.empty(0, dtype=np.int32)] * m
     lengths: list[np.ndarray] = [np.empty(0, dtype=np.int64)] * m
-    sources = range(m - 1)
-    with Progress(len(sources), "oracle", enabled=progress) as bar, \
-            ThreadPoolExecutor(max_workers=workers or _workers()) as pool:
-        # Submitted longest first, which also balances the threads.
-        futures = {pool.submit(_search, move_mask, step, horizontal_sq, altitude, width,
-                               n_buckets, max_entries, int(ranked_cells[q]),
-                               ranked_cells[q + 1:]): q
-                   for q in sources}
-        for fut in as_completed(futures):
-            q = futures[fut]
-            d, nodes, offsets = fut.result()
-            grid_dist[q, q + 1:] = d
-            pieces[q] = nodes
-            lengths[q] = np.diff(offsets)
-            bar.update(1)
+    # Submitted longest first, which also balances the threads.
+    jobs = [(int(ranked_cells[q]), ranked_cells[q + 1:]) for q in range(m - 1)]
+    for q, (d, nodes, offsets) in _searches(space, jobs, progress, workers):
+        grid_dist[q, q + 1:] = d
+        pieces[q] = nodes
+        lengths[q] = np.diff(offsets)
     if not np.isfinite(np.triu(grid_dist, 1)).all():
         raise _unreachable(space, cells, names)
     ranked_legs = legs[order]
@@ -413,6 +394,129 @@ def compute_oracle(space: ConfigSpace, points_xy: np.ndarray, names: Sequence[st
     return DistanceOracle(names=names, points_xy=points_xy, dist=dist, space=space, cells=cells,
                           points_z_m=points_z, legs_m=legs, rank=rank, pair_nodes=pair_nodes,
                           pair_offsets=pair_offsets)
+
+
+def _searches(space: ConfigSpace, jobs: Sequence[tuple[int, np.ndarray]],
+              progress: bool | None, workers: int | None,
+              ) -> Iterator[tuple[int, tuple[np.ndarray, np.ndarray, np.ndarray]]]:
+    """Run one :func:`_search` per ``(source cell, target cells)`` job on a thread pool.
+
+    Yields ``(job index, (dist, nodes, offsets))`` as the searches finish, with a progress
+    bar of the jobs done.
+    """
+    move_mask = space.move_mask.ravel()
+    step, horizontal_sq = space.move_steps
+    altitude = space.altitude_m.ravel()
+    # Every move is at least one cell long.  The bucket width is a hair under that so that
+    # float rounding in d / width can never put two dependent nodes into one bucket.
+    width = float(space.terrain.cell_m) * (1.0 - 1e-9)
+    free_alt = altitude[~space.blocked.ravel()]
+    rise = float(free_alt.max() - free_alt.min()) if free_alt.size else 0.0
+    n_buckets = int(np.sqrt(horizontal_sq.max() + rise * rise) / width) + 3  # 1 spare
+    max_entries = int(np.bitwise_count(move_mask).sum()) + 1
+    with Progress(len(jobs), "oracle", enabled=progress) as bar, \
+            ThreadPoolExecutor(max_workers=workers or _workers()) as pool:
+        futures = {pool.submit(_search, move_mask, step, horizontal_sq, altitude, width,
+                               n_buckets, max_entries, source, targets): q
+                   for q, (source, targets) in enumerate(jobs)}
+        for fut in as_completed(futures):
+            yield futures[fut], fut.result()
+            bar.update(1)
+
+
+def extend_oracle(base: DistanceOracle, points_xy: np.ndarray, names: Sequence[str], *,
+                  progress: bool | None = None, workers: int | None = None) -> DistanceOracle:
+    """The oracle of ``base``'s points followed by new points, searching only from the new.
+
+    A re-plan in flight needs distances from where the vehicles are now (anywhere, not grid
+    points) and to tasks added since; the pairs of ``base`` (from the disk cache, typically)
+    are reused as they are, and one search runs from each new point to every base point and
+    every later new point.  The distances are those :func:`compute_oracle` gives for all the
+    points together (exact shortest paths; a pair searched from its other end may differ in
+    the last float bit, or take another path of the same length), in ``Q`` searches instead
+    of ``M + Q - 1``.
+
+    Parameters
+    ----------
+    base : DistanceOracle
+        Its points keep their indices 0..M-1.
+    points_xy : ndarray (Q, 2)
+        The new points, metres in the terrain's CRS; they become M..M+Q-1.
+    names : sequence of str
+        One per new point, as it should read in an error (``'uav1 position'``).
+    progress, workers
+        As :func:`compute_oracle`.
+
+    Returns
+    -------
+    DistanceOracle
+        Not cached (``from_cache`` False): its new points change with every re-plan.
+
+    Raises
+    ------
+    PlanningError
+        A new point that is blocked or that no path connects to the others.
+    """
+    points_xy = np.ascontiguousarray(points_xy, dtype=np.float64).reshape(-1, 2)
+    names = list(names)
+    if len(names) != len(points_xy):
+        raise ValueError(f"{len(names)} names for {len(points_xy)} points")
+    space, m, q_new = base.space, len(base.names), len(points_xy)
+    if q_new == 0:
+        return base
+    cells = _snap(space, points_xy, names)
+    points_z, legs = _ends(space, points_xy, cells)
+    all_cells = np.concatenate([base.cells, cells])
+    all_names = base.names + names
+    # Base points keep their ranks; new points rank after them in the given order, so each
+    # base pair keeps its stored orientation and a (base, new) pair is stored from the base
+    # point: the reverse of the search from the new point.
+    base_by_rank = np.argsort(base.rank)
+    targets = all_cells[np.concatenate([base_by_rank, m + np.arange(q_new)])]
+    jobs = [(int(cells[i]), targets[np.r_[0:m, m + i + 1:m + q_new]]) for i in range(q_new)]
+    found = dict(_searches(space, jobs, progress, workers))
+    if not all(np.isfinite(d).all() for d, _, _ in found.values()):
+        raise _unreachable(space, all_cells, all_names)
+    mm = m + q_new
+    all_legs = np.concatenate([base.legs_m, legs])
+    dist = np.zeros((mm, mm))
+    dist[:m, :m] = base.dist
+    for i, (d, _, _) in found.items():
+        # d is in rank order of the targets: the base points by rank, then new points i+1..
+        others = np.r_[0:m, m + i + 1:mm]
+        grid = np.concatenate([d[:m][base.rank], d[m:]])  # base points back in index order
+        dist[m + i, others] = grid + legs[i] + all_legs[others]
+    upper = np.triu(dist[m:, m:], 1)
+    dist[:m, m:] = dist[m:, :m].T
+    dist[m:, m:] = upper + upper.T
+    # Pair paths in the rank order of the extended oracle (pair_index with M + Q points).
+    pieces: list[np.ndarray] = []
+    lengths: list[np.ndarray] = []
+
+    def path_of(i: int, k: int) -> np.ndarray:
+        """Nodes of new point i's search to its k-th target."""
+        _, nodes, offsets = found[i]
+        return nodes[offsets[k]:offsets[k + 1]]
+
+    for a in range(mm - 1):
+        if a < m - 1:  # the base pairs (a, a+1..m-1) lie together in the base table
+            k0, k1 = pair_index(a, a + 1, m), pair_index(a, m - 1, m) + 1
+            pieces.append(base.pair_nodes[base.pair_offsets[k0]:base.pair_offsets[k1]])
+            lengths.append(np.diff(base.pair_offsets[k0:k1 + 1]))
+        if a < m:  # (base rank a, new i): the search from new point i, reversed
+            news = [path_of(i, a)[::-1] for i in range(q_new)]
+        else:      # (new a - m, later new points): its own search, as found
+            i = a - m
+            news = [path_of(i, k) for k in range(m, m + q_new - i - 1)]
+        pieces += news
+        lengths.append(np.array([n.size for n in news], dtype=np.int64))
+    pair_offsets = np.zeros(mm * (mm - 1) // 2 + 1, dtype=np.int64)
+    np.cumsum(np.concatenate(lengths), out=pair_offsets[1:])
+    return DistanceOracle(
+        names=all_names, points_xy=np.vstack([base.points_xy, points_xy]), dist=dist,
+        space=space, cells=all_cells, points_z_m=np.concatenate([base.points_z_m, points_z]),
+        legs_m=all_legs, rank=np.concatenate([base.rank, m + np.arange(q_new)]),
+        pair_nodes=np.concatenate(pieces).astype(np.int32), pair_offsets=pair_offsets)
 
 
 def search_order(points_xy: np.ndarray) -> np.ndarray:

@@ -12,7 +12,7 @@ from scipy.sparse.csgraph import dijkstra
 
 from gcs_planner import oracle as oracle_mod
 from gcs_planner.errors import PlanningError
-from gcs_planner.oracle import compute_oracle
+from gcs_planner.oracle import compute_oracle, extend_oracle
 from gcs_planner.space import build_space, crossed_cells, moves
 from gcs_planner.terrain import Terrain, load_terrain
 
@@ -202,6 +202,42 @@ def test_steep_terrain_stays_exact(connectivity: int) -> None:
     want = grid + orc.legs_m[:, None] + orc.legs_m[None, :]
     assert np.allclose(orc.dist[off], want[off], rtol=1e-12)
     assert_flyable_path(orc, 0, len(pts) - 1)
+
+
+@pytest.mark.parametrize("connectivity", [8, 16])
+def test_extended_oracle_equals_one_computed_for_all_points(connectivity: int) -> None:
+    # A re-plan: vehicles now off the grid's centres, two tasks added, the old pairs cached.
+    space = rugged_space(connectivity)
+    pts = free_points(space, 13, seed=5 + connectivity)
+    old, new = pts[:9], pts[9:] + np.array([[7.3, -11.9], [-3.1, 5.5], [12.0, 1.0], [-9.0, -4.0]])
+    new = np.array([p for p in new if space.why_blocked(*p) is None])
+    base = compute_oracle(space, old, names(len(old)))
+    ext = extend_oracle(base, new, [f"uav{k} position" for k in range(len(new))], workers=2)
+    whole = compute_oracle(space, np.vstack([old, new]), names(len(old) + len(new)),
+                           cache=False)
+    m = len(old) + len(new)
+    assert ext.names[:len(old)] == base.names and ext.names[-1] == f"uav{len(new) - 1} position"
+    assert np.array_equal(ext.dist[:len(old), :len(old)], base.dist)
+    assert np.array_equal(ext.dist, ext.dist.T) and not ext.dist.diagonal().any()
+    assert np.allclose(ext.dist, whole.dist, rtol=1e-12)
+    for i in range(m):
+        for j in range(m):
+            if i != j:
+                assert_flyable_path(ext, i, j)
+                p = ext.path(i, j)
+                assert np.linalg.norm(np.diff(p, axis=0), axis=1).sum() == pytest.approx(
+                    ext.dist[i, j], rel=1e-9)
+    for i in range(len(old)):
+        for j in range(len(old)):
+            assert np.array_equal(ext.path(i, j), base.path(i, j))
+
+
+def test_extending_with_a_blocked_or_enclosed_point_names_it() -> None:
+    space = rugged_space()
+    base = compute_oracle(space, free_points(space, 4, seed=1), names(4))
+    with pytest.raises(PlanningError, match="uav2 position at lat .* in no-fly zone 'quarry'"):
+        extend_oracle(base, points((12, 11)), ["uav2 position"])
+    assert extend_oracle(base, np.empty((0, 2)), []) is base
 
 
 def test_single_worker_gives_the_same_result() -> None:
