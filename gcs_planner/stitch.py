@@ -502,7 +502,8 @@ def stitch_routes(oracle: DistanceOracle, space: ConfigSpace, solution: Solution
                   tolerance_m: float = CLEARANCE_TOLERANCE_M,
                   raise_agl_m: float | None = None,
                   follow_terrain: bool = False,
-                  layers_m: Mapping[str, float] | None = None) -> list[StitchedRoute]:
+                  layers_m: Mapping[str, float] | None = None,
+                  ends: Sequence[int] | None = None) -> list[StitchedRoute]:
     """Turn a solution's routes into terrain-safe waypoints, one route per vehicle.
 
     Parameters
@@ -529,6 +530,10 @@ def stitch_routes(oracle: DistanceOracle, space: ConfigSpace, solution: Solution
     layers_m : mapping of vehicle name to metres, optional
         Altitude layers (deconfliction): that vehicle flies ``layer`` higher, its floor
         raised with it, under the same ``max_agl_m``.
+    ends : sequence of int, optional
+        With ``closed``: the oracle node each vehicle's route flies back to (default its
+        start ``k``).  A re-plan starts a route where the vehicle is and ends it at its home,
+        so a vehicle left without tasks still gets its flight home.
 
     Returns
     -------
@@ -559,7 +564,8 @@ def stitch_routes(oracle: DistanceOracle, space: ConfigSpace, solution: Solution
     for k, vehicle in enumerate(mission.vehicles):
         route = [int(t) for t in solution.routes[k]]
         tasks = [names[t] for t in route]
-        nodes = [k, *route, *([k] if closed and route else [])]
+        end = k if ends is None else int(ends[k])
+        nodes = [k, *route, *([end] if closed and (route or end != k) else [])]
         label = f"vehicle '{vehicle.name}'"
         layer_m = float((layers_m or {}).get(vehicle.name, 0.0))
         env = envelope(layer_m)
@@ -593,7 +599,9 @@ def _route(env: FlightEnvelope, vehicle: Any, tasks: list[str], path: np.ndarray
     z = np.asarray(alts, dtype=np.float64)
     lat, lon = env.terrain.to_latlon(xy[:, 0], xy[:, 1])
     ground = env.terrain.height(xy[:, 0], xy[:, 1])
-    label_at = {int(i): ("home" if n < K else names[n]) for i, n in zip(anchors, nodes)}
+    # Starts and any node past the tasks (a home given as a route's end) read "home".
+    label_at = {int(i): ("home" if n < K or n >= len(names) else names[n])
+                for i, n in zip(anchors, nodes)}
     waypoints = [Waypoint(float(x), float(y), float(la), float(lo), float(zz), float(g),
                           label_at.get(int(i)))
                  for i, x, y, la, lo, zz, g in zip(idx, xy[:, 0], xy[:, 1], lat, lon, z, ground)]

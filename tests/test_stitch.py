@@ -172,6 +172,27 @@ def test_several_vehicles_and_an_idle_one():
         assert_safe(elev, r)
 
 
+def test_routes_can_end_at_another_node_than_their_start():
+    # A re-plan: uav0 is mid-flight at node 0, its home is node 3 (past the tasks); uav1 has
+    # no task left and still gets its safe flight home.
+    elev = ridge_terrain()
+    pts = [(30, 20), (40, 60), (10, 70), (30, 5), (55, 70)]
+    _, space, oracle, mission, _ = setup(elev, pts, K=2)
+    mission.tasks = mission.tasks[:1]                 # node 2 is the only task
+    sol = SimpleNamespace(routes=[[2], []])
+    a, b = stitch_routes(oracle, space, sol, mission, closed=True, ends=[3, 4])
+    assert [w.task for w in a.waypoints if w.task] == ["home", "t0", "home"]
+    assert (a.waypoints[-1].x_m, a.waypoints[-1].y_m) == tuple(oracle.points_xy[3])
+    assert b.tasks == [] and (b.waypoints[-1].x_m, b.waypoints[-1].y_m) == tuple(
+        oracle.points_xy[4])
+    assert b.waypoints[-1].task == "home" and len(b.waypoints) >= 2
+    for r in (a, b):
+        assert_safe(elev, r)
+    # Ending where it starts, an idle vehicle has no leg at all (as before).
+    (_, idle) = stitch_routes(oracle, space, sol, mission, closed=True, ends=[3, 1])
+    assert len(idle.waypoints) == 1
+
+
 def test_profile_matches_dense_sampling():
     """The exact piecewise test finds the true worst point of random legs."""
     rng = np.random.default_rng(3)
