@@ -48,7 +48,7 @@ import scipy.ndimage
 from . import items as mi
 from .errors import DemError, MissionError
 from .mission import no_fly_xy
-from .missionfiles.items import SUPPORTED_COMMANDS, home_problem, item_problem
+from .items import describe_command, home_problem, item_problem
 from .separation import (
     ALTITUDE_FRAMES,
     CLIMB,
@@ -321,13 +321,13 @@ def _sanity(ctx: _Context, vm: VehicleMission, vehicle: Vehicle) -> bool:
             issue = f"item {i} has seq {it.seq}; items must be numbered 0..n-1 in order"
         elif (p := item_problem(it)) is not None:
             issue = f"item {i} {p[0]}: {p[1]}"
-        elif it.command not in FLOWN_COMMANDS and it.command != mi.CMD_DO_JUMP:
+        elif it.command not in FLOWN_COMMANDS and it.command != mi.Command.DO_JUMP:
             issue = f"item {i}: command {it.command} is not flown by the checker"
         elif i > 0 and it.command in GOTO_COMMANDS and it.frame not in ALTITUDE_FRAMES:
-            issue = (f"item {i}: {SUPPORTED_COMMANDS[it.command]} in frame {it.frame} has no "
+            issue = (f"item {i}: {describe_command(it.command)} in frame {it.frame} has no "
                      "altitude reference; use frame 0, 3 or 10")
         elif i > 0 and it.command in GOTO_COMMANDS and not has_position(it):
-            issue = f"item {i}: {SUPPORTED_COMMANDS[it.command]} at lat/lon 0, 0 (no position)"
+            issue = f"item {i}: {describe_command(it.command)} at lat/lon 0, 0 (no position)"
         if issue is not None:
             bad += 1
             ctx.add("sanity", "fail", name, issue, item=i,
@@ -358,7 +358,7 @@ def _off_footprint(terrain: Terrain) -> np.ndarray:
 
 def _require_coverage(terrain: Terrain, off: np.ndarray, vm: VehicleMission) -> None:
     """Bad input (exit 2) when a waypoint lies off the DEM or outside its data footprint."""
-    pts = [it for it in vm.items if it.command in GOTO_COMMANDS | {mi.CMD_NAV_LAND}
+    pts = [it for it in vm.items if it.command in GOTO_COMMANDS | {mi.Command.NAV_LAND}
            and has_position(it)]
     lat = np.array([it.lat_deg for it in pts])
     lon = np.array([it.lon_deg for it in pts])

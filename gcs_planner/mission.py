@@ -41,7 +41,7 @@ import numpy as np
 import yaml
 
 from .errors import MissionError
-from .missionfiles.plan import FIRMWARE_TYPES
+from .items import Firmware
 
 if TYPE_CHECKING:
     from .space import ConfigSpace
@@ -58,7 +58,7 @@ class Vehicle:
 
     ``reserve`` is the fraction of endurance (time and range) kept back, ``capacity`` the
     number of mission items its autopilot stores, ``sysid`` its MAVLink system id.
-    ``firmware`` is its autopilot, a key of :data:`gcs_planner.missionfiles.FIRMWARE_TYPES`
+    ``firmware`` is its autopilot, a key of :class:`gcs_planner.items.Firmware`
     (``"ardupilot"`` or ``"px4"``): it decides the yaw parameter of the mission items and
     the ``firmwareType`` of its ``.plan``, and PX4 refuses terrain-frame items.
     """
@@ -189,7 +189,7 @@ _VEHICLE: dict[str, _Field] = {
     "start_delay_s": _Field("number", 0.0, _non_negative),
     "sysid": _Field("int", None, _between(1, 254, "a MAVLink vehicle system id (1..254)"), True),
     "capacity": _Field("int", None, _between(2, 1_000_000, "a mission item capacity (>= 2)"), True),
-    "firmware": _Field("word", "ardupilot", _one_of(tuple(FIRMWARE_TYPES), "a supported autopilot")),
+    "firmware": _Field("word", "ardupilot", _one_of(Firmware.names(), "a supported autopilot")),
 }
 _TASK: dict[str, _Field] = {
     "name": _Field("name"),

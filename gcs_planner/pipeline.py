@@ -153,7 +153,7 @@ def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | N
         raise MissionError(f"--time-limit {time_limit}: must be a positive number of seconds")
     px4 = [v.name for v in mission.vehicles if v.firmware == "px4"]
     if frame == "terrain" and px4:
-        # PX4 rejects MAV_FRAME_GLOBAL_TERRAIN_ALT items on upload (missionfiles.items, "Frames").
+        # PX4 rejects MAV_FRAME_GLOBAL_TERRAIN_ALT items on upload (missionfiles.layout, "Frames").
         who = f"vehicle {px4[0]} runs" if len(px4) == 1 else f"vehicles {', '.join(px4)} run"
         raise MissionError(f"--frame terrain: {mission.path}: {who} PX4 (firmware: px4), which "
                            "rejects terrain-frame mission items; use --frame relative or amsl")
@@ -227,7 +227,7 @@ def layer_offsets(before: Sequence[VehicleMission],
 
     def first_alt(vm: VehicleMission) -> float | None:
         for it in vm.items[1:]:
-            if it.command in (mi.CMD_NAV_TAKEOFF, mi.CMD_NAV_WAYPOINT):
+            if it.command in (mi.Command.NAV_TAKEOFF, mi.Command.NAV_WAYPOINT):
                 return float(it.alt_m)
         return None
 

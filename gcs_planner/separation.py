@@ -65,14 +65,14 @@ CRUISE, CLIMB, DESCENT, HOLD = 0, 1, 2, 3
 
 # Positional navigation commands flown as "go to this point".
 GOTO_COMMANDS = frozenset({
-    mi.CMD_NAV_WAYPOINT, mi.CMD_NAV_SPLINE_WAYPOINT, mi.CMD_NAV_LOITER_UNLIM,
-    mi.CMD_NAV_LOITER_TURNS, mi.CMD_NAV_LOITER_TIME,
+    mi.Command.NAV_WAYPOINT, mi.Command.NAV_SPLINE_WAYPOINT, mi.Command.NAV_LOITER_UNLIM,
+    mi.Command.NAV_LOITER_TURNS, mi.Command.NAV_LOITER_TIME,
 })
 # Every command the flight model understands (the sanity check fails any other).
 FLOWN_COMMANDS = GOTO_COMMANDS | {
-    mi.CMD_NAV_TAKEOFF, mi.CMD_NAV_LAND, mi.CMD_NAV_RETURN_TO_LAUNCH, mi.CMD_DO_CHANGE_SPEED,
+    mi.Command.NAV_TAKEOFF, mi.Command.NAV_LAND, mi.Command.NAV_RETURN_TO_LAUNCH, mi.Command.DO_CHANGE_SPEED,
 }
-ALTITUDE_FRAMES = mi.AMSL_FRAMES | mi.RELATIVE_FRAMES | mi.TERRAIN_FRAMES
+ALTITUDE_FRAMES = mi.ALTITUDE_FRAMES
 
 
 @dataclass(frozen=True)
@@ -309,17 +309,17 @@ def fly_mission(vm: VehicleMission, terrain: Terrain, vehicle: Vehicle,
     for pos, idx in enumerate(order):
         it = items[idx]
         cmd = it.command
-        if cmd == mi.CMD_DO_CHANGE_SPEED:
+        if cmd == mi.Command.DO_CHANGE_SPEED:
             if math.isfinite(it.param2) and it.param2 > 0:
                 speed = float(it.param2)
             continue
-        if cmd not in FLOWN_COMMANDS or (cmd != mi.CMD_NAV_RETURN_TO_LAUNCH
+        if cmd not in FLOWN_COMMANDS or (cmd != mi.Command.NAV_RETURN_TO_LAUNCH
                                          and it.frame not in ALTITUDE_FRAMES):
             continue
         if not math.isfinite(it.alt_m):
             continue
         target = idx if has_position(it) else at
-        if cmd == mi.CMD_NAV_TAKEOFF:
+        if cmd == mi.Command.NAV_TAKEOFF:
             # Copter takes off where it stands, whatever the item's lat/lon say.
             _, _, z = target_alt(it, at)
             if not airborne:
@@ -341,7 +341,7 @@ def fly_mission(vm: VehicleMission, terrain: Terrain, vehicle: Vehicle,
                 a0 = cz
             add(CRUISE, it.seq, target, a0, a1, terrain_ref, z1)
             hold, extra = _hold(it, speed)
-            if cmd == mi.CMD_NAV_LOITER_UNLIM:
+            if cmd == mi.Command.NAV_LOITER_UNLIM:
                 notes.append(f"item {it.seq} loiters without limit: items after it are not flown")
                 break
             if hold > 0:
@@ -351,7 +351,7 @@ def fly_mission(vm: VehicleMission, terrain: Terrain, vehicle: Vehicle,
         if not airborne:
             notes.append(f"item {it.seq} lands before any takeoff")
             break
-        rtl = cmd == mi.CMD_NAV_RETURN_TO_LAUNCH
+        rtl = cmd == mi.Command.NAV_RETURN_TO_LAUNCH
         if rtl:
             target = 0
         if (xs[target], ys[target]) != (xs[at], ys[at]):
@@ -387,7 +387,7 @@ def _execution_order(items: Sequence[mi.MissionItem],
     pc = max(int(start), 1)
     while pc < len(items) and len(order) < MAX_EXECUTED_ITEMS:
         it = items[pc]
-        if it.command != mi.CMD_DO_JUMP:
+        if it.command != mi.Command.DO_JUMP:
             order.append(pc)
             pc += 1
             continue
@@ -414,9 +414,9 @@ def _execution_order(items: Sequence[mi.MissionItem],
 
 def _hold(it: mi.MissionItem, speed_mps: float) -> tuple[float, float]:
     """(seconds, metres) spent at a positional item before going on (ArduPilot Copter)."""
-    if it.command in (mi.CMD_NAV_WAYPOINT, mi.CMD_NAV_LOITER_TIME):
+    if it.command in (mi.Command.NAV_WAYPOINT, mi.Command.NAV_LOITER_TIME):
         return (max(float(it.param1), 0.0) if math.isfinite(it.param1) else 0.0), 0.0
-    if it.command == mi.CMD_NAV_LOITER_TURNS:
+    if it.command == mi.Command.NAV_LOITER_TURNS:
         turns = max(float(it.param1), 0.0) if math.isfinite(it.param1) else 0.0
         radius = abs(float(it.param3)) if math.isfinite(it.param3) else 0.0
         circle = 2.0 * math.pi * radius * turns
@@ -681,7 +681,7 @@ def _raised(vm: VehicleMission, offset_m: float) -> VehicleMission:
     """The mission with every flown altitude (takeoff and go-to items) raised by ``offset_m``."""
     if offset_m == 0:
         return vm
-    moved = GOTO_COMMANDS | {mi.CMD_NAV_TAKEOFF}
+    moved = GOTO_COMMANDS | {mi.Command.NAV_TAKEOFF}
     items = [replace(it, alt_m=it.alt_m + offset_m)
              if i > 0 and it.command in moved and it.frame in ALTITUDE_FRAMES else it
              for i, it in enumerate(vm.items)]

@@ -84,8 +84,8 @@ def test_plan_output_directory_checks_every_vehicle_and_their_separation(site, c
     t = load_terrain(site / "site.tif")
     out_dir = site / "out"
     out_dir.mkdir()
-    a = mission_items(t, (200, 1000), [(1800, 1000, 120)], end=mi.CMD_NAV_LAND, takeoff_m=120)
-    b = mission_items(t, (1000, 1800), [(1000, 200, 120)], end=mi.CMD_NAV_LAND, takeoff_m=120)
+    a = mission_items(t, (200, 1000), [(1800, 1000, 120)], end=mi.Command.NAV_LAND, takeoff_m=120)
+    b = mission_items(t, (1000, 1800), [(1000, 200, 120)], end=mi.Command.NAV_LAND, takeoff_m=120)
     # Over the 70 m ridge at 120 m above home: 50 m clearance; they cross at the centre.
     write_waypoints(out_dir / "a.waypoints", a)
     write_plan(out_dir / "b.plan", b)
@@ -202,7 +202,7 @@ def test_nodata_hole_in_a_real_geotiff_fails_coverage(site, capsys):
                        transform=from_origin(X0, Y0, CELL, CELL)) as ds:
         ds.write(elev.astype("float32"), 1)
     t = load_terrain(site / "holes.tif")
-    items = mission_items(t, (100, 1000), [(1900, 1000, 60)], end=mi.CMD_NAV_LAND)
+    items = mission_items(t, (100, 1000), [(1900, 1000, 60)], end=mi.Command.NAV_LAND)
     path = write_waypoints(site / "uav1.waypoints", items)
     code, out, _ = run_cli(capsys, path, "--dem", site / "holes.tif", "--min-clearance", 30,
                            "--no-plots")
@@ -258,12 +258,12 @@ def _fort_worth_leg(shared_dir: Path, tmp_path: Path) -> Path:
     t = load_terrain(shared_dir / "dem" / "fort_worth_hydrosheds.tif")
     x, y = t.to_xy(np.array([32.672]), np.array([-97.40]))
     ground = float(t.height(x, y)[0])
-    home = mi.MissionItem(0, mi.FRAME_GLOBAL, mi.CMD_NAV_WAYPOINT, 32.672, -97.40, ground,
+    home = mi.MissionItem(0, mi.Frame.GLOBAL, mi.Command.NAV_WAYPOINT, 32.672, -97.40, ground,
                           current=1)
-    agl = mi.FRAME_GLOBAL_TERRAIN_ALT
-    items = [home, mi.MissionItem(1, agl, mi.CMD_NAV_TAKEOFF, 0, 0, 60.0),
-             mi.MissionItem(2, agl, mi.CMD_NAV_WAYPOINT, 32.672, -97.26, 60.0),
-             mi.MissionItem(3, agl, mi.CMD_NAV_LAND)]
+    agl = mi.Frame.GLOBAL_TERRAIN_ALT
+    items = [home, mi.MissionItem(1, agl, mi.Command.NAV_TAKEOFF, 0, 0, 60.0),
+             mi.MissionItem(2, agl, mi.Command.NAV_WAYPOINT, 32.672, -97.26, 60.0),
+             mi.MissionItem(3, agl, mi.Command.NAV_LAND)]
     return write_waypoints(tmp_path / "uav1.waypoints", items)
 
 

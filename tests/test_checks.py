@@ -44,18 +44,18 @@ def latlon(t: Terrain, x: float, y: float) -> tuple[float, float]:
     return float(lat[0]), float(lon[0])
 
 
-def mission_items(t: Terrain, home_xy, points, *, frame=mi.FRAME_GLOBAL_RELATIVE_ALT,
-                  takeoff_m: float = 40.0, end=mi.CMD_NAV_RETURN_TO_LAUNCH) -> list[mi.MissionItem]:
+def mission_items(t: Terrain, home_xy, points, *, frame=mi.Frame.GLOBAL_RELATIVE_ALT,
+                  takeoff_m: float = 40.0, end=mi.Command.NAV_RETURN_TO_LAUNCH) -> list[mi.MissionItem]:
     """Home, takeoff, one waypoint per (east_m, south_m, alt) from the grid's NW corner, end."""
     lat, lon = latlon(t, *home_xy)
     ground = float(t.height(np.array([X0 + home_xy[0]]), np.array([Y0 - home_xy[1]]))[0])
-    out = [mi.MissionItem(0, mi.FRAME_GLOBAL, mi.CMD_NAV_WAYPOINT, lat, lon, ground, current=1),
-           mi.MissionItem(1, frame, mi.CMD_NAV_TAKEOFF, 0.0, 0.0, takeoff_m)]
+    out = [mi.MissionItem(0, mi.Frame.GLOBAL, mi.Command.NAV_WAYPOINT, lat, lon, ground, current=1),
+           mi.MissionItem(1, frame, mi.Command.NAV_TAKEOFF, 0.0, 0.0, takeoff_m)]
     for x, y, alt in points:
         la, lo = latlon(t, x, y)
-        out.append(mi.MissionItem(len(out), frame, mi.CMD_NAV_WAYPOINT, la, lo, alt))
+        out.append(mi.MissionItem(len(out), frame, mi.Command.NAV_WAYPOINT, la, lo, alt))
     if end is not None:  # RTL has no position; LAND without one lands where it is
-        out.append(mi.MissionItem(len(out), mi.FRAME_MISSION if end == mi.CMD_NAV_RETURN_TO_LAUNCH
+        out.append(mi.MissionItem(len(out), mi.Frame.MISSION if end == mi.Command.NAV_RETURN_TO_LAUNCH
                                   else frame, end))
     return out
 
@@ -114,7 +114,7 @@ def test_leg_clearance_is_exact_not_sampled_on_rough_terrain():
     rng = np.random.default_rng(3)
     t = terrain_of(300.0 + rng.uniform(0, 150, (100, 100)))
     pts = [(float(x), float(y), 500.0) for x, y in rng.uniform(100, 1900, (12, 2))]
-    items = mission_items(t, (1000, 1000), pts, frame=mi.FRAME_GLOBAL, takeoff_m=500.0, end=None)
+    items = mission_items(t, (1000, 1000), pts, frame=mi.Frame.GLOBAL, takeoff_m=500.0, end=None)
     path = fly_mission(VehicleMission("u", items), t, Vehicle("u", 0, 0))
     for g in np.flatnonzero(path.seg_kind == 0):
         on = path.seg == g
@@ -131,7 +131,7 @@ def test_leg_clearance_is_exact_not_sampled_on_rough_terrain():
 def test_terrain_frame_follows_the_ground_over_the_ridge():
     t = ridge_terrain()
     items = mission_items(t, (100, 1000), [(1100, 1000, 45), (1900, 1000, 45)],
-                          frame=mi.FRAME_GLOBAL_TERRAIN_ALT, end=mi.CMD_NAV_LAND)
+                          frame=mi.Frame.GLOBAL_TERRAIN_ALT, end=mi.Command.NAV_LAND)
     report = run_checks([VehicleMission("uav1", items)], t, mission_of())
     assert not report.failed("clearance"), report.to_text()
     path = report.paths["uav1"]
@@ -143,7 +143,7 @@ def test_terrain_frame_follows_the_ground_over_the_ridge():
 
 def test_relative_altitudes_hang_from_the_home_item():
     t = terrain_of(flat())
-    items = mission_items(t, (100, 1000), [(1000, 1000, 50)], end=mi.CMD_NAV_LAND)
+    items = mission_items(t, (100, 1000), [(1000, 1000, 50)], end=mi.Command.NAV_LAND)
     # Home altitude 250 m in the file (50 m under the DEM): the flight is 50 m lower.
     items[0] = replace(items[0], alt_m=250.0)
     report = run_checks([VehicleMission("uav1", items)], t, mission_of())
@@ -177,7 +177,7 @@ def test_leg_clipping_a_no_fly_corner_fails_with_endpoints_outside():
     corners = [(800, 800), (1000, 800), (1000, 1000), (800, 1000)]
     zone = NoFlyZone("quarry", tuple(latlon(t, x, y) for x, y in corners))
     items = mission_items(t, (600, 1400), [(600, 1050, 60), (1050, 600, 60), (1400, 600, 60)],
-                          end=mi.CMD_NAV_LAND)
+                          end=mi.Command.NAV_LAND)
     report = run_checks([VehicleMission("uav1", items)], t, mission_of(no_fly=(zone,)))
     fails = report.failed("no_fly")
     assert [f.item for f in fails] == [3]
@@ -192,7 +192,7 @@ def test_leg_passing_beside_a_zone_passes():
     t = terrain_of(flat())
     corners = [(800, 800), (1000, 800), (1000, 1000), (800, 1000)]
     zone = NoFlyZone("quarry", tuple(latlon(t, x, y) for x, y in corners))
-    items = mission_items(t, (600, 1400), [(600, 990, 60), (990, 600, 60)], end=mi.CMD_NAV_LAND)
+    items = mission_items(t, (600, 1400), [(600, 990, 60), (990, 600, 60)], end=mi.Command.NAV_LAND)
     report = run_checks([VehicleMission("uav1", items)], t, mission_of(no_fly=(zone,)))
     assert not report.failed("no_fly"), report.to_text()
 
@@ -222,7 +222,7 @@ def fenced(items, fence: GeoFence) -> list[VehicleMission]:
 def test_plan_exclusion_polygon_is_a_no_fly_zone_even_without_a_mission():
     t = terrain_of(flat())
     items = mission_items(t, (600, 1400), [(600, 1050, 60), (1050, 600, 60), (1400, 600, 60)],
-                          end=mi.CMD_NAV_LAND)
+                          end=mi.Command.NAV_LAND)
     fence = GeoFence(polygons=(fence_polygon(t, SQUARE, inclusion=False),))
     report = run_checks(fenced(items, fence), t, None, min_clearance_m=30)
     (fail,) = report.failed("no_fly")
@@ -414,7 +414,7 @@ def test_do_jump_loop_is_flown_repeatedly():
     t = terrain_of(flat())
     items = mission_items(t, (100, 1000), [(900, 1000, 60), (900, 600, 60)], end=None)
     once = fly_mission(VehicleMission("u", items), t, Vehicle("u", 0, 0)).length_m
-    items.append(mi.MissionItem(len(items), mi.FRAME_MISSION, mi.CMD_DO_JUMP, param1=2, param2=2))
+    items.append(mi.MissionItem(len(items), mi.Frame.MISSION, mi.Command.DO_JUMP, param1=2, param2=2))
     thrice = fly_mission(VehicleMission("u", items), t, Vehicle("u", 0, 0)).length_m
     loop = 400 + 400                  # 3 -> 2 is the jump's leg, then 2 -> 3
     assert thrice - once == pytest.approx(2 * loop, rel=1e-3)
@@ -639,7 +639,7 @@ def test_px4_nan_yaw_is_a_valid_default_for_every_check():
     """PX4 missions carry param4 (yaw) NaN = keep the yaw mode; that is no sanity failure."""
     t = terrain_of(flat())
     items = [replace(it, param4=float("nan")) if it.seq > 0 and it.command in (
-        mi.CMD_NAV_TAKEOFF, mi.CMD_NAV_WAYPOINT) else it
+        mi.Command.NAV_TAKEOFF, mi.Command.NAV_WAYPOINT) else it
         for it in mission_items(t, (100, 1000), [(300, 1000, 40), (900, 1200, 40)])]
     report = run_checks([VehicleMission("uav1", items)], t, mission_of())
     assert report.passed, report.to_text()

@@ -30,14 +30,8 @@ from gcs_planner.missionfiles import (
 )
 from gcs_planner.items import (
     AMSL_FRAMES,
-    CMD_DO_CHANGE_SPEED,
-    CMD_NAV_LAND,
-    CMD_NAV_RETURN_TO_LAUNCH,
-    CMD_NAV_TAKEOFF,
-    CMD_NAV_WAYPOINT,
-    FRAME_GLOBAL,
-    FRAME_GLOBAL_RELATIVE_ALT,
-    FRAME_MISSION,
+    Command,
+    Frame,
     MissionItem,
 )
 
@@ -92,24 +86,24 @@ def test_layout_home_takeoff_waypoints_rtl():
     items = _items()
     assert [it.seq for it in items] == list(range(len(items)))
     home, takeoff, *wps, rtl = items
-    assert (home.command, home.frame, home.current) == (CMD_NAV_WAYPOINT, FRAME_GLOBAL, 1)
+    assert (home.command, home.frame, home.current) == (Command.NAV_WAYPOINT, Frame.GLOBAL, 1)
     assert (home.lat_deg, home.lon_deg, home.alt_m) == (33.2183472, -98.1567891, HOME_AMSL)
-    assert takeoff.command == CMD_NAV_TAKEOFF and takeoff.frame == FRAME_GLOBAL_RELATIVE_ALT
+    assert takeoff.command == Command.NAV_TAKEOFF and takeoff.frame == Frame.GLOBAL_RELATIVE_ALT
     assert takeoff.alt_m == pytest.approx(H_SAFETY)  # the first leg's altitude above home
     assert (takeoff.lat_deg, takeoff.lon_deg) == (home.lat_deg, home.lon_deg)
-    assert [w.command for w in wps] == [CMD_NAV_WAYPOINT] * (len(ROUTE) - 1)
+    assert [w.command for w in wps] == [Command.NAV_WAYPOINT] * (len(ROUTE) - 1)
     assert [(w.lat_deg, w.lon_deg) for w in wps] == [(w.lat_deg, w.lon_deg) for w in ROUTE[1:]]
-    assert (rtl.command, rtl.frame) == (CMD_NAV_RETURN_TO_LAUNCH, FRAME_MISSION)
+    assert (rtl.command, rtl.frame) == (Command.NAV_RETURN_TO_LAUNCH, Frame.MISSION)
     assert all(it.current == 0 for it in items[1:])
     assert all(it.autocontinue == 1 for it in items)
 
 
 def test_end_land_at_last_waypoint_and_none():
     land = _items(end="land")[-1]
-    assert land.command == CMD_NAV_LAND
+    assert land.command == Command.NAV_LAND
     assert (land.lat_deg, land.lon_deg) == (ROUTE[-1].lat_deg, ROUTE[-1].lon_deg)
     none = _items(end="none")
-    assert none[-1].command == CMD_NAV_WAYPOINT
+    assert none[-1].command == Command.NAV_WAYPOINT
     assert len(none) == len(_items()) - 1
 
 
@@ -118,7 +112,7 @@ def test_speed_hold_and_takeoff_override():
     assert items[1].alt_m == 25.0
     speed = items[2]
     assert (speed.command, speed.frame, speed.param1, speed.param2, speed.param3) == (
-        CMD_DO_CHANGE_SPEED, FRAME_MISSION, 1.0, 12.5, -1.0)
+        Command.DO_CHANGE_SPEED, Frame.MISSION, 1.0, 12.5, -1.0)
     holds = {(it.lat_deg, it.lon_deg): it.param1 for it in items[3:-1]}
     for wp in ROUTE[1:]:
         assert holds[(wp.lat_deg, wp.lon_deg)] == (3.0 if wp.task else 0.0)
@@ -138,7 +132,7 @@ def test_px4_keeps_its_heading_mode_and_ardupilot_gets_zero_yaw(end):
     waypoint) in charge, as QGroundControl writes for PX4; ArduPilot ignores it, QGC writes 0."""
     px4, ardu = _items(end=end, speed_mps=10.0, firmware="px4"), _items(end=end, speed_mps=10.0)
     assert _items(end=end, speed_mps=10.0, firmware="ardupilot") == ardu
-    headed = (CMD_NAV_TAKEOFF, CMD_NAV_WAYPOINT, CMD_NAV_LAND)
+    headed = (Command.NAV_TAKEOFF, Command.NAV_WAYPOINT, Command.NAV_LAND)
     for a, p in zip(ardu, px4):
         assert (a.command, a.frame, a.lat_deg, a.lon_deg, a.alt_m) == (
             p.command, p.frame, p.lat_deg, p.lon_deg, p.alt_m)
@@ -173,7 +167,7 @@ def test_px4_items_upload_and_verify_against_a_px4_vehicle():
 
 def test_vehicle_without_tasks_gets_only_home():
     items = route_items(ROUTE[:1])
-    assert len(items) == 1 and items[0].command == CMD_NAV_WAYPOINT
+    assert len(items) == 1 and items[0].command == Command.NAV_WAYPOINT
 
 
 @pytest.mark.parametrize("kw, match", [
@@ -208,7 +202,7 @@ def test_frame_altitudes(frame, mav_frame):
     # Every frame puts the take-off at the same place: H_safety above the ground at home.
     assert takeoff.alt_m == pytest.approx({"relative": H_SAFETY, "amsl": HOME_AMSL + H_SAFETY,
                                            "terrain": H_SAFETY}[frame])
-    assert items[0].frame == FRAME_GLOBAL and items[0].alt_m == HOME_AMSL
+    assert items[0].frame == Frame.GLOBAL and items[0].alt_m == HOME_AMSL
     assert items[-1].frame == mav_frame
 
 
@@ -327,7 +321,7 @@ def test_plan_structure(tmp_path):
         assert obj["params"][4:] == [it.lat_deg, it.lon_deg, it.alt_m]
         assert (obj["command"], obj["frame"], obj["autoContinue"]) == (it.command, it.frame,
                                                                        True)
-        if it.command in (CMD_NAV_WAYPOINT, CMD_NAV_TAKEOFF):
+        if it.command in (Command.NAV_WAYPOINT, Command.NAV_TAKEOFF):
             assert (obj["AltitudeMode"], obj["Altitude"]) == (1, it.alt_m)
             assert obj["AMSLAltAboveTerrain"] is None
         else:
@@ -429,5 +423,5 @@ def test_routes_geojson(tmp_path):
 def test_plan_round_trips_a_land_in_mission_frame(tmp_path):
     # Plans made elsewhere (Mission Planner, QGC) may land "here" in frame 2: no altitude keys.
     items = _items(frame="relative", end="none")
-    items.append(MissionItem(len(items), FRAME_MISSION, CMD_NAV_LAND))
+    items.append(MissionItem(len(items), Frame.MISSION, Command.NAV_LAND))
     assert read_plan(write_plan(tmp_path / "x.plan", items)) == items

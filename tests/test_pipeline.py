@@ -92,7 +92,7 @@ def flown_legs(items, terrain):
     home = items[0]
     pts = []
     for it in items[1:]:
-        if it.command not in (mi.CMD_NAV_TAKEOFF, mi.CMD_NAV_WAYPOINT):
+        if it.command not in (mi.Command.NAV_TAKEOFF, mi.Command.NAV_WAYPOINT):
             continue
         x, y = terrain.to_xy(np.array([it.lat_deg]), np.array([it.lon_deg]))
         if it.frame in mi.RELATIVE_FRAMES:
@@ -146,7 +146,7 @@ def test_each_task_in_exactly_one_file_at_its_position(demo, mission, terrain):
     files = {v: read_waypoints(out / f"{v}.waypoints") for v in VEHICLES}
     xy = {}
     for v, its in files.items():
-        wps = [i for i in its if i.command == mi.CMD_NAV_WAYPOINT]
+        wps = [i for i in its if i.command == mi.Command.NAV_WAYPOINT]
         xy[v] = np.column_stack(terrain.to_xy(np.array([i.lat_deg for i in wps]),
                                               np.array([i.lon_deg for i in wps])))
     for task in mission.tasks:
@@ -167,7 +167,7 @@ def test_every_leg_keeps_clearance_against_the_dem(demo, mission, terrain):
         zones.append(MplPath(np.column_stack(terrain.to_xy(lat, lon))))
     for v in VEHICLES:
         items = read_waypoints(out / f"{v}.waypoints")
-        assert items[-1].command == mi.CMD_NAV_RETURN_TO_LAUNCH
+        assert items[-1].command == mi.Command.NAV_RETURN_TO_LAUNCH
         legs = flown_legs(items, terrain)
         # RTL flies straight home: the last waypoint is home, so that leg is planned too.
         home = legs[0]
@@ -202,17 +202,17 @@ def test_frames_give_the_right_altitudes(demo, tmp_path, mission):
         home_m = rel[0].alt_m
         assert len(rel) == len(amsl)
         for a, b in zip(rel[1:], amsl[1:]):
-            if a.command in (mi.CMD_NAV_WAYPOINT, mi.CMD_NAV_TAKEOFF):
-                assert (a.frame, b.frame) == (mi.FRAME_GLOBAL_RELATIVE_ALT, mi.FRAME_GLOBAL)
+            if a.command in (mi.Command.NAV_WAYPOINT, mi.Command.NAV_TAKEOFF):
+                assert (a.frame, b.frame) == (mi.Frame.GLOBAL_RELATIVE_ALT, mi.Frame.GLOBAL)
                 assert b.alt_m == pytest.approx(a.alt_m + home_m, abs=2e-3)
                 assert (a.lat_deg, a.lon_deg) == (b.lat_deg, b.lon_deg)
         terr = read_waypoints(tmp_path / "terr" / f"{v}.waypoints")
-        wps = [i for i in terr if i.command == mi.CMD_NAV_WAYPOINT and i.seq > 0]
-        assert all(i.frame == mi.FRAME_GLOBAL_TERRAIN_ALT for i in wps)
+        wps = [i for i in terr if i.command == mi.Command.NAV_WAYPOINT and i.seq > 0]
+        assert all(i.frame == mi.Frame.GLOBAL_TERRAIN_ALT for i in wps)
         assert all(i.alt_m == pytest.approx(mission.safety_height_m, abs=1e-3) for i in wps)
-        assert terr[-1].command == mi.CMD_NAV_LAND
+        assert terr[-1].command == mi.Command.NAV_LAND
         # Terrain following needs waypoints only around obstacles, not over every crest.
-        assert len(wps) < len([i for i in rel if i.command == mi.CMD_NAV_WAYPOINT])
+        assert len(wps) < len([i for i in rel if i.command == mi.Command.NAV_WAYPOINT])
 
 
 def summary_rows(stdout: str) -> dict[str, dict[str, str]]:
@@ -281,7 +281,7 @@ def test_px4_vehicle_gets_px4_files_and_the_others_are_unchanged(demo, tmp_path)
     assert [v["firmware"] for v in doc["vehicles"]] == ["ardupilot", "px4", "ardupilot",
                                                         "ardupilot"]
     assert summary_rows(stdout)["uav2"]["autopilot"] == "px4"
-    flown = (mi.CMD_NAV_TAKEOFF, mi.CMD_NAV_WAYPOINT)
+    flown = (mi.Command.NAV_TAKEOFF, mi.Command.NAV_WAYPOINT)
     plan_doc = json.loads((out / "uav2.plan").read_text())["mission"]
     assert plan_doc["firmwareType"] == 12
     yaws = [it["params"][3] for it in plan_doc["items"] if it["command"] in flown]
@@ -319,10 +319,10 @@ def test_return_home_plans_closed_routes(tmp_path):
     assert saved["J"] == doc["J"]
     for v in doc["vehicles"]:
         items = read_waypoints(out / v["waypoints"])
-        last = [i for i in items if i.command == mi.CMD_NAV_WAYPOINT][-1]
+        last = [i for i in items if i.command == mi.Command.NAV_WAYPOINT][-1]
         assert (last.lat_deg, last.lon_deg) == pytest.approx((items[0].lat_deg,
                                                               items[0].lon_deg), abs=1e-7)
-        assert items[-1].command == mi.CMD_NAV_RETURN_TO_LAUNCH
+        assert items[-1].command == mi.Command.NAV_RETURN_TO_LAUNCH
         # The planned length includes the flight home: within a few % of what is flown.
         assert v["planned_length_m"] == pytest.approx(v["length_m"], rel=0.1)
 
@@ -431,8 +431,8 @@ def test_layer_offsets_are_read_from_the_raised_items():
     from gcs_planner.pipeline import layer_offsets
 
     def vm(name, alt):
-        return VehicleMission(name, [mi.MissionItem(0, 0, mi.CMD_NAV_WAYPOINT, 36.6, -84.2, 500),
-                                     mi.MissionItem(1, 3, mi.CMD_NAV_TAKEOFF, 36.6, -84.2, alt)])
+        return VehicleMission(name, [mi.MissionItem(0, 0, mi.Command.NAV_WAYPOINT, 36.6, -84.2, 500),
+                                     mi.MissionItem(1, 3, mi.Command.NAV_TAKEOFF, 36.6, -84.2, alt)])
 
     assert layer_offsets([vm("a", 40), vm("b", 40)], [vm("a", 40), vm("b", 60)]) == {"b": 20.0}
 

@@ -26,7 +26,7 @@ from gcs_planner.missionfiles import (
     read_plan_geofence,
     read_waypoints,
 )
-from gcs_planner.items import CMD_NAV_WAYPOINT, MissionItem
+from gcs_planner.items import Command, MissionItem
 
 HOME = ("0\t1\t0\t16\t0.000000\t0.000000\t0.000000\t0.000000\t33.21834720\t-98.15678910\t"
         "312.250000\t1")
@@ -180,16 +180,18 @@ def test_lat_ignored_on_non_positional_item(tmp_path):
     assert items[3].lat_deg == 123.0
 
 
-def test_unknown_frame(tmp_path):
-    _fails(_write(tmp_path, GOOD[:3] + [_with(WP, 2, "1")] + GOOD[4:]), ":4:",
-           "column 3 (frame)", "unknown or unsupported frame 1", "3 GLOBAL_RELATIVE_ALT")
+def test_any_frame_and_command_is_read_as_it_is(tmp_path):
+    # A file is a transport: frames and commands outside the planner's own are items too.
+    items = read_waypoints(_write(tmp_path, GOOD[:3] + [_with(_with(WP, 2, "1"), 3, "206")]
+                                  + GOOD[4:]))
+    assert (items[2].frame, items[2].command) == (1, 206)
 
 
-def test_unsupported_command_lists_supported(tmp_path):
-    msg = _fails(_write(tmp_path, GOOD[:3] + [_with(WP, 3, "206")] + GOOD[4:]), ":4:",
-                 "column 4 (command)", "unsupported command 206", "16 NAV_WAYPOINT",
-                 "22 NAV_TAKEOFF", "20 NAV_RETURN_TO_LAUNCH")
-    assert "178 DO_CHANGE_SPEED" in msg
+def test_frame_and_command_must_fit_mavlink(tmp_path):
+    _fails(_write(tmp_path, GOOD[:3] + [_with(WP, 2, "256")] + GOOD[4:]), ":4:",
+           "column 3 (frame)", "not a MAV_FRAME")
+    _fails(_write(tmp_path, GOOD[:3] + [_with(WP, 3, "65536")] + GOOD[4:]), ":4:",
+           "column 4 (command)", "not a MAV_CMD")
 
 
 @pytest.mark.parametrize("seqs", [(0, 1, 3, 4), (0, 2, 1, 3), (1, 2, 3, 4), (0, 1, 1, 2)])
@@ -244,7 +246,7 @@ def test_mission_planner_file_crlf_and_command0_home(tmp_path):
     path = tmp_path / "mp.waypoints"
     path.write_bytes(("\r\n".join(lines) + "\r\n").encode())
     items = read_waypoints(path)
-    assert items[0].command == CMD_NAV_WAYPOINT
+    assert items[0].command == Command.NAV_WAYPOINT
     assert items == read_waypoints(_write(tmp_path, GOOD))
 
 
@@ -361,7 +363,7 @@ def test_plan_bad_param_values(tmp_path, index, value, fragments):
 
 @pytest.mark.parametrize("old, new, fragment", [
     ("42.5]", "1" + "0" * 400 + "]", "params[6] (altitude): inf is not a finite number"),
-    ('"frame": 3', '"frame": 3' + "0" * 30, "frame: unknown or unsupported frame"),
+    ('"frame": 3', '"frame": 3' + "0" * 30, "frame: 29999"),
     ("42.5]", "1e400]", "params[6] (altitude): inf is not a finite number"),
 ])
 def test_plan_huge_numbers(tmp_path, old, new, fragment):
@@ -376,15 +378,13 @@ def test_plan_params_count(tmp_path):
     _plan_fails(tmp_path, doc, "mission.items[0].params", "6 values, expected 7")
 
 
-def test_plan_unknown_frame_and_command(tmp_path):
+def test_plan_frame_and_command_must_fit_mavlink(tmp_path):
     doc = _plan()
-    doc["mission"]["items"][1]["frame"] = 1
-    doc["mission"]["items"][1]["AltitudeMode"] = 1
-    _plan_fails(tmp_path, doc, "mission.items[1].frame", "unsupported frame 1")
+    doc["mission"]["items"][2]["frame"] = 300
+    _plan_fails(tmp_path, doc, "mission.items[2].frame", "not a MAV_FRAME")
     doc = _plan()
-    doc["mission"]["items"][1]["command"] = 31000
-    _plan_fails(tmp_path, doc, "mission.items[1].command", "unsupported command 31000",
-                "16 NAV_WAYPOINT")
+    doc["mission"]["items"][1]["command"] = 70000
+    _plan_fails(tmp_path, doc, "mission.items[1].command", "not a MAV_CMD")
 
 
 def test_plan_bad_home(tmp_path):

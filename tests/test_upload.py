@@ -23,7 +23,7 @@ import pytest
 from gcs_planner.cli import main
 from gcs_planner.errors import GcsPlannerError, LinkError, MissionFileError
 from gcs_planner.missionfiles import read_mission_file, read_waypoints, write_plan, write_waypoints
-from gcs_planner.items import CMD_DO_JUMP, FRAME_MISSION, MissionItem
+from gcs_planner.items import Command, Frame, MissionItem
 from gcs_planner.mavlink import (
     FakeAutopilot,
     Faults,
@@ -66,14 +66,14 @@ def assert_stored(vehicle: FakeAutopilot, items: list[MissionItem]) -> None:
 
 def test_px4_drops_home_and_shifts_sequence_and_jumps(make_mission):
     items = make_mission(4)
-    jump = MissionItem(seq=len(items), frame=FRAME_MISSION, command=CMD_DO_JUMP,
+    jump = MissionItem(seq=len(items), frame=Frame.MISSION, command=Command.DO_JUMP,
                        param1=2.0, param2=3.0)
     items = items + [jump]
     px4 = prepare_items(items, "px4")
     assert len(px4) == len(items) - 1
     assert [it.seq for it in px4] == list(range(len(px4)))
     assert px4[0].command == items[1].command and px4[0].lat_deg == items[1].lat_deg
-    assert px4[-1].command == CMD_DO_JUMP and px4[-1].param1 == 1.0 and px4[-1].param2 == 3.0
+    assert px4[-1].command == Command.DO_JUMP and px4[-1].param1 == 1.0 and px4[-1].param2 == 3.0
     assert prepare_items(items, "ardupilot") == items
 
 
@@ -81,7 +81,7 @@ def test_prepare_rejects_bad_sequences_and_jumps(make_mission):
     items = make_mission(3)
     with pytest.raises(MissionFileError, match="seq"):
         prepare_items([items[0], items[2]], "ardupilot")
-    bad_jump = MissionItem(seq=len(items), frame=FRAME_MISSION, command=CMD_DO_JUMP, param1=0)
+    bad_jump = MissionItem(seq=len(items), frame=Frame.MISSION, command=Command.DO_JUMP, param1=0)
     with pytest.raises(MissionFileError, match="DO_JUMP"):
         prepare_items(items + [bad_jump], "px4")
     with pytest.raises(MissionFileError, match="no mission items"):

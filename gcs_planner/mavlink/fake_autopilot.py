@@ -44,24 +44,25 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import GcsPlannerError
-from ..missionfiles.items import SUPPORTED_FRAMES as FILE_FRAMES
-from ..items import FRAME_GLOBAL, FRAME_MISSION, MissionItem
+from ..items import (
+    ALTITUDE_FRAMES,
+    FAMILIES,
+    POSITIONAL_COMMANDS,
+    Command,
+    Family,
+    Firmware,
+    Frame,
+    MissionItem,
+)
 from .link import Link, item_from_msg, item_to_msg, mavlink
 
-FIRMWARES = ("ardupilot", "px4")
+FIRMWARES = Firmware.names()
 
-# MAV_FRAMEs ArduPilot accepts in a mission (AP_Mission::mavlink_int_to_mission_cmd): the
-# same global/mission frames the mission-file readers accept.
-SUPPORTED_FRAMES = frozenset(FILE_FRAMES)
-# The mission commands of ArduPilot's AP_Mission (a subset is enough for a test vehicle,
-# but it must include every command a real mission uses).
-SUPPORTED_COMMANDS = frozenset({
-    16, 17, 18, 19, 20, 21, 22, 30, 31, 82, 83, 84, 85, 92, 93, 94,       # NAV_*
-    112, 113, 114, 115,                                                  # CONDITION_*
-    177, 178, 179, 181, 183, 184, 189, 191, 193, 194, 201, 202, 203, 205,  # DO_*
-    206, 207, 208, 210, 211, 212, 213, 214, 215, 216, 217, 218, 219, 222, 223,
-    1000, 1001, 2000, 2001, 2500, 2501, 3000, 42600,
-})
+# MAV_FRAMEs ArduPilot accepts in a mission (AP_Mission::mavlink_int_to_mission_cmd).
+SUPPORTED_FRAMES = ALTITUDE_FRAMES | {Frame.MISSION}
+# A mission holds every command of the vocabulary but the fence and rally items, which
+# belong to the other two mission types; an unknown command is refused, as ArduPilot does.
+SUPPORTED_COMMANDS = frozenset(Command) - FAMILIES[Family.FENCE] - FAMILIES[Family.RALLY]
 # MAV_MODE_FLAG_CUSTOM_MODE_ENABLED: ArduPilot always sets it.
 _BASE_MODE = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
 _CAPABILITIES = (mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
@@ -388,7 +389,7 @@ class FakeAutopilot:
     # -- mission store --------------------------------------------------------------------
 
     def _home_item(self) -> MissionItem:
-        return MissionItem(seq=0, frame=FRAME_GLOBAL, command=16, lat_deg=self.home_lat_deg,
+        return MissionItem(seq=0, frame=Frame.GLOBAL, command=Command.NAV_WAYPOINT, lat_deg=self.home_lat_deg,
                            lon_deg=self.home_lon_deg, alt_m=self.home_amsl_m, current=0)
 
     def _download_items(self) -> list[MissionItem]:
@@ -461,7 +462,7 @@ class FakeAutopilot:
             return mavlink.MAV_MISSION_UNSUPPORTED
         if not all(math.isfinite(v) for v in (item.lat_deg, item.lon_deg, item.alt_m)):
             return mavlink.MAV_MISSION_INVALID
-        if item.frame != FRAME_MISSION and item.command < 100:
+        if item.frame != Frame.MISSION and item.command in POSITIONAL_COMMANDS:
             if not -90.0 <= item.lat_deg <= 90.0:
                 return mavlink.MAV_MISSION_INVALID_PARAM5_X
             if not -180.0 <= item.lon_deg <= 180.0:

@@ -35,13 +35,7 @@ from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
 from ..errors import GcsPlannerError, LinkError  # noqa: E402
-from ..items import (  # noqa: E402
-    AMSL_FRAMES,
-    FRAME_MISSION,
-    RELATIVE_FRAMES,
-    TERRAIN_FRAMES,
-    MissionItem,
-)
+from ..items import Frame, MissionItem, altitude_reference  # noqa: E402
 
 mavutil.set_dialect("ardupilotmega")
 
@@ -310,11 +304,10 @@ def item_from_msg(msg: Any) -> MissionItem:
 
 
 def _frame_family(frame: int) -> str:
-    for name, family in (("amsl", AMSL_FRAMES), ("relative", RELATIVE_FRAMES),
-                         ("terrain", TERRAIN_FRAMES)):
-        if frame in family:
-            return name
-    return f"frame {frame}" if frame != FRAME_MISSION else "mission"
+    reference = altitude_reference(frame)
+    if reference is not None:
+        return reference
+    return f"frame {frame}" if frame != Frame.MISSION else "mission"
 
 
 @dataclass(frozen=True)

@@ -46,8 +46,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ..errors import GcsPlannerError, LinkError, MissionFileError
-from ..missionfiles.plan import FIRMWARE_TYPES
-from ..items import CMD_DO_JUMP, MissionItem
+from ..items import Command, Firmware, MissionItem
 from ..progress import ProgressGroup
 from .link import (
     GCS_COMPID,
@@ -137,10 +136,10 @@ class UploadJob:
     planned_firmware: str | None = None
 
     def __post_init__(self) -> None:
-        if self.planned_firmware is not None and self.planned_firmware not in FIRMWARE_TYPES:
+        if self.planned_firmware is not None and self.planned_firmware not in Firmware.names():
             raise GcsPlannerError(f"vehicle {self.vehicle}: unknown planned firmware "
                                   f"{self.planned_firmware!r}; use one of "
-                                  f"{', '.join(FIRMWARE_TYPES)}")
+                                  f"{', '.join(Firmware.names())}")
 
 
 @dataclass(frozen=True)
@@ -201,14 +200,14 @@ def prepare_items(items: Sequence[MissionItem], firmware: str) -> list[MissionIt
             raise MissionFileError(f"mission item {i} has seq {it.seq}; items must be "
                                    "numbered 0..n-1 with home at 0")
     for it in items:
-        if it.command == CMD_DO_JUMP and not 1 <= int(it.param1) < len(items):
+        if it.command == Command.DO_JUMP and not 1 <= int(it.param1) < len(items):
             raise MissionFileError(f"mission item {it.seq}: DO_JUMP to item {int(it.param1)}, "
                                    f"which is home or past the last item {len(items) - 1}")
     if firmware == "ardupilot":
         return items
     out = []
     for it in items[1:]:
-        param1 = it.param1 - 1 if it.command == CMD_DO_JUMP else it.param1
+        param1 = it.param1 - 1 if it.command == Command.DO_JUMP else it.param1
         out.append(MissionItem(
             seq=it.seq - 1, frame=it.frame, command=it.command, lat_deg=it.lat_deg,
             lon_deg=it.lon_deg, alt_m=it.alt_m, param1=param1, param2=it.param2,
@@ -390,7 +389,7 @@ class VehicleSession:
         """
         if planned is None or planned == self.firmware:
             return
-        if self.firmware not in FIRMWARE_TYPES:
+        if self.firmware not in Firmware.names():
             entry = mavlink.enums["MAV_AUTOPILOT"].get(self.autopilot)
             name = entry.name if entry is not None else "an unknown MAV_AUTOPILOT"
             log(f"warning: {self._where()} reports autopilot {name} ({self.autopilot}), so "

@@ -101,7 +101,7 @@ def _plan_vehicles(directory: Path) -> list[tuple[str, Path, int, str | None]]:
 
     The firmware is plan.json's; None without one (older plan.json files, no plan.json).
     """
-    from ..missionfiles import FIRMWARE_TYPES
+    from ..items import Firmware
 
     index = directory / "plan.json"
     if index.is_file():
@@ -123,9 +123,9 @@ def _plan_vehicles(directory: Path) -> list[tuple[str, Path, int, str | None]]:
                     sysid = i + 1  # the plan command's rule: index + 1 in mission order
                 path = _vehicle_file(directory, name, v)
                 firmware = v.get("firmware")
-                if firmware is not None and firmware not in FIRMWARE_TYPES:
+                if firmware is not None and firmware not in Firmware.names():
                     raise MissionFileError(f"{index}: vehicles[{i}].firmware {firmware!r} "
-                                           f"is not one of {', '.join(FIRMWARE_TYPES)}; "
+                                           f"is not one of {', '.join(Firmware.names())}; "
                                            "re-run 'gcs-planner plan'")
                 out.append((name, path, sysid, firmware))
             return out
@@ -145,7 +145,7 @@ def _plan_file_firmware(path: Path) -> str | None:
     writes 0 (MAV_AUTOPILOT_GENERIC) for a plan meant for any firmware.  The file has been
     read with :func:`~gcs_planner.missionfiles.read_mission_file`, which checked its structure.
     """
-    from ..missionfiles import FIRMWARE_TYPES
+    from ..items import Firmware
 
     if path.suffix != ".plan":
         return None
@@ -153,7 +153,8 @@ def _plan_file_firmware(path: Path) -> str | None:
         kind = json.loads(path.read_text(encoding="utf-8"))["mission"]["firmwareType"]
     except (OSError, ValueError) as exc:  # changed on disk since it was read
         raise MissionFileError(f"{path}: cannot read it as a .plan ({exc})") from None
-    return next((name for name, code in FIRMWARE_TYPES.items() if code == kind), None)
+    firmware = Firmware.from_qgc(kind)
+    return None if firmware is None else firmware.value
 
 
 def _vehicle_file(directory: Path, name: str, entry: dict[str, Any]) -> Path:

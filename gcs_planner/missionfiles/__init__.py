@@ -13,18 +13,8 @@ from pathlib import Path
 from ..errors import MissionFileError
 from ..items import MissionItem
 from .geojson import routes_geojson, write_routes_geojson
-from .items import (
-    ENDS,
-    FRAMES,
-    SUPPORTED_COMMANDS,
-    SUPPORTED_FRAMES,
-    YAW_UNCHANGED,
-    home_problem,
-    item_problem,
-    route_items,
-)
+from .layout import ENDS, FRAMES, route_items
 from .plan import (
-    FIRMWARE_TYPES,
     FenceCircle,
     FencePolygon,
     GeoFence,
@@ -37,17 +27,11 @@ from .waypoints import format_waypoints, read_waypoints, write_waypoints
 
 __all__ = [
     "ENDS",
-    "FIRMWARE_TYPES",
     "FRAMES",
-    "SUPPORTED_COMMANDS",
-    "SUPPORTED_FRAMES",
-    "YAW_UNCHANGED",
     "FenceCircle",
     "FencePolygon",
     "GeoFence",
     "format_waypoints",
-    "home_problem",
-    "item_problem",
     "plan_dict",
     "read_mission_fence",
     "read_mission_file",

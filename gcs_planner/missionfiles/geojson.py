@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from ..atomic import write_text_atomic
-from .items import LATLON_DECIMALS, WaypointLike
+from .layout import LATLON_DECIMALS, WaypointLike
 
 
 class RouteLike(Protocol):

@@ -38,19 +38,20 @@ from typing import Any
 from ..atomic import write_text_atomic
 from ..errors import MissionFileError
 from ..items import (
+    ALTITUDE_FRAMES,
     AMSL_FRAMES,
-    CMD_DO_JUMP,
-    CMD_NAV_WAYPOINT,
-    FRAME_GLOBAL,
+    POSITIONAL_COMMANDS,
     RELATIVE_FRAMES,
     TERRAIN_FRAMES,
+    Command,
+    Firmware,
+    Frame,
     MissionItem,
+    check_items,
+    item_problem,
 )
-from .items import POSITIONAL_COMMANDS, check_items, item_problem
 from .waypoints import read_text_file
 
-#: ``firmware`` choice -> MAV_AUTOPILOT written as ``firmwareType``.
-FIRMWARE_TYPES: dict[str, int] = {"ardupilot": 3, "px4": 12}
 #: MAV_TYPE_QUADROTOR, QGroundControl's ``vehicleType`` default here.
 VEHICLE_TYPE_QUAD = 2
 
@@ -63,9 +64,6 @@ _ALT_MODE_TERRAIN_FRAME = 4
 
 _PARAM_FIELDS = ("param1", "param2", "param3", "param4", "lat_deg", "lon_deg", "alt_m")
 _PARAM_NAMES = ("param1", "param2", "param3", "param4", "latitude", "longitude", "altitude")
-
-
-_ALTITUDE_FRAMES = RELATIVE_FRAMES | TERRAIN_FRAMES | AMSL_FRAMES
 
 
 def _alt_mode(frame: int) -> int:
@@ -101,7 +99,7 @@ def _item_json(it: MissionItem) -> dict[str, Any]:
     }
     # A positional command in frame 2 (MISSION, e.g. LAND "here") has no altitude reference,
     # so QGroundControl writes no altitude keys for it either.
-    if it.command in POSITIONAL_COMMANDS and it.frame in _ALTITUDE_FRAMES:
+    if it.command in POSITIONAL_COMMANDS and it.frame in ALTITUDE_FRAMES:
         obj.update({"AMSLAltAboveTerrain": None, "Altitude": it.alt_m,
                     "AltitudeMode": _alt_mode(it.frame)})
     return obj
@@ -119,9 +117,9 @@ def plan_dict(
 ) -> dict[str, Any]:
     """The ``.plan`` JSON object for ``items`` (see :func:`write_plan`; ``where`` names the
     destination in messages)."""
-    if firmware not in FIRMWARE_TYPES:
+    if firmware not in Firmware.names():
         raise MissionFileError(f"{where}: unknown firmware {firmware!r}; use one of "
-                               f"{', '.join(FIRMWARE_TYPES)}")
+                               f"{', '.join(Firmware.names())}")
     check_items(items, where)
     if firmware == "px4" and any(it.frame in TERRAIN_FRAMES for it in items):
         raise MissionFileError(f"{where}: PX4 rejects terrain-frame (10) mission items; use "
@@ -139,7 +137,7 @@ def plan_dict(
         "groundStation": "gcs-planner",
         "mission": {
             "cruiseSpeed": float(cruise_speed_mps),
-            "firmwareType": FIRMWARE_TYPES[firmware],
+            "firmwareType": Firmware(firmware).qgc_code,
             "globalPlanAltitudeMode": modes.pop() if len(modes) == 1 else _ALT_MODE_MIXED,
             "hoverSpeed": float(hover_speed_mps),
             "items": [_item_json(it) for it in rest],
@@ -381,7 +379,7 @@ def read_plan(path: str | os.PathLike[str]) -> list[MissionItem]:
                                  for v in home_pos):
         raise r.fail("mission.plannedHomePosition", f"{json.dumps(home_pos)[:60]} is not "
                      "[latitude, longitude, altitude AMSL]")
-    home = MissionItem(seq=0, frame=FRAME_GLOBAL, command=CMD_NAV_WAYPOINT,
+    home = MissionItem(seq=0, frame=Frame.GLOBAL, command=Command.NAV_WAYPOINT,
                        lat_deg=float(home_pos[0]), lon_deg=float(home_pos[1]),
                        alt_m=float(home_pos[2]), current=1)
     problem = item_problem(home)
@@ -396,7 +394,7 @@ def read_plan(path: str | os.PathLike[str]) -> list[MissionItem]:
             jump_ids[jump_id] = item.seq
         items.append(item)
     for i, it in enumerate(items[1:]):
-        if it.command == CMD_DO_JUMP:
+        if it.command == Command.DO_JUMP:
             target = jump_ids.get(int(it.param1))
             if target is None:
                 raise r.fail(f"mission.items[{i}].params[0]",
@@ -406,10 +404,6 @@ def read_plan(path: str | os.PathLike[str]) -> list[MissionItem]:
 
 
 # ------------------------------------------------------------------------------- geofence
-
-#: ``firmwareType`` of PX4 (MAV_AUTOPILOT_PX4), whose inclusion fences form a union.
-_FIRMWARE_PX4 = FIRMWARE_TYPES["px4"]
-
 
 @dataclass(frozen=True)
 class FencePolygon:
@@ -522,7 +516,7 @@ def read_plan_geofence(path: str | os.PathLike[str]) -> GeoFence:
     fence = doc["geoFence"]
     mission = doc.get("mission")
     firmware = mission.get("firmwareType") if isinstance(mission, dict) else None
-    union = firmware == _FIRMWARE_PX4
+    union = Firmware.from_qgc(firmware) is Firmware.PX4
     if fence.get("version") in (None, 1):
         return GeoFence(inclusion_union=union)
     version = r.integer(fence, "version", "geoFence")

@@ -23,8 +23,8 @@ from pathlib import Path
 
 from ..atomic import write_text_atomic
 from ..errors import MissionFileError
-from ..items import CMD_NAV_WAYPOINT, MissionItem
-from .items import LATLON_DECIMALS, check_items, home_problem, item_problem
+from ..items import Command, MissionItem, check_items, home_problem, item_problem
+from .layout import LATLON_DECIMALS
 
 HEADER = "QGC WPL 110"
 #: Larger files are refused unread (10 000 items take about 1 MB as text, 6 MB as a plan).
@@ -62,7 +62,7 @@ def format_waypoints(items: Sequence[MissionItem], where: str = "mission") -> st
     Raises
     ------
     MissionFileError
-        If an item breaks :func:`~gcs_planner.missionfiles.items.item_problem`, the sequence
+        If an item breaks :func:`~gcs_planner.items.item_problem`, the sequence
         numbers are not 0..n-1 or there is no home item.
     """
     check_items(items, where)
@@ -84,7 +84,7 @@ def write_waypoints(path: str | os.PathLike[str], items: Sequence[MissionItem]) 
     path : path-like
         Destination (conventionally ``<vehicle>.waypoints``); its directory must exist.
     items : sequence of MissionItem
-        Home (seq 0) first, as :func:`~gcs_planner.missionfiles.items.route_items` makes them.
+        Home (seq 0) first, as :func:`~gcs_planner.missionfiles.layout.route_items` makes them.
 
     Returns
     -------
@@ -240,7 +240,7 @@ def read_waypoints(path: str | os.PathLike[str]) -> list[MissionItem]:
             raise MissionFileError(f"{where}: sequence number {item.seq}, expected "
                                    f"{len(items)}; items must be numbered 0..n-1 in order")
         if item.seq == 0 and item.command == 0:
-            item = replace(item, command=CMD_NAV_WAYPOINT)  # Mission Planner's home
+            item = replace(item, command=Command.NAV_WAYPOINT)  # Mission Planner's home
         problem = item_problem(item)
         if problem is not None:
             raise MissionFileError(f"{where}: {_column(problem[0])}: {problem[1]}")

@@ -1,4 +1,4 @@
-"""Stitched waypoints -> MAVLink mission items, and the value rules every mission file obeys.
+"""Stitched waypoints -> MAVLink mission items: the layout of the missions the planner writes.
 
 Altitude frames and how the autopilots fly them
 -----------------------------------------------
@@ -29,7 +29,7 @@ the next waypoint), and QGroundControl writes NaN (``null`` in a ``.plan``) for 
 ArduPilot ignores param4 of these commands (``WP_YAW_BEHAVIOR`` decides) and QGroundControl
 writes 0 for it, which every ArduPilot tool reads (Mission Planner's .NET parser may not
 read ``nan``).  ``route_items(firmware=...)`` therefore writes NaN for PX4 and 0 for
-ArduPilot (:data:`YAW_UNCHANGED`).  Readers keep NaN (``nan`` in ``.waypoints``, ``null`` in
+ArduPilot (:attr:`gcs_planner.items.Firmware.yaw_unchanged`).  Readers keep NaN (``nan`` in ``.waypoints``, ``null`` in
 ``.plan``) as :data:`math.nan`, so written and read items compare equal.
 
 Mission layout (the ArduPilot / QGroundControl ``.waypoints`` convention)
@@ -55,70 +55,17 @@ import math
 from collections.abc import Sequence
 from typing import Protocol
 
-from ..errors import MissionFileError, PlanningError
-from ..items import (
-    AMSL_FRAMES,
-    CMD_DO_CHANGE_SPEED,
-    CMD_DO_JUMP,
-    CMD_NAV_LAND,
-    CMD_NAV_LOITER_TIME,
-    CMD_NAV_LOITER_TURNS,
-    CMD_NAV_LOITER_UNLIM,
-    CMD_NAV_RETURN_TO_LAUNCH,
-    CMD_NAV_SPLINE_WAYPOINT,
-    CMD_NAV_TAKEOFF,
-    CMD_NAV_WAYPOINT,
-    FRAME_GLOBAL,
-    FRAME_GLOBAL_INT,
-    FRAME_GLOBAL_RELATIVE_ALT,
-    FRAME_GLOBAL_RELATIVE_ALT_INT,
-    FRAME_GLOBAL_TERRAIN_ALT,
-    FRAME_GLOBAL_TERRAIN_ALT_INT,
-    FRAME_MISSION,
-    MissionItem,
-)
+from ..errors import PlanningError
+from ..items import Command, Firmware, Frame, MissionItem, item_problem
 
 #: ``--frame`` choice -> MAV_FRAME written on every positional item after home.
-FRAMES: dict[str, int] = {
-    "relative": FRAME_GLOBAL_RELATIVE_ALT,
-    "amsl": FRAME_GLOBAL,
-    "terrain": FRAME_GLOBAL_TERRAIN_ALT,
+FRAMES: dict[str, Frame] = {
+    "relative": Frame.GLOBAL_RELATIVE_ALT,
+    "amsl": Frame.GLOBAL,
+    "terrain": Frame.GLOBAL_TERRAIN_ALT,
 }
 #: ``--end`` choices.
 ENDS: tuple[str, ...] = ("rtl", "land", "none")
-#: Target firmware -> param4 (yaw) written on NAV_TAKEOFF / NAV_WAYPOINT / NAV_LAND: the
-#: value that leaves the heading to the autopilot (see "Heading" above).  The keys are
-#: those of ``plan.FIRMWARE_TYPES``.
-YAW_UNCHANGED: dict[str, float] = {"ardupilot": 0.0, "px4": math.nan}
-
-#: MAV_FRAMEs the readers accept, with the name a message shows.
-SUPPORTED_FRAMES: dict[int, str] = {
-    FRAME_GLOBAL: "GLOBAL (AMSL)",
-    FRAME_MISSION: "MISSION (no position)",
-    FRAME_GLOBAL_RELATIVE_ALT: "GLOBAL_RELATIVE_ALT",
-    FRAME_GLOBAL_INT: "GLOBAL_INT (AMSL)",
-    FRAME_GLOBAL_RELATIVE_ALT_INT: "GLOBAL_RELATIVE_ALT_INT",
-    FRAME_GLOBAL_TERRAIN_ALT: "GLOBAL_TERRAIN_ALT",
-    FRAME_GLOBAL_TERRAIN_ALT_INT: "GLOBAL_TERRAIN_ALT_INT",
-}
-#: MAV_CMDs the readers accept (what the planner writes and the checker can fly).
-SUPPORTED_COMMANDS: dict[int, str] = {
-    CMD_NAV_WAYPOINT: "NAV_WAYPOINT",
-    CMD_NAV_LOITER_UNLIM: "NAV_LOITER_UNLIM",
-    CMD_NAV_LOITER_TURNS: "NAV_LOITER_TURNS",
-    CMD_NAV_LOITER_TIME: "NAV_LOITER_TIME",
-    CMD_NAV_RETURN_TO_LAUNCH: "NAV_RETURN_TO_LAUNCH",
-    CMD_NAV_LAND: "NAV_LAND",
-    CMD_NAV_TAKEOFF: "NAV_TAKEOFF",
-    CMD_NAV_SPLINE_WAYPOINT: "NAV_SPLINE_WAYPOINT",
-    CMD_DO_JUMP: "DO_JUMP",
-    CMD_DO_CHANGE_SPEED: "DO_CHANGE_SPEED",
-}
-#: Commands whose latitude/longitude is a place the vehicle flies to (or over).
-POSITIONAL_COMMANDS = frozenset({
-    CMD_NAV_WAYPOINT, CMD_NAV_LOITER_UNLIM, CMD_NAV_LOITER_TURNS, CMD_NAV_LOITER_TIME,
-    CMD_NAV_LAND, CMD_NAV_TAKEOFF, CMD_NAV_SPLINE_WAYPOINT,
-})
 
 # Decimal places kept in files: 1e-8 deg is ~1 mm, and rounding the items to what the
 # writers print makes write -> read an exact round trip.
@@ -134,92 +81,6 @@ class WaypointLike(Protocol):
     alt_amsl_m: float
     ground_m: float
     task: str | None
-
-
-def describe_supported_commands() -> str:
-    """``"16 NAV_WAYPOINT, 17 NAV_LOITER_UNLIM, ..."`` for error messages."""
-    return ", ".join(f"{c} {n}" for c, n in sorted(SUPPORTED_COMMANDS.items()))
-
-
-def item_problem(item: MissionItem) -> tuple[str, str] | None:
-    """The first rule ``item`` breaks, as ``(field, message)``, or None when it is valid.
-
-    Rules (shared by both readers and checked by both writers): frame and command are
-    supported; lat/lon/alt are finite; param1..4 are finite or NaN (MAVLink's "use the
-    default"); a positional command in a global frame has lat in [-90, 90] and lon in
-    [-180, 180]; ``current`` and ``autocontinue`` are 0 or 1.
-
-    Parameters
-    ----------
-    item : MissionItem
-        The item to check.
-
-    Returns
-    -------
-    (str, str) or None
-        ``field`` is a :class:`~gcs_planner.items.MissionItem` attribute name, so that a
-        reader can translate it to its own column or JSON key.
-    """
-    if item.frame not in SUPPORTED_FRAMES:
-        return "frame", (f"unknown or unsupported frame {item.frame}; supported: "
-                         f"{', '.join(f'{f} {n}' for f, n in SUPPORTED_FRAMES.items())}")
-    if item.command not in SUPPORTED_COMMANDS:
-        return "command", (f"unsupported command {item.command}; supported: "
-                           f"{describe_supported_commands()}")
-    for name in ("lat_deg", "lon_deg", "alt_m"):
-        if not math.isfinite(getattr(item, name)):
-            return name, f"{getattr(item, name)} is not a finite number"
-    for name in ("param1", "param2", "param3", "param4"):
-        if math.isinf(getattr(item, name)):
-            return name, f"{getattr(item, name)} is infinite"
-    for name in ("current", "autocontinue"):
-        if getattr(item, name) not in (0, 1):
-            return name, f"{getattr(item, name)} must be 0 or 1"
-    if item.command in POSITIONAL_COMMANDS and item.frame != FRAME_MISSION:
-        if not -90.0 <= item.lat_deg <= 90.0:
-            return "lat_deg", f"latitude {item.lat_deg} is outside [-90, 90]"
-        if not -180.0 <= item.lon_deg <= 180.0:
-            return "lon_deg", f"longitude {item.lon_deg} is outside [-180, 180]"
-    return None
-
-
-def home_problem(items: Sequence[MissionItem]) -> str | None:
-    """Why ``items`` has no usable home item (seq 0, NAV_WAYPOINT, frame AMSL), or None."""
-    if not items:
-        return ("no mission items: the file must start with the home item "
-                "(seq 0, command 16 NAV_WAYPOINT, frame 0 AMSL)")
-    home = items[0]
-    if home.command != CMD_NAV_WAYPOINT:
-        cmd = SUPPORTED_COMMANDS.get(home.command, "")
-        return (f"no home item: item 0 is command {home.command} {cmd}, expected "
-                "16 NAV_WAYPOINT at the launch position (ArduPilot/QGC put home at seq 0)")
-    if home.frame not in AMSL_FRAMES:
-        return (f"home item (seq 0) has frame {home.frame}; it must be 0 (altitude AMSL) so "
-                "that relative altitudes can be resolved")
-    return None
-
-
-def check_items(items: Sequence[MissionItem], where: str = "mission") -> None:
-    """Writer-side validation: refuse to write a file that the readers would reject.
-
-    ``where`` (the file being written) starts the message.
-
-    Raises
-    ------
-    MissionFileError
-        Naming the first item whose seq is not its index, that breaks :func:`item_problem`,
-        or the missing home item (:func:`home_problem`).
-    """
-    for i, it in enumerate(items):
-        if it.seq != i:
-            raise MissionFileError(f"{where}: item {i} has seq {it.seq}; items must be "
-                                   "numbered 0..n-1 in order")
-        problem = item_problem(it)
-        if problem is not None:
-            raise MissionFileError(f"{where}: item {i} {problem[0]}: {problem[1]}")
-    problem = home_problem(items)
-    if problem is not None:
-        raise MissionFileError(f"{where}: {problem}")
 
 
 def _rounded(value: float, decimals: int) -> float:
@@ -285,10 +146,10 @@ def route_items(
         On an unknown ``frame``/``end``/``firmware``, no waypoints, a take-off altitude
         <= 0 or a speed <= 0.
     """
-    if firmware not in YAW_UNCHANGED:
+    if firmware not in Firmware.names():
         raise PlanningError(f"unknown firmware {firmware!r}; use one of "
-                            f"{', '.join(YAW_UNCHANGED)}")
-    yaw = YAW_UNCHANGED[firmware]
+                            f"{', '.join(Firmware.names())}")
+    yaw = Firmware(firmware).yaw_unchanged
     if frame not in FRAMES:
         raise PlanningError(f"unknown altitude frame {frame!r}; use one of {', '.join(FRAMES)}")
     if end not in ENDS:
@@ -324,26 +185,26 @@ def route_items(
             param4=p[3], current=current, autocontinue=1)
 
     items: list[MissionItem] = []
-    items.append(item(CMD_NAV_WAYPOINT, FRAME_GLOBAL, lat0, lon0, home_amsl, current=1))
+    items.append(item(Command.NAV_WAYPOINT, Frame.GLOBAL, lat0, lon0, home_amsl, current=1))
     if len(waypoints) == 1:
         return items  # nothing to fly: no task for this vehicle
-    items.append(item(CMD_NAV_TAKEOFF, mav_frame, lat0, lon0,
+    items.append(item(Command.NAV_TAKEOFF, mav_frame, lat0, lon0,
                       alt_in_frame(home_amsl + climb_m, home_amsl), 0.0, 0.0, 0.0, yaw))
     if speed_mps is not None:
         # param1 1 = ground speed, param3 -1 = leave the throttle alone (ArduPilot/PX4).
-        items.append(item(CMD_DO_CHANGE_SPEED, FRAME_MISSION, 0.0, 0.0, 0.0,
+        items.append(item(Command.DO_CHANGE_SPEED, Frame.MISSION, 0.0, 0.0, 0.0,
                           1.0, float(speed_mps), -1.0, 0.0))
     for wp in waypoints[1:]:
         # stitch labels the start and a closed route's return to it "home": not a task.
         hold = hold_s if wp.task is not None and wp.task != start.task else 0.0
-        items.append(item(CMD_NAV_WAYPOINT, mav_frame, wp.lat_deg, wp.lon_deg,
+        items.append(item(Command.NAV_WAYPOINT, mav_frame, wp.lat_deg, wp.lon_deg,
                           alt_in_frame(wp.alt_amsl_m, wp.ground_m), hold, acceptance_radius_m,
                           0.0, yaw))
     last = waypoints[-1]
     if end == "rtl":
-        items.append(item(CMD_NAV_RETURN_TO_LAUNCH, FRAME_MISSION))
+        items.append(item(Command.NAV_RETURN_TO_LAUNCH, Frame.MISSION))
     elif end == "land":
-        items.append(item(CMD_NAV_LAND, mav_frame, last.lat_deg, last.lon_deg, 0.0,
+        items.append(item(Command.NAV_LAND, mav_frame, last.lat_deg, last.lon_deg, 0.0,
                           0.0, 0.0, 0.0, yaw))
     for it in items:
         problem = item_problem(it)
