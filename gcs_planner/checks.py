@@ -326,6 +326,8 @@ def _sanity(ctx: _Context, vm: VehicleMission, vehicle: Vehicle) -> bool:
         elif i > 0 and it.command in GOTO_COMMANDS and it.frame not in ALTITUDE_FRAMES:
             issue = (f"item {i}: {describe_command(it.command)} in frame {it.frame} has no "
                      "altitude reference; use frame 0, 3 or 10")
+        elif i > 0 and it.command in GOTO_COMMANDS and not math.isfinite(it.alt_m):
+            issue = f"item {i}: {describe_command(it.command)} has no altitude (NaN)"
         elif i > 0 and it.command in GOTO_COMMANDS and not has_position(it):
             issue = f"item {i}: {describe_command(it.command)} at lat/lon 0, 0 (no position)"
         if issue is not None:

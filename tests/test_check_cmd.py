@@ -144,16 +144,28 @@ BAD_WAYPOINTS = {
                        "truncated"),
     "non-numeric field": (lambda g: "\n".join(g[:3] + [_col(g[3], 10, "12O.5")] + g[4:]).encode(),
                           "'12O.5'"),
-    "NaN altitude": (lambda g: "\n".join(g[:3] + [_col(g[3], 10, "nan")] + g[4:]).encode(),
-                     "not a finite number"),
     "infinite latitude": (lambda g: "\n".join(g[:3] + [_col(g[3], 8, "inf")] + g[4:]).encode(),
                           "not a finite number"),
     "latitude 91": (lambda g: "\n".join(g[:3] + [_col(g[3], 8, "91.0")] + g[4:]).encode(),
                     "outside [-90, 90]"),
-    "unknown frame": (lambda g: "\n".join(g[:3] + [_col(g[3], 2, "99")] + g[4:]).encode(),
-                      "frame 99"),
+    "frame beyond MAVLink": (lambda g: "\n".join(g[:3] + [_col(g[3], 2, "256")] + g[4:]).encode(),
+                             "not a MAV_FRAME"),
     "binary garbage": (lambda g: bytes(range(256)) * 4, "binary"),
 }
+
+
+@pytest.mark.parametrize("column, value, fragment", [
+    (10, "nan", "has no altitude (NaN)"), (2, "99", "frame 99"),
+])
+def test_well_formed_but_unflyable_items_fail_the_sanity_check(site, capsys, column, value,
+                                                               fragment):
+    good = _good_text(site)
+    path = site / "uav1.waypoints"
+    path.write_bytes("\n".join(good[:3] + [_col(good[3], column, value)] + good[4:]).encode())
+    code, out, err = run_cli(capsys, path, "--dem", site / "site.tif", "--min-clearance", 30,
+                             "--no-plots")
+    assert code == 1, err
+    assert fragment in out and "FAIL" in out
 
 
 @pytest.mark.parametrize("case", sorted(BAD_WAYPOINTS))
