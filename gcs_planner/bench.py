@@ -160,7 +160,7 @@ def load_dataset(path: Path) -> Dataset:
     from .terrain import load_terrain
 
     mission = load_mission(path)
-    terrain = load_terrain(mission.dem_path, mission.resolution_m)
+    terrain = load_terrain(mission.dem_files, mission.resolution_m)
     space = build_space(terrain, safety_height_m=mission.safety_height_m,
                         no_fly=no_fly_xy(mission, terrain), ceiling_amsl_m=mission.ceiling_amsl_m)
     points_xy, names = locate_points(mission, terrain, space)

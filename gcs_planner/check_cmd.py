@@ -84,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
         files, dem, mission_path, delays = [(t.stem, t) for t in targets], None, None, {}
     mission_path = args.mission or mission_path
     mission = load_mission(mission_path) if mission_path is not None else None
-    dem = args.dem or dem or (mission.dem_path if mission is not None else None)
+    dem = args.dem or dem or (mission.dem_files if mission is not None else None)
     if dem is None:
         raise MissionError("no DEM: give --dem DEM (or --mission, whose dem is used)")
     if args.vehicle is not None:
@@ -105,9 +105,10 @@ def run(args: argparse.Namespace) -> int:
     return 0 if report.passed else 1
 
 
-def _read_plan_json(out_dir: Path) -> tuple[list[tuple[str, Path]], Path | None, Path | None,
-                                             dict[str, float]]:
-    """(vehicle, file) pairs, DEM, mission and start delays named by ``out_dir/plan.json``."""
+def _read_plan_json(out_dir: Path) -> tuple[list[tuple[str, Path]], Path | list[Path] | None,
+                                             Path | None, dict[str, float]]:
+    """(vehicle, file) pairs, DEM (a list: its tiles), mission and start delays named by
+    ``out_dir/plan.json``."""
     index = out_dir / PLAN_JSON
     if not index.is_file():
         raise MissionFileError(f"{out_dir}: no {PLAN_JSON}; give a directory written by "
@@ -146,7 +147,10 @@ def _read_plan_json(out_dir: Path) -> tuple[list[tuple[str, Path]], Path | None,
                 raise MissionFileError(f"{index}: vehicles[{i}].start_delay_s is {delay!r}, "
                                        "expected seconds >= 0")
             delays[name] = float(delay)
-    return files, path_of(doc.get("dem"), "dem"), path_of(doc.get("mission"), "mission"), delays
+    dem = doc.get("dem")
+    dems = ([path_of(d, f"dem[{i}]") for i, d in enumerate(dem)] if isinstance(dem, list)
+            else path_of(dem, "dem"))  # a list: the tiles of a mosaic
+    return files, dems, path_of(doc.get("mission"), "mission"), delays
 
 
 def _read_missions(files: list[tuple[str, Path]], mission: Mission | None,

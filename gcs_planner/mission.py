@@ -12,7 +12,7 @@ no-fly zone or above the ceiling.
 Format (README, "Mission file")::
 
     name: jacksboro-survey
-    dem: ../dem/jacksboro.tif          # relative to this file
+    dem: ../dem/jacksboro.tif          # relative to this file; or a list of tiles, or a glob
     alpha: 0.5                         # weight of total length vs makespan, 0..1
     safety_height_m: 40                # H_safety above ground
     ceiling_amsl_m: 1000               # optional
@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import csv
 import difflib
+import glob
 import math
 import os
 import re
@@ -99,7 +100,8 @@ class Mission:
     """A validated mission file.
 
     ``path`` is the mission file as given; ``dem_path`` the DEM resolved against the
-    file's directory.  Heights are metres (``ceiling_amsl_m`` above mean sea level,
+    file's directory (its first tile when ``dem:`` names several: ``dem_files`` lists them
+    all).  Heights are metres (``ceiling_amsl_m`` above mean sea level,
     ``safety_height_m`` and ``max_agl_m`` above ground).
     """
 
@@ -117,6 +119,12 @@ class Mission:
     return_home: bool = False
     min_separation_m: float = 30.0
     min_vertical_m: float = 15.0
+    dem_tiles: tuple[Path, ...] = ()  # every file of a tiled DEM; () = dem_path alone
+
+    @property
+    def dem_files(self) -> tuple[Path, ...]:
+        """Every file of the DEM: ``dem_path`` alone, or the tiles of a mosaic."""
+        return self.dem_tiles or (self.dem_path,)
 
     @property
     def names(self) -> list[str]:
@@ -165,7 +173,6 @@ _LON = _between(-180.0, 180.0, "a longitude (-180..180 degrees)")
 
 _TOP: dict[str, _Field] = {
     "name": _Field("name", None),
-    "dem": _Field("str"),
     "alpha": _Field("number", 0.5, _between(0.0, 1.0, "a weight in 0..1")),
     "safety_height_m": _Field("number", rule=_positive),
     "ceiling_amsl_m": _Field("number", None, nullable=True),
@@ -359,16 +366,14 @@ def load_mission(path: str | os.PathLike[str]) -> Mission:
     if not isinstance(raw, dict):
         raise check.fail("", f"expected a mapping of mission fields at the top, got {_show(raw)}")
 
-    check.unknown_keys(raw, [*_TOP, *_SECTIONS], "")
+    check.unknown_keys(raw, [*_TOP, "dem", *_SECTIONS], "")
     top = check.record({k: v for k, v in raw.items() if k in _TOP}, _TOP, "")
-    for section in ("vehicles", "tasks"):
+    for section in ("dem", "vehicles", "tasks"):
         if section not in raw:
             raise check.fail("", f"missing field '{section}'")
 
     base = path.parent
-    dem_path = (base / top["dem"]).resolve()
-    if not dem_path.is_file():
-        raise check.fail("dem", f"DEM file {top['dem']} not found (looked for {dem_path})")
+    dem_files = _dem_files(check, raw["dem"], base)
 
     vehicles = tuple(_vehicles(check, raw["vehicles"]))
     tasks = tuple(_tasks(check, raw["tasks"], base))
@@ -381,7 +386,8 @@ def load_mission(path: str | os.PathLike[str]) -> Mission:
     return Mission(
         path=path,
         name=top["name"] or path.stem,
-        dem_path=dem_path,
+        dem_path=dem_files[0],
+        dem_tiles=dem_files if len(dem_files) > 1 else (),
         alpha=top["alpha"],
         safety_height_m=top["safety_height_m"],
         ceiling_amsl_m=top["ceiling_amsl_m"],
@@ -394,6 +400,29 @@ def load_mission(path: str | os.PathLike[str]) -> Mission:
         min_separation_m=top["min_separation_m"],
         min_vertical_m=top["min_vertical_m"],
     )
+
+
+def _dem_files(check: _Checker, raw: Any, base: Path) -> tuple[Path, ...]:
+    """The DEM's files: ``dem:`` is a file, a glob (``tiles/*.hgt``) or a list of either,
+    resolved against the mission file's directory; every file named once, in order."""
+    entries = raw if isinstance(raw, list) else [raw]
+    if not entries:
+        raise check.fail("dem", "the list is empty; name the DEM file or its tiles")
+    files: list[Path] = []
+    for i, entry in enumerate(entries):
+        where = f"dem[{i}]" if isinstance(raw, list) else "dem"
+        name = check.value(entry, _Field("str"), where)
+        if glob.has_magic(name):
+            found = sorted(Path(p).resolve() for p in glob.glob(str(base / name)))
+            found = [p for p in found if p.is_file()]
+            if not found:
+                raise check.fail(where, f"no DEM file matches {name} (looked in {base.resolve()})")
+        else:
+            found = [(base / name).resolve()]
+            if not found[0].is_file():
+                raise check.fail(where, f"DEM file {name} not found (looked for {found[0]})")
+        files.extend(p for p in found if p not in files)
+    return tuple(files)
 
 
 def _vehicles(check: _Checker, raw: Any) -> list[Vehicle]:

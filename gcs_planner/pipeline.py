@@ -160,7 +160,7 @@ def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | N
     alpha = mission.alpha if alpha is None else float(alpha)
     # Legs are checked against the DEM at its native resolution, as `check` does; a coarser
     # planning grid is derived from the same read (and its peaks from that native grid).
-    terrain, native = load_terrain_and_native(mission.dem_path, mission.resolution_m)
+    terrain, native = load_terrain_and_native(mission.dem_files, mission.resolution_m)
     space = build_space(terrain, safety_height_m=mission.safety_height_m,
                         no_fly=no_fly_xy(mission, terrain),
                         ceiling_amsl_m=mission.ceiling_amsl_m)
@@ -273,7 +273,8 @@ def _summary(result: PlanResult, out: Path, *, method: str, seed: int, frame: st
         })
     return {
         "format": PLAN_FORMAT, "version": PLAN_VERSION, "name": m.name,
-        "mission": rel(m.path), "dem": rel(m.dem_path),
+        "mission": rel(m.path),
+        "dem": rel(m.dem_path) if len(m.dem_files) == 1 else [rel(p) for p in m.dem_files],
         "method": method, "alpha": sol.alpha, "seed": seed, "closed": result.closed,
         "home_leg": ("planned" if result.closed else "appended for RTL" if result.fly_home
                      else "none"),
@@ -327,7 +328,7 @@ def _check_out_dir(out: Path, mission: Mission) -> None:
     if out.is_dir() and any(out.iterdir()) and not (out / "plan.json").is_file():
         raise MissionError(f"--out {out}: exists, is not empty and holds no plan.json from an "
                            "earlier plan; choose a new or empty directory (it is replaced whole)")
-    for p in (mission.path, mission.dem_path):
+    for p in (mission.path, *mission.dem_files):
         if Path(p).resolve().is_relative_to(out.resolve()):
             raise MissionError(f"--out {out}: contains the input {p}, which replacing it would "
                                "delete; choose another directory")

@@ -116,3 +116,36 @@ def spike_dem(tmp_path_factory):
                        crs="EPSG:32616", transform=from_origin(x0, y0, 10.0, 10.0)) as ds:
         ds.write(z, 1)
     return path, x0, y0
+
+
+@pytest.fixture(scope="session")
+def srtm_tiles(tmp_path_factory):
+    """Two SRTM 3 arc-second tiles, ``N36W085.hgt`` and ``N36W084.hgt`` (1201 x 1201 cells,
+    big-endian int16, sharing their edge column at 84 W as SRTM tiles do), cut from one
+    surface of ridges (200 to 900 m), and that surface as one GeoTIFF ``whole.tif`` over both.
+
+    Returns ``(directory, surface)`` where ``surface(lat, lon)`` gives the heights written
+    (rounded to whole metres).
+    """
+    import numpy as np
+    import rasterio
+    from rasterio.transform import from_origin
+
+    def surface(lat, lon):
+        return np.rint(550 + 250 * np.sin(lat * 40.0) * np.cos(lon * 31.0)
+                       + 100 * np.sin((lat + lon) * 97.0))
+
+    n, d = 1201, 1 / 1200
+    folder = tmp_path_factory.mktemp("srtm")
+    lat = 37.0 - np.arange(n) * d  # .hgt samples are points on whole multiples of d
+    for west in (-85, -84):
+        lon = west + np.arange(n) * d
+        z = surface(lat[:, None], lon[None, :]).astype(">i2")
+        (folder / f"N36W0{-west:02d}.hgt").write_bytes(z.tobytes())
+    lon = -85 + np.arange(2 * n - 1) * d
+    z = surface(lat[:, None], lon[None, :]).astype(np.int16)
+    with rasterio.open(folder / "whole.tif", "w", driver="GTiff", width=z.shape[1], height=n,
+                       count=1, dtype="int16", crs="EPSG:4326", nodata=-32768,
+                       transform=from_origin(-85 - d / 2, 37 + d / 2, d, d)) as ds:
+        ds.write(z, 1)
+    return folder, surface

@@ -277,6 +277,36 @@ def test_dem_and_csv_resolve_against_the_mission_file(tmp_path) -> None:
         ("t01", 36.62, -84.25), ("2", 36.58, -84.22), ("north tower", 36.57, -84.28)]
 
 
+def test_dem_may_be_a_list_of_tiles_or_a_glob(tmp_path) -> None:
+    tiles = tmp_path / "tiles"
+    tiles.mkdir()
+    for name in ("N36W085.hgt", "N36W084.hgt", "N37W085.hgt", "readme.txt"):
+        (tiles / name).write_bytes(b"")
+    m = load_mission(write(tmp_path, dict(BASE, dem=["tiles/N36W085.hgt", "tiles/N36W084.hgt"])))
+    assert m.dem_files == ((tiles / "N36W085.hgt").resolve(), (tiles / "N36W084.hgt").resolve())
+    assert m.dem_path == m.dem_files[0]
+    m = load_mission(write(tmp_path, dict(BASE, dem="tiles/N3*.hgt")))
+    assert [p.name for p in m.dem_files] == ["N36W084.hgt", "N36W085.hgt", "N37W085.hgt"]
+    # A file named twice (a glob and itself) counts once; a single file is just dem_path.
+    m = load_mission(write(tmp_path, dict(BASE, dem=["tiles/N36W084.hgt", "tiles/*.hgt"])))
+    assert [p.name for p in m.dem_files] == ["N36W084.hgt", "N36W085.hgt", "N37W085.hgt"]
+    assert load_mission(write(tmp_path, BASE)).dem_files == (DEM,)
+
+
+@pytest.mark.parametrize("dem, expected", [
+    (["tiles/a.hgt", "tiles/none.hgt"], "dem[1]: DEM file tiles/none.hgt not found (looked for "),
+    ("tiles/*.tif", "dem: no DEM file matches tiles/*.tif (looked in "),
+    ([], "dem: the list is empty; name the DEM file or its tiles"),
+    ([3], "dem[0]: 3 is not text"),
+])
+def test_bad_dem_tiles_name_the_entry(tmp_path, dem, expected) -> None:
+    (tmp_path / "tiles").mkdir()
+    (tmp_path / "tiles" / "a.hgt").write_bytes(b"")
+    with pytest.raises(MissionError) as info:
+        load_mission(write(tmp_path, dict(BASE, dem=dem)))
+    assert expected in str(info.value) and "\n" not in str(info.value)
+
+
 @pytest.mark.parametrize("csv_text, expected", [
     ("name,lat,lon\nt01,36.6,-84.2\nt02,95.2,-84.2\n", "tasks.csv: line 3: lat: 95.2 is not a latitude"),
     ("name,lat,lon\nt01,36.6,east\n", "tasks.csv: line 2: lon: 'east' is not a number"),

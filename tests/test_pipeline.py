@@ -500,11 +500,31 @@ def test_coarse_planning_grid_reprojects_the_dem_once_per_grid(spike_dem, tmp_pa
         f"vehicles:\n  - {{name: uav1, lat: {slat:.8f}, lon: {slon:.8f}}}\n"
         f"tasks:\n  - {{name: t1, lat: {tlat:.8f}, lon: {tlon:.8f}}}\n")
     grids = []
-    real_grid = terrain_module._grid
-    monkeypatch.setattr(terrain_module, "_grid",
-                        lambda *a, **k: grids.append(a[5]) or real_grid(*a, **k))
+    real_grid = terrain_module.Dem._grid
+    monkeypatch.setattr(terrain_module.Dem, "_grid",
+                        lambda self, res, win: grids.append(res) or real_grid(self, res, win))
     result = plan_mission(load_mission(mission_path), end="land")
     assert grids == [50.0, None]
     assert result.space.terrain.cell_m == 50 and result.terrain.cell_m == 10
     assert result.terrain.fingerprint() == native.fingerprint()
     assert result.report.passed, result.report.to_text()
+
+
+def test_a_mission_across_a_tile_edge_plans_on_the_mosaic(srtm_tiles, tmp_path):
+    folder, _ = srtm_tiles
+    mission_path = tmp_path / "seam.yaml"
+    mission_path.write_text(
+        f"name: seam\ndem: {folder}/N36W08?.hgt\nsafety_height_m: 40\nmax_agl_m: 150\n"
+        "vehicles:\n  - {name: uav1, lat: 36.50, lon: -84.04}\n"
+        "tasks:\n  - {name: east1, lat: 36.47, lon: -83.96}\n"
+        "  - {name: east2, lat: 36.53, lon: -83.93}\n"
+        "  - {name: west1, lat: 36.52, lon: -84.08}\n")
+    out = tmp_path / "out"
+    rc, stdout, stderr = plan(str(mission_path), "--out", str(out))
+    assert rc == 0, stderr
+    doc = json.loads((out / "plan.json").read_text())
+    assert [Path(p).name for p in doc["dem"]] == ["N36W084.hgt", "N36W085.hgt"]  # the tiles
+    assert sorted(doc["vehicles"][0]["tasks"]) == ["east1", "east2", "west1"]
+    out_buf, err_buf = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out_buf), contextlib.redirect_stderr(err_buf):
+        assert main(["check", str(out), "--no-plots"]) == 0, out_buf.getvalue()

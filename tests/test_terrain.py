@@ -298,9 +298,9 @@ def test_terrain_and_native_are_those_of_two_loads_from_one_reprojection_each(
     planning_ref = load_terrain(path, resolution_m=resolution)
     native_ref = load_terrain(path)
     grids = []
-    real_grid = terrain_module._grid
-    monkeypatch.setattr(terrain_module, "_grid",
-                        lambda *a, **k: grids.append(a[5]) or real_grid(*a, **k))
+    real_grid = terrain_module.Dem._grid
+    monkeypatch.setattr(terrain_module.Dem, "_grid",
+                        lambda self, res, win: grids.append(res) or real_grid(self, res, win))
     planning, native = load_terrain_and_native(path, resolution)
     assert planning.fingerprint() == planning_ref.fingerprint()
     assert native.fingerprint() == native_ref.fingerprint() and native.path == path
@@ -350,3 +350,120 @@ def test_peaks_are_the_native_maximum_over_a_geographic_dems_cells(repo_root, ja
         assert peak - dense < 1.0 or peak == coarse.elevation_m[r, c]
     assert (coarse.peak_m >= coarse.elevation_m)[coarse.valid].all()
     assert np.nanmedian(coarse.peak_m - coarse.elevation_m) > 10.0  # rugged: peaks matter
+
+
+# -- tiles: one DEM in several files ----------------------------------------------------------
+
+SEAM_BOUNDS_LATLON = (36.40, -84.20, 36.60, -83.85)  # lat0, lon0, lat1, lon1 across 84 W
+
+
+def _seam_bounds(dem) -> tuple[float, float, float, float]:
+    lat0, lon0, lat1, lon1 = SEAM_BOUNDS_LATLON
+    x, y = terrain_module._transform(terrain_module.WGS84, dem.metric_crs,
+                                     np.array([lon0, lon1, lon0, lon1]),
+                                     np.array([lat0, lat0, lat1, lat1]))
+    return x.min(), y.min(), x.max(), y.max()
+
+
+def test_srtm_tiles_mosaic_into_the_dem_they_were_cut_from(srtm_tiles) -> None:
+    folder, surface = srtm_tiles
+    tiles = [folder / "N36W085.hgt", folder / "N36W084.hgt"]
+    dem = terrain_module.open_dem(tiles)
+    assert dem.paths == tuple(tiles) and dem.shape == (1201, 2401)
+    whole = terrain_module.open_dem(folder / "whole.tif")
+    bounds = _seam_bounds(dem)
+    mosaic, single = load_terrain(tiles, bounds_m=bounds), load_terrain(whole.paths, bounds_m=bounds)
+    assert mosaic.crs == single.crs == rasterio.crs.CRS.from_epsg(32617)
+    assert mosaic.fingerprint() == single.fingerprint()  # cell for cell, bit for bit
+    # ... and that surface is the one written, on both sides of the seam.
+    lat = np.array([36.45, 36.5, 36.55, 36.5])
+    lon = np.array([-84.1, -84.0005, -83.9, -83.95])
+    np.testing.assert_allclose(mosaic.height(*mosaic.to_xy(lat, lon)), surface(lat, lon), atol=25)
+    # Listed in the other order, the shared column is the same: the tiles agree there.
+    swapped = load_terrain(tiles[::-1], bounds_m=bounds)
+    assert swapped.fingerprint() == mosaic.fingerprint()
+
+
+def test_a_tiles_nodata_is_kept_unless_its_neighbour_has_the_cell(srtm_tiles, tmp_path) -> None:
+    folder, _ = srtm_tiles
+    n = 1201
+    west = np.frombuffer((folder / "N36W085.hgt").read_bytes(), dtype=">i2").reshape(n, n).copy()
+    west[600:620, 1100:1120] = -32768   # a void inside the tile
+    west[500:510, n - 1] = -32768       # a void on the edge column the east tile also has
+    (tmp_path / "N36W085.hgt").write_bytes(west.tobytes())
+    shutil.copy(folder / "N36W084.hgt", tmp_path / "N36W084.hgt")
+    dem = terrain_module.open_dem([tmp_path / "N36W085.hgt", tmp_path / "N36W084.hgt"])
+    t, _ = dem.read(_seam_bounds(dem))
+    d = 1 / 1200
+    void = t.to_xy(37 - 610 * d, -85 + 1110 * d)
+    edge = t.to_xy(37 - 505 * d, -84.0)
+    assert np.isnan(t.height(*void)) and not t.valid[t.rowcol(*void)]
+    ref = load_terrain(folder / "whole.tif", bounds_m=_seam_bounds(dem))
+    assert t.height(*edge) == ref.height(*edge)  # filled from the east tile
+
+
+@pytest.mark.parametrize("case, message", [
+    ("crs", r"are in different CRSs \(EPSG:4326 and EPSG:4269\); reproject them to one"),
+    ("resolution", r"have different pixel sizes .*; resample them to one resolution"),
+    ("grid", r"are not on one pixel grid \(offset by \+0\.300, \+0\.000 pixels\)"),
+    ("overlap", r"overlap with different heights \(7\.0 m apart at lat 36\.5\d+, lon -84\.4\d+\): "
+                r"they are not one DEM"),
+])
+def test_tiles_that_cannot_be_combined_are_named_in_one_line(tmp_path, case, message) -> None:
+    d = 0.001
+    z = np.full((100, 100), 300, dtype=np.int16)
+    a = write_tif(tmp_path / "a.tif", z, transform=from_origin(-84.5, 36.6, d, d))
+    kwargs = dict(transform=from_origin(-84.5 + 90 * d, 36.6, d, d))  # 10 columns overlap
+    other = z
+    if case == "crs":
+        kwargs["crs"] = "EPSG:4269"
+    elif case == "resolution":
+        kwargs["transform"] = from_origin(-84.5 + 90 * d, 36.6, d / 2, d / 2)
+    elif case == "grid":
+        kwargs["transform"] = from_origin(-84.5 + 90.3 * d, 36.6, d, d)
+    else:
+        other = z + 7
+    b = write_tif(tmp_path / "b.tif", other, **kwargs)
+    with pytest.raises(DemError, match=message) as info:
+        load_terrain([a, b])
+    text = str(info.value)
+    assert str(a) in text and str(b) in text and "\n" not in text
+
+
+def test_a_window_reads_the_cells_of_the_whole_dem_bit_for_bit(repo_root) -> None:
+    dem = terrain_module.open_dem(repo_root / "dem" / "jacksboro.tif")
+    whole, _ = dem.read()
+    transform, shape = dem.lattice()
+    x0, y0 = transform.c, transform.f
+    window, _ = dem.read((x0 + 100.3 * transform.a, y0 - 230.2 * transform.a,
+                          x0 + 211.7 * transform.a, y0 - 140.1 * transform.a))
+    assert window.shape == (91, 112) and window.dem is dem
+    assert np.array_equal(window.elevation_m, whole.elevation_m[140:231, 100:212], equal_nan=True)
+    # The same holds on a coarse planning grid, its peaks included.
+    coarse_whole, _ = dem.read(resolution_m=250)
+    coarse, native = dem.read(window.bounds, resolution_m=250, with_native=True)
+    ct, _ = dem.lattice(250)
+    r0, c0 = round((ct.f - coarse.transform.f) / 250), round((coarse.transform.c - ct.c) / 250)
+    rows, cols = coarse.shape
+    assert np.array_equal(coarse.elevation_m, coarse_whole.elevation_m[r0:r0 + rows, c0:c0 + cols],
+                          equal_nan=True)
+    np.testing.assert_allclose(coarse.peak_m, coarse_whole.peak_m[r0:r0 + rows, c0:c0 + cols],
+                               rtol=0, atol=1e-9)
+    assert native.cell_m == whole.cell_m
+
+
+def test_heights_are_the_sources_bilinear_at_the_cell_centres(repo_root, jacksboro) -> None:
+    # An independent bilinear interpolation of the source in lat/lon, at every cell centre.
+    from scipy.interpolate import RegularGridInterpolator
+
+    with rasterio.open(repo_root / "dem" / "jacksboro.tif") as ds:
+        src = ds.read(1).astype(float)
+        t = ds.transform
+    lat = t.f + (np.arange(src.shape[0]) + 0.5) * t.e
+    lon = t.c + (np.arange(src.shape[1]) + 0.5) * t.a
+    interp = RegularGridInterpolator((lat[::-1], lon), src[::-1], bounds_error=False)
+    rows, cols = np.nonzero(jacksboro.valid)
+    la, lo = jacksboro.to_latlon(*jacksboro.xy(rows, cols))
+    inner = (la > lat[-1]) & (la < lat[0]) & (lo > lon[0]) & (lo < lon[-1])
+    err = np.abs(interp(np.column_stack([la, lo]))[inner] - jacksboro.elevation_m[rows, cols][inner])
+    assert err.max() < 0.005  # GDAL's warper is up to metres off on this terrain
