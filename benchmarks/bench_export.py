@@ -72,10 +72,10 @@ def main() -> None:
         rows = [
             ("write .waypoints", _best(lambda: write_waypoints(w, items), args.repeat)),
             ("write .plan", _best(lambda: write_plan(p, items), args.repeat)),
-            ("read_waypoints (strict)", _best(lambda: read_waypoints(w), args.repeat)),
+            ("read_waypoints (strict)", _best(lambda: read_waypoints(w).items, args.repeat)),
             ("  ref: pymavlink mavwp load", _best(lambda: mavwp.MAVWPLoader().load(str(w)),
                                                  args.repeat)),
-            ("read_plan (strict)", _best(lambda: read_plan(p), args.repeat)),
+            ("read_plan (strict)", _best(lambda: read_plan(p).items, args.repeat)),
             ("  ref: MAVSDK import_qgroundcontrol_mission",
              _best(lambda: importer.import_qgroundcontrol_mission(str(p)), args.repeat)),
         ]

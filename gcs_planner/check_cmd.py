@@ -157,7 +157,7 @@ def _read_missions(files: list[tuple[str, Path]], mission: Mission | None,
                    delays: dict[str, float]) -> list[VehicleMission]:
     from dataclasses import replace
 
-    from .missionfiles import read_mission_fence, read_mission_file
+    from .missionfiles import read_mission_file
     from .separation import VehicleMission
 
     known = {v.name: v for v in mission.vehicles} if mission is not None else {}
@@ -170,8 +170,9 @@ def _read_missions(files: list[tuple[str, Path]], mission: Mission | None,
         if vehicle is not None and name in delays:
             vehicle = replace(vehicle, start_delay_s=delays[name])
         # A .plan's own geofence is checked with (not instead of) the mission's zones.
-        missions.append(VehicleMission(name, read_mission_file(path), vehicle=vehicle,
-                                       source=path, fence=read_mission_fence(path)))
+        read = read_mission_file(path)
+        missions.append(VehicleMission(name, read.items, vehicle=vehicle, source=path,
+                                       fence=read.fence, warnings=read.warnings))
     return missions
 
 

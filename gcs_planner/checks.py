@@ -67,7 +67,7 @@ from .separation import (
 )
 
 if TYPE_CHECKING:
-    from .missionfiles.plan import GeoFence
+    from .missionfiles import GeoFence
     from .mission import Mission, Vehicle
     from .terrain import Terrain
 
@@ -308,6 +308,8 @@ def _sanity(ctx: _Context, vm: VehicleMission, vehicle: Vehicle) -> bool:
     """Mission file sanity; False when the items cannot be flown at all (no home)."""
     name = vm.name
     bad = 0
+    for warning in vm.warnings:
+        ctx.add("sanity", "warn", name, warning)
     problem = home_problem(vm.items)
     if problem is None and not has_position(vm.items[0]):
         problem = "home item (seq 0) has no position (lat/lon 0, 0)"

@@ -42,7 +42,7 @@ from . import items as mi
 from .errors import PlanningError
 
 if TYPE_CHECKING:
-    from .missionfiles.plan import GeoFence
+    from .missionfiles import GeoFence
     from .mission import Mission, Vehicle
     from .terrain import Terrain
 
@@ -120,6 +120,8 @@ class VehicleMission:
     resume : Resume, optional
         The vehicle is already in the air and picks the mission up there (a re-plan
         uploaded while flying): it is flown from that point, not from the take-off at home.
+    warnings : tuple of str
+        What the file's reader interpreted (reported as sanity warnings).
     """
 
     name: str
@@ -127,6 +129,7 @@ class VehicleMission:
     vehicle: Vehicle | None = None
     source: Path | None = None
     fence: GeoFence | None = None
+    warnings: tuple[str, ...] = ()
     resume: Resume | None = None
 
 

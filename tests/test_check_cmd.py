@@ -139,7 +139,7 @@ def _col(line: str, column: int, value: str) -> str:
 
 BAD_WAYPOINTS = {
     "empty file": (lambda g: b"", "empty"),
-    "wrong header": (lambda g: "\n".join(["QGC WPL 120"] + g[1:]).encode(), "wrong header"),
+    "wrong header": (lambda g: "\n".join(["QGC WPL 130"] + g[1:]).encode(), "wrong header"),
     "truncated line": (lambda g: "\n".join(g[:3] + ["\t".join(g[3].split("\t")[:7])]).encode(),
                        "truncated"),
     "non-numeric field": (lambda g: "\n".join(g[:3] + [_col(g[3], 10, "12O.5")] + g[4:]).encode(),

@@ -266,7 +266,7 @@ def test_stored_mission_written_as_waypoints(vehicle, tmp_path):
     opt = UploadOptions(ack_timeout_s=0.3, heartbeat_timeout_s=2)
     upload_mission(vehicle.gcs_url, its, options=opt)
     out = vehicle.write_waypoints(tmp_path / "got.waypoints")
-    back = read_waypoints(out)
+    back = read_waypoints(out).items
     assert len(back) == 4
     assert (back[0].lat_deg, back[0].lon_deg, back[0].alt_m) == HOME
     assert [b.lat_deg for b in back[1:]] == pytest.approx([a.lat_deg for a in its[1:]],
@@ -309,7 +309,7 @@ def test_cli_fake_autopilot_receives_and_saves(tmp_path, capsys, make_mission):
     assert code == 0 and result["r"].ok
     out = capsys.readouterr()
     assert "1 uploads received" in out.out and "mission received" in out.err
-    assert len(read_waypoints(save)) == len(mission)
+    assert len(read_waypoints(save).items) == len(mission)
 
 
 def test_real_mavproxy_uploads_and_downloads(tmp_path, make_mission):
@@ -369,7 +369,7 @@ def test_real_mavproxy_uploads_and_downloads(tmp_path, make_mission):
     # pymavlink's loader truncates degrees * 1e7 to an int (we round): within 1e-7 deg.
     assert [a.lat_deg for a in stored] == pytest.approx([b.lat_deg for b in mission],
                                                         abs=1.01e-7)
-    back = read_waypoints(tmp_path / "way.txt")  # what MAVProxy downloaded and saved
+    back = read_waypoints(tmp_path / "way.txt").items  # what MAVProxy downloaded and saved
     assert back[0].lat_deg == pytest.approx(v.home_lat_deg, abs=1e-6)
     assert [b.alt_m for b in back[1:]] == pytest.approx([a.alt_m for a in mission[1:]],
                                                          abs=1e-3)

@@ -145,7 +145,7 @@ def test_px4_nan_yaw_round_trips_as_nan_and_null(tmp_path):
     items = _items(end="land", firmware="px4")
     wp = write_waypoints(tmp_path / "uav.waypoints", items)
     plan = write_plan(tmp_path / "uav.plan", items, firmware="px4")
-    assert read_waypoints(wp) == items and read_plan(plan) == items
+    assert read_waypoints(wp).items == items and read_plan(plan).items == items
     assert wp.read_text().splitlines()[3].split("\t")[7] == "nan"
     simple = json.loads(plan.read_text())["mission"]["items"]
     assert [it["params"][3] for it in simple] == [None] * (len(items) - 1)
@@ -237,8 +237,8 @@ def test_waypoints_text_is_what_qgc_and_mavproxy_write(tmp_path):
 def test_waypoints_round_trip_identical(tmp_path, frame, end, firmware):
     items = _items(frame=frame, end=end, speed_mps=11.0, hold_s=2.0, firmware=firmware)
     path = write_waypoints(tmp_path / "v.waypoints", items)
-    assert read_waypoints(path) == items
-    assert read_mission_file(path) == items
+    assert read_waypoints(path).items == items
+    assert read_mission_file(path).items == items
 
 
 @settings(max_examples=60, deadline=None)
@@ -250,8 +250,8 @@ def test_round_trip_any_coordinates(tmp_path_factory, points):
     wps[0] = Wp(wps[0].lat_deg, wps[0].lon_deg, wps[0].ground_m + 30.0, wps[0].ground_m)
     items = route_items(wps, frame="terrain")
     d = tmp_path_factory.mktemp("rt")
-    back_w = read_waypoints(write_waypoints(d / "a.waypoints", items))
-    back_p = read_plan(write_plan(d / "a.plan", items))
+    back_w = read_waypoints(write_waypoints(d / "a.waypoints", items)).items
+    back_p = read_plan(write_plan(d / "a.plan", items)).items
     assert back_w == items and back_p == items
     for it, wp in zip(back_w[2:-1], wps[1:]):
         assert abs(it.lat_deg - wp.lat_deg) <= 1e-8 and abs(it.lon_deg - wp.lon_deg) <= 1e-8
@@ -282,7 +282,7 @@ def test_mavproxy_loader_reads_our_items(tmp_path, frame, firmware):
 def test_params_keep_every_digit(tmp_path):
     items = _items(speed_mps=12.345678901, hold_s=1e-9)
     path = write_waypoints(tmp_path / "p.waypoints", items)
-    assert read_waypoints(path) == items
+    assert read_waypoints(path).items == items
     assert "\t1.000000\t12.345678901\t-1.000000\t" in path.read_text()
 
 
@@ -342,8 +342,8 @@ def test_plan_px4_option_and_terrain_refused():
 @pytest.mark.parametrize("frame", ["relative", "amsl", "terrain"])
 def test_plan_and_waypoints_readers_agree(tmp_path, frame):
     items = _items(frame=frame, end="land", speed_mps=9.0)
-    a = read_mission_file(write_waypoints(tmp_path / "x.waypoints", items))
-    b = read_mission_file(write_plan(tmp_path / "x.plan", items))
+    a = read_mission_file(write_waypoints(tmp_path / "x.waypoints", items)).items
+    b = read_mission_file(write_plan(tmp_path / "x.plan", items)).items
     assert a == b == items
 
 
@@ -424,4 +424,4 @@ def test_plan_round_trips_a_land_in_mission_frame(tmp_path):
     # Plans made elsewhere (Mission Planner, QGC) may land "here" in frame 2: no altitude keys.
     items = _items(frame="relative", end="none")
     items.append(MissionItem(len(items), Frame.MISSION, Command.NAV_LAND))
-    assert read_plan(write_plan(tmp_path / "x.plan", items)) == items
+    assert read_plan(write_plan(tmp_path / "x.plan", items)).items == items

@@ -134,7 +134,7 @@ def test_demo_writes_every_output(demo):
     assert doc["makespan_m"] == pytest.approx(max(v["planned_length_m"]
                                                   for v in doc["vehicles"]), abs=0.05)
     for v in doc["vehicles"]:
-        items = read_waypoints(out / v["waypoints"])
+        items = read_waypoints(out / v["waypoints"]).items
         assert v["item_count"] == len(items)
         # Tens of waypoints per vehicle, not one per grid cell.
         assert 2 <= v["waypoint_count"] <= 120
@@ -143,7 +143,7 @@ def test_demo_writes_every_output(demo):
 
 def test_each_task_in_exactly_one_file_at_its_position(demo, mission, terrain):
     out, _ = demo
-    files = {v: read_waypoints(out / f"{v}.waypoints") for v in VEHICLES}
+    files = {v: read_waypoints(out / f"{v}.waypoints").items for v in VEHICLES}
     xy = {}
     for v, its in files.items():
         wps = [i for i in its if i.command == mi.Command.NAV_WAYPOINT]
@@ -156,7 +156,7 @@ def test_each_task_in_exactly_one_file_at_its_position(demo, mission, terrain):
         assert len(holders) == 1, (task.name, holders)
     # The .plan holds the same items as the .waypoints.
     for v in VEHICLES:
-        assert read_plan(out / f"{v}.plan") == files[v]
+        assert read_plan(out / f"{v}.plan").items == files[v]
 
 
 def test_every_leg_keeps_clearance_against_the_dem(demo, mission, terrain):
@@ -166,7 +166,7 @@ def test_every_leg_keeps_clearance_against_the_dem(demo, mission, terrain):
         lat, lon = np.array(z.polygon).T
         zones.append(MplPath(np.column_stack(terrain.to_xy(lat, lon))))
     for v in VEHICLES:
-        items = read_waypoints(out / f"{v}.waypoints")
+        items = read_waypoints(out / f"{v}.waypoints").items
         assert items[-1].command == mi.Command.NAV_RETURN_TO_LAUNCH
         legs = flown_legs(items, terrain)
         # RTL flies straight home: the last waypoint is home, so that leg is planned too.
@@ -197,8 +197,8 @@ def test_frames_give_the_right_altitudes(demo, tmp_path, mission):
                       "--end", "land")
     assert rc == 0, err
     for v in VEHICLES:
-        rel = read_waypoints(out / f"{v}.waypoints")
-        amsl = read_waypoints(tmp_path / "amsl" / f"{v}.waypoints")
+        rel = read_waypoints(out / f"{v}.waypoints").items
+        amsl = read_waypoints(tmp_path / "amsl" / f"{v}.waypoints").items
         home_m = rel[0].alt_m
         assert len(rel) == len(amsl)
         for a, b in zip(rel[1:], amsl[1:]):
@@ -206,7 +206,7 @@ def test_frames_give_the_right_altitudes(demo, tmp_path, mission):
                 assert (a.frame, b.frame) == (mi.Frame.GLOBAL_RELATIVE_ALT, mi.Frame.GLOBAL)
                 assert b.alt_m == pytest.approx(a.alt_m + home_m, abs=2e-3)
                 assert (a.lat_deg, a.lon_deg) == (b.lat_deg, b.lon_deg)
-        terr = read_waypoints(tmp_path / "terr" / f"{v}.waypoints")
+        terr = read_waypoints(tmp_path / "terr" / f"{v}.waypoints").items
         wps = [i for i in terr if i.command == mi.Command.NAV_WAYPOINT and i.seq > 0]
         assert all(i.frame == mi.Frame.GLOBAL_TERRAIN_ALT for i in wps)
         assert all(i.alt_m == pytest.approx(mission.safety_height_m, abs=1e-3) for i in wps)
@@ -250,7 +250,7 @@ def test_summary_separates_planned_and_flown_length(demo, mission, terrain):
         assert float(row["planned km"]) == pytest.approx(v["planned_length_m"] / 1000, abs=0.006)
         assert float(row["flown km"]) == pytest.approx(v["length_m"] / 1000, abs=0.006)
         # flown = the written waypoints after the take-off, home leg included ...
-        items = read_waypoints(out / v["waypoints"])
+        items = read_waypoints(out / v["waypoints"]).items
         legs = flown_legs(items, terrain)
         assert v["length_m"] == pytest.approx(polyline_m(legs), abs=1.0)
         # ... planned = the open route up to the last task, what J counts.
@@ -288,7 +288,7 @@ def test_px4_vehicle_gets_px4_files_and_the_others_are_unchanged(demo, tmp_path)
     assert yaws and all(y is None for y in yaws)          # null: keep heading
     rows = [line.split("\t") for line in (out / "uav2.waypoints").read_text().splitlines()[2:]]
     assert all(r[7] == "nan" for r in rows if int(r[3]) in flown)
-    assert read_plan(out / "uav2.plan") == read_waypoints(out / "uav2.waypoints")
+    assert read_plan(out / "uav2.plan").items == read_waypoints(out / "uav2.waypoints").items
     for v in ("uav1", "uav3", "uav4"):
         for suffix in (".waypoints", ".plan"):
             assert (out / f"{v}{suffix}").read_bytes() == (demo[0] / f"{v}{suffix}").read_bytes()
@@ -318,7 +318,7 @@ def test_return_home_plans_closed_routes(tmp_path):
     saved = json.loads((out / "plan.json").read_text())
     assert saved["J"] == doc["J"]
     for v in doc["vehicles"]:
-        items = read_waypoints(out / v["waypoints"])
+        items = read_waypoints(out / v["waypoints"]).items
         last = [i for i in items if i.command == mi.Command.NAV_WAYPOINT][-1]
         assert (last.lat_deg, last.lon_deg) == pytest.approx((items[0].lat_deg,
                                                               items[0].lon_deg), abs=1e-7)
@@ -442,7 +442,7 @@ def test_files_load_in_mavproxy_and_mavsdk_as_planned(demo, mavsdk_plan_importer
 
     out, _ = demo
     for v in VEHICLES:
-        ours = read_waypoints(out / f"{v}.waypoints")
+        ours = read_waypoints(out / f"{v}.waypoints").items
         loader = mavwp.MAVWPLoader()
         assert loader.load(str(out / f"{v}.waypoints")) == len(ours)
         for it, w in zip(ours, (loader.wp(i) for i in range(loader.count()))):

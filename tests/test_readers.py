@@ -20,10 +20,8 @@ from gcs_planner.missionfiles import (
     FenceCircle,
     FencePolygon,
     GeoFence,
-    read_mission_fence,
     read_mission_file,
     read_plan,
-    read_plan_geofence,
     read_waypoints,
 )
 from gcs_planner.items import Command, MissionItem
@@ -61,7 +59,7 @@ def _with(line: str, column: int, value: str) -> str:
 
 
 def test_good_file_reads(tmp_path):
-    items = read_waypoints(_write(tmp_path, GOOD))
+    items = read_waypoints(_write(tmp_path, GOOD)).items
     assert [it.command for it in items] == [16, 22, 16, 20]
     assert items[0] == MissionItem(seq=0, frame=0, command=16, lat_deg=33.2183472,
                                    lon_deg=-98.1567891, alt_m=312.25, current=1)
@@ -87,11 +85,19 @@ def test_whitespace_only_file_is_empty(tmp_path):
 
 
 def test_wrong_header(tmp_path):
-    _fails(_write(tmp_path, ["QGC WPL 120"] + GOOD[1:]), ":1:", "wrong header", "QGC WPL 110")
+    _fails(_write(tmp_path, ["QGC WPL 130"] + GOOD[1:]), ":1:", "wrong header", "QGC WPL 110")
 
 
-def test_header_only_has_no_home(tmp_path):
-    _fails(_write(tmp_path, ["QGC WPL 110"]), "no mission items", "home")
+def _warned(read, *fragments: str) -> None:
+    text = " | ".join(read.warnings)
+    for fragment in fragments:
+        assert fragment in text, text
+
+
+def test_header_only_is_an_empty_mission(tmp_path):
+    read = read_waypoints(_write(tmp_path, ["QGC WPL 110"]))
+    assert len(read.items) == 1 and not read.home_in_file
+    _warned(read, "empty mission")
 
 
 def test_truncated_line(tmp_path):
@@ -107,8 +113,10 @@ def test_truncated_file_mid_line(tmp_path):
     _fails(path, ":5:", "tab-separated fields")
 
 
-def test_space_separated_line(tmp_path):
-    _fails(_write(tmp_path, GOOD[:3] + [WP.replace("\t", " ")] + GOOD[4:]), ":4:", "tabs")
+def test_space_separated_line_reads_as_mavproxy_reads_it(tmp_path):
+    read = read_waypoints(_write(tmp_path, GOOD[:3] + [WP.replace("\t", "  ")] + GOOD[4:]))
+    assert read.items == read_waypoints(_write(tmp_path, GOOD, "ref.waypoints")).items
+    _warned(read, "1 line(s)", "whitespace", "QGroundControl refuses")
 
 
 def test_non_numeric_field(tmp_path):
@@ -123,12 +131,13 @@ def test_numbers_qgc_cannot_read_are_refused(tmp_path, raw):
            "column 9 (latitude)", "a number")
 
 
-def test_trailing_tab_is_a_13th_field(tmp_path):
-    _fails(_write(tmp_path, GOOD[:3] + [WP + "\t"] + GOOD[4:]), ":4:", "13 tab-separated")
+def test_trailing_tab_is_whitespace(tmp_path):
+    _warned(read_waypoints(_write(tmp_path, GOOD[:3] + [WP + "\t"] + GOOD[4:])), "whitespace")
+    _fails(_write(tmp_path, GOOD[:3] + [WP + "\t1"] + GOOD[4:]), ":4:", "13 tab-separated")
 
 
 def test_header_with_trailing_space(tmp_path):
-    _fails(_write(tmp_path, ["QGC WPL 110 "] + GOOD[1:]), ":1:", "wrong header")
+    _warned(read_waypoints(_write(tmp_path, ["QGC WPL 110 "] + GOOD[1:])), ":1:", "header")
 
 
 def test_form_feed_is_not_a_line_break(tmp_path):
@@ -157,7 +166,7 @@ def test_nan_and_inf(tmp_path, column, value, name):
 
 
 def test_nan_param_is_mavlink_default(tmp_path):
-    items = read_waypoints(_write(tmp_path, GOOD[:3] + [_with(WP, 7, "nan")] + GOOD[4:]))
+    items = read_waypoints(_write(tmp_path, GOOD[:3] + [_with(WP, 7, "nan")] + GOOD[4:])).items
     assert math.isnan(items[2].param4)
 
 
@@ -176,14 +185,14 @@ def test_lat_out_of_range_on_home(tmp_path):
 
 def test_lat_ignored_on_non_positional_item(tmp_path):
     # DO_/RTL items carry no position: whatever their lat column holds is not flown.
-    items = read_waypoints(_write(tmp_path, GOOD[:4] + [_with(RTL, 8, "123.0")]))
+    items = read_waypoints(_write(tmp_path, GOOD[:4] + [_with(RTL, 8, "123.0")])).items
     assert items[3].lat_deg == 123.0
 
 
 def test_any_frame_and_command_is_read_as_it_is(tmp_path):
     # A file is a transport: frames and commands outside the planner's own are items too.
     items = read_waypoints(_write(tmp_path, GOOD[:3] + [_with(_with(WP, 2, "1"), 3, "206")]
-                                  + GOOD[4:]))
+                                  + GOOD[4:])).items
     assert (items[2].frame, items[2].command) == (1, 206)
 
 
@@ -194,12 +203,19 @@ def test_frame_and_command_must_fit_mavlink(tmp_path):
            "column 4 (command)", "not a MAV_CMD")
 
 
-@pytest.mark.parametrize("seqs", [(0, 1, 3, 4), (0, 2, 1, 3), (1, 2, 3, 4), (0, 1, 1, 2)])
-def test_sequence_numbers_must_be_0_to_n(tmp_path, seqs):
+@pytest.mark.parametrize("seqs", [(0, 1, 3, 4), (0, 2, 1, 3), (0, 1, 1, 2)])
+def test_sequence_numbers_are_renumbered_in_file_order(tmp_path, seqs):
     lines = [_with(line, 0, str(s)) for line, s in zip(GOOD[1:], seqs)]
     bad = next(i for i, s in enumerate(seqs) if s != i)
-    _fails(_write(tmp_path, GOOD[:1] + lines), f":{bad + 2}:", f"sequence number {seqs[bad]}",
-           f"expected {bad}")
+    read = read_waypoints(_write(tmp_path, GOOD[:1] + lines))
+    assert read.items == read_waypoints(_write(tmp_path, GOOD, "ref.waypoints")).items
+    _warned(read, f":{bad + 2}:", f"sequence number {seqs[bad]}", "renumbered")
+
+
+def test_jump_to_a_repeated_sequence_number_is_ambiguous(tmp_path):
+    jump = "3\t0\t2\t177\t1\t2\t0\t0\t0\t0\t0\t1"
+    lines = [GOOD[0], HOME, TAKEOFF, _with(WP, 0, "1"), jump]
+    _fails(_write(tmp_path, lines), ":5:", "DO_JUMP to seq 1", "several items")
 
 
 @pytest.mark.parametrize("current", ["2", "-1"])
@@ -220,18 +236,55 @@ def test_binary_garbage_not_utf8(tmp_path):
     _fails(path, ":4:", "not UTF-8", "0xff")
 
 
-def test_no_home_item(tmp_path):
+def test_no_home_row_px4_mavsdk_convention(tmp_path):
+    """seq 0 is the take-off: home is made at its position, on the ground."""
     lines = [GOOD[0]] + [_with(line, 0, str(i)) for i, line in enumerate(GOOD[2:])]
-    _fails(_write(tmp_path, lines), ":2:", "no home item", "command 22")
+    read = read_waypoints(_write(tmp_path, lines))
+    assert not read.home_in_file
+    home = read.items[0]
+    assert (home.command, home.frame, home.alt_m) == (16, 3, 0.0)
+    assert (home.lat_deg, home.lon_deg) == (33.2183472, -98.1567891)
+    assert [it.command for it in read.items] == [16, 22, 16, 20]
+    _warned(read, ":2:", "no home row", "22 NAV_TAKEOFF")
 
 
-def test_home_must_be_amsl(tmp_path):
-    _fails(_write(tmp_path, [GOOD[0], _with(HOME, 2, "3")] + GOOD[2:]), ":2:", "home",
-           "frame 3", "AMSL")
+def test_qgc_wpl_120_has_no_home_row_and_its_jumps_shift(tmp_path):
+    jump = "3\t0\t2\t177\t1\t2\t0\t0\t0\t0\t0\t1"
+    lines = ["QGC WPL 120"] + [_with(line, 0, str(i)) for i, line in enumerate(GOOD[2:])]
+    read = read_waypoints(_write(tmp_path, lines[:3] + [jump] + lines[3:]))
+    assert read.items[3].command == 177 and read.items[3].param1 == 2.0  # was seq 1
+    _warned(read, "QGC WPL 120")
 
 
-def test_comment_line(tmp_path):
-    _fails(_write(tmp_path, GOOD[:2] + ["# leg to ridge"] + GOOD[2:]), ":3:", "comment")
+def test_home_row_in_another_frame_is_read_as_amsl(tmp_path):
+    read = read_waypoints(_write(tmp_path, [GOOD[0], _with(HOME, 2, "3")] + GOOD[2:]))
+    assert read.items == read_waypoints(_write(tmp_path, GOOD, "ref.waypoints")).items
+    _warned(read, ":2:", "frame 3", "AMSL")
+
+
+def test_comments_blank_lines_no_final_newline(tmp_path):
+    path = tmp_path / "autotest.txt"
+    path.write_text("\n".join(GOOD[:2] + ["# leg to ridge", "", "  # indented"] + GOOD[2:]))
+    read = read_waypoints(path)
+    assert read.items == read_waypoints(_write(tmp_path, GOOD, "ref.waypoints")).items
+    _warned(read, "2 comment line(s)")
+
+
+def test_any_command_mavproxy_fence_and_rally_items(tmp_path):
+    cam = "4\t0\t0\t203\t0\t0\t0\t0\t1\t0\t0\t1"
+    fence = [f"{5 + k}\t0\t0\t5001\t4\t0\t0\t0\t{lat}\t{lon}\t0\t1"
+             for k, (lat, lon) in enumerate([(33.21, -98.16), (33.21, -98.15),
+                                             (33.23, -98.15), (33.23, -98.16)])]
+    rally = "9\t0\t3\t5100\t0\t0\t0\t0\t33.219\t-98.157\t30\t1"
+    circle = "10\t0\t0\t5004\t25\t0\t0\t0\t33.22\t-98.152\t0\t1"
+    read = read_waypoints(_write(tmp_path, GOOD + [cam] + fence + [rally, circle]))
+    assert [it.command for it in read.items] == [16, 22, 16, 20, 203]
+    assert read.items[4].lat_deg == 1.0  # DO_DIGICAM_CONTROL's shutter command in x
+    assert read.fence == GeoFence((FencePolygon(True, ((33.21, -98.16), (33.21, -98.15),
+                                                      (33.23, -98.15), (33.23, -98.16))),),
+                                  (FenceCircle(False, (33.22, -98.152), 25.0),))
+    assert [(p.lat_deg, p.alt_m) for p in read.rally] == [(33.219, 30.0)]
+    _warned(read, "5 fence and 1 rally item(s)")
 
 
 def test_directory_is_not_a_file(tmp_path):
@@ -245,15 +298,15 @@ def test_mission_planner_file_crlf_and_command0_home(tmp_path):
     lines = [GOOD[0], _with(HOME, 3, "0")] + GOOD[2:]
     path = tmp_path / "mp.waypoints"
     path.write_bytes(("\r\n".join(lines) + "\r\n").encode())
-    items = read_waypoints(path)
+    items = read_waypoints(path).items
     assert items[0].command == Command.NAV_WAYPOINT
-    assert items == read_waypoints(_write(tmp_path, GOOD))
+    assert items == read_waypoints(_write(tmp_path, GOOD)).items
 
 
 def test_trailing_blank_lines_and_bom(tmp_path):
     path = tmp_path / "m.waypoints"
     path.write_bytes(b"\xef\xbb\xbf" + ("\n".join(GOOD) + "\n\n\n").encode())
-    assert read_waypoints(path) == read_waypoints(_write(tmp_path, GOOD, "ref.waypoints"))
+    assert read_waypoints(path).items == read_waypoints(_write(tmp_path, GOOD, "ref.waypoints")).items
 
 
 # --------------------------------------------------------------------- .plan inputs
@@ -294,13 +347,13 @@ def _plan_fails(tmp_path: Path, doc, *fragments: str) -> str:
 
 
 def test_qgc_plan_reads_like_the_waypoints_file(tmp_path):
-    assert read_plan(_write_plan(tmp_path, _plan())) == read_waypoints(_write(tmp_path, GOOD))
+    assert read_plan(_write_plan(tmp_path, _plan())).items == read_waypoints(_write(tmp_path, GOOD)).items
 
 
 def test_qgc_null_params_are_nan(tmp_path):
     doc = _plan()
     doc["mission"]["items"][1]["params"][3] = None  # QGC writes yaw NaN as null
-    assert math.isnan(read_plan(_write_plan(tmp_path, doc))[2].param4)
+    assert math.isnan(read_plan(_write_plan(tmp_path, doc)).items[2].param4)
 
 
 def test_plan_invalid_json(tmp_path):
@@ -325,8 +378,7 @@ def test_plan_top_level_not_object(tmp_path):
 
 
 @pytest.mark.parametrize("path_keys, key", [
-    ((), "fileType"), ((), "mission"), ((), "groundStation"), ((), "geoFence"),
-    ((), "rallyPoints"), (("mission",), "items"), (("mission",), "firmwareType"),
+    ((), "fileType"), ((), "mission"), (("mission",), "items"),
     (("mission",), "plannedHomePosition"), (("mission", "items", 1), "params"),
     (("mission", "items", 1), "command"), (("mission", "items", 1), "autoContinue"),
 ])
@@ -349,7 +401,7 @@ def test_plan_wrong_versions(tmp_path):
     (4, 91.0, ("mission.items[1].params[4] (latitude)", "91.0 is outside")),
     (5, -181.0, ("mission.items[1].params[5] (longitude)", "outside [-180, 180]")),
     (6, "42", ("mission.items[1].params[6] (altitude)", "not a number")),
-    (4, None, ("mission.items[1].params[4] (latitude)", "null is not a number")),
+    (4, True, ("mission.items[1].params[4] (latitude)", "true is not a number")),
     (0, 1e999, ("mission.items[1].params[0]",)),  # json writes Infinity: not JSON
 ])
 def test_plan_bad_param_values(tmp_path, index, value, fragments):
@@ -395,11 +447,103 @@ def test_plan_bad_home(tmp_path):
     _plan_fails(tmp_path, doc, "mission.plannedHomePosition", "[latitude, longitude")
 
 
-def test_plan_complex_item_not_supported(tmp_path):
+@pytest.mark.parametrize("kind", ["survey", "StructureScan", "fwLandingPattern"])
+def test_plan_complex_item_without_its_items_is_an_error_naming_it(tmp_path, kind):
     doc = _plan()
-    doc["mission"]["items"].insert(1, {"type": "ComplexItem", "complexItemType": "survey",
+    doc["mission"]["items"].insert(1, {"type": "ComplexItem", "complexItemType": kind,
                                        "version": 5})
-    _plan_fails(tmp_path, doc, "mission.items[1]", "ComplexItem 'survey' is not supported")
+    _plan_fails(tmp_path, doc, "mission.items[1]", f"ComplexItem {kind!r} has no expanded items")
+
+
+@pytest.mark.parametrize("kind", ["survey", "CorridorScan"])
+def test_plan_complex_item_is_read_as_its_expanded_items(tmp_path, kind):
+    doc = _plan()
+    leg = [{"autoContinue": True, "command": 16, "doJumpId": 3 + k, "frame": 3,
+            "params": [0, 0, 0, None, 33.221 + k * 1e-3, -98.152, 50], "type": "SimpleItem"}
+           for k in range(3)]
+    cam = {"autoContinue": True, "command": 206, "doJumpId": 6, "frame": 2,
+           "params": [25, 0, 1, 0, 0, 0, 0], "type": "SimpleItem"}
+    doc["mission"]["items"].insert(2, {
+        "type": "ComplexItem", "complexItemType": kind, "version": 5,
+        "TransectStyleComplexItem": {"Items": leg[:1] + [cam] + leg[1:], "CameraCalc": {}},
+        "polygonGrid": [[33.22, -98.15]]})
+    doc["mission"]["items"][-1]["doJumpId"] = 7
+    read = read_plan(_write_plan(tmp_path, doc))
+    assert [it.command for it in read.items] == [16, 22, 16, 16, 206, 16, 16, 20]
+    assert [it.seq for it in read.items] == list(range(8))
+    _warned(read, f"ComplexItem {kind!r} read as its 4 expanded items")
+
+
+def test_plan_variants_qgc_loads(tmp_path):
+    """Null home altitude, older item layouts, AltitudeMode 0, no fence/rally, extra keys."""
+    doc = _plan()
+    del doc["geoFence"], doc["rallyPoints"], doc["groundStation"]
+    doc["mission"]["plannedHomePosition"][2] = None
+    doc["extra"] = {"by": "another tool"}
+    take, wp = doc["mission"]["items"][0], doc["mission"]["items"][1]
+    take["coordinate"] = take["params"][4:]     # QGC 3.1: 4 params + coordinate
+    take["params"] = take["params"][:4]
+    wp.update({f"param{k + 1}": v for k, v in enumerate(wp.pop("params")[:4])},
+              coordinate=[33.2201234, -98.1512345, 42.5], type="missionItem")
+    wp["AltitudeMode"] = 0
+    wp["params"] = None
+    del wp["params"]
+    doc["mission"]["items"][2]["params"] = [None] * 7  # RTL with null params
+    read = read_plan(_write_plan(tmp_path, doc))
+    assert not read.home_in_file and read.items[0].frame == 3 and read.items[0].alt_m == 0
+    assert [it.command for it in read.items] == [16, 22, 16, 20]
+    assert read.items[2].lat_deg == 33.2201234 and read.items[2].alt_m == 42.5
+    assert math.isnan(read.items[3].param1) and read.fence.empty and not read.rally
+    _warned(read, "plannedHomePosition has no altitude", "AltitudeMode 0")
+
+
+def test_plan_wrong_version_is_an_error(tmp_path):
+    doc = _plan()
+    doc["version"] = 2
+    _plan_fails(tmp_path, doc, "version", "2, expected 1")
+
+
+def test_plan_rally_points_and_vehicle_type(tmp_path):
+    doc = _plan()
+    doc["rallyPoints"]["points"] = [[33.219, -98.157, 30], [33.22, -98.156, 45.5]]
+    doc["mission"]["vehicleType"] = 1
+    read = read_plan(_write_plan(tmp_path, doc))
+    assert [(p.lat_deg, p.lon_deg, p.alt_m) for p in read.rally] == [
+        (33.219, -98.157, 30.0), (33.22, -98.156, 45.5)]
+    assert read.vehicle_type == 1 and read.firmware == "ardupilot"
+    doc["rallyPoints"]["points"] = [[33.2, -98.1]]
+    _plan_fails(tmp_path, doc, "rallyPoints.points[0]", "is not [latitude, longitude, altitude]")
+
+
+def _legacy(version: int) -> dict:
+    """QGroundControl's legacy .mission JSON (before .plan) with the same mission as GOOD."""
+    plan = _plan()["mission"]
+    items = plan["items"]
+    if version == 2:
+        return {"fileType": "Mission", "version": 2, "groundStation": "QGroundControl",
+                **{k: plan[k] for k in ("firmwareType", "plannedHomePosition", "items")}}
+    home = {"autoContinue": True, "command": 16, "coordinate": plan["plannedHomePosition"],
+            "frame": 0, "id": 0, "param1": 0, "param2": 0, "param3": 0, "param4": 0,
+            "type": "missionItem"}
+    old = [{"autoContinue": it["autoContinue"], "command": it["command"],
+            "coordinate": it["params"][4:], "frame": it["frame"], "id": k + 1,
+            **{f"param{p + 1}": it["params"][p] for p in range(4)}, "type": "missionItem"}
+           for k, it in enumerate(items)]
+    return {"fileType": "Mission", "version": 1, "groundStation": "QGroundControl",
+            "MAV_AUTOPILOT": 3, "complexItems": [], "plannedHomePosition": home, "items": old}
+
+
+@pytest.mark.parametrize("version", [1, 2])
+def test_legacy_qgc_mission_json(tmp_path, version):
+    path = tmp_path / "old.mission"
+    path.write_text(json.dumps(_legacy(version)))
+    read = read_mission_file(path)
+    assert read.format == "mission" and read.firmware == "ardupilot"
+    assert read.items == read_waypoints(_write(tmp_path, GOOD)).items
+    doc = _legacy(version)
+    doc["version"] = 3
+    path.write_text(json.dumps(doc))
+    _fails(path, "version", "expected 1 or 2", reader=read_mission_file)
 
 
 def test_plan_altitude_keys_must_agree_with_params(tmp_path):
@@ -418,7 +562,7 @@ def test_plan_do_jump_translated_from_jump_id(tmp_path):
     doc["mission"]["items"].insert(2, {"autoContinue": True, "command": 177, "doJumpId": 99,
                                        "frame": 2, "params": [12, 2, 0, 0, 0, 0, 0],
                                        "type": "SimpleItem"})
-    items = read_plan(_write_plan(tmp_path, doc))
+    items = read_plan(_write_plan(tmp_path, doc)).items
     assert items[3].command == 177 and items[3].param1 == 2.0  # doJumpId 12 is seq 2
     doc["mission"]["items"][2]["params"][0] = 50
     _plan_fails(tmp_path, doc, "DO_JUMP to doJumpId 50")
@@ -444,28 +588,28 @@ def test_qgc_geofence_polygons_and_circles_are_read(tmp_path):
         circles=[{"circle": {"center": [33.22, -98.155], "radius": 150.5}, "inclusion": True,
                   "version": 1}],
         breachReturn=[33.2185, -98.1565, 60.0])
-    fence = read_plan_geofence(_write_plan(tmp_path, doc))
+    fence = read_plan(_write_plan(tmp_path, doc)).fence
     square = tuple(tuple(v) for v in SQUARE)
     # Vertices may carry an altitude and close the ring explicitly; both are dropped.
     assert fence == GeoFence((FencePolygon(False, square), FencePolygon(True, square)),
                              (FenceCircle(True, (33.22, -98.155), 150.5),), False)
-    assert read_mission_fence(tmp_path / "m.plan") == fence
+    assert read_mission_file(tmp_path / "m.plan").fence == fence
     # The mission items are untouched by the fence.
-    assert read_plan(tmp_path / "m.plan") == read_waypoints(_write(tmp_path, GOOD))
+    assert read_plan(tmp_path / "m.plan").items == read_waypoints(_write(tmp_path, GOOD)).items
 
 
 def test_px4_inclusion_zones_form_a_union(tmp_path):
     doc = _fenced(polygons=[{"inclusion": True, "polygon": SQUARE, "version": 1}])
     doc["mission"]["firmwareType"] = 12
-    assert read_plan_geofence(_write_plan(tmp_path, doc)).inclusion_union
+    assert read_plan(_write_plan(tmp_path, doc)).fence.inclusion_union
 
 
 def test_old_or_missing_fence_is_empty_as_in_qgc_and_waypoints_have_none(tmp_path):
     for fence in ({}, {"version": 1, "polygon": [[1, 2]]}):
         doc = _plan()
         doc["geoFence"] = fence
-        assert read_plan_geofence(_write_plan(tmp_path, doc)).empty
-    assert read_mission_fence(_write(tmp_path, GOOD)) == GeoFence()
+        assert read_plan(_write_plan(tmp_path, doc)).fence.empty
+    assert read_mission_file(_write(tmp_path, GOOD)).fence == GeoFence()
 
 
 @pytest.mark.parametrize("fence, fragments", [
@@ -494,7 +638,7 @@ def test_old_or_missing_fence_is_empty_as_in_qgc_and_waypoints_have_none(tmp_pat
 def test_bad_geofence_is_a_clear_error(tmp_path, fence, fragments):
     doc = _fenced()
     doc["geoFence"].update(fence)
-    _fails(_write_plan(tmp_path, doc), *fragments, reader=read_plan_geofence)
+    _fails(_write_plan(tmp_path, doc), *fragments, reader=read_plan)
 
 
 def test_plan_binary_garbage(tmp_path):
@@ -513,7 +657,7 @@ def test_plan_empty(tmp_path):
 def test_dispatch_by_content_without_suffix(tmp_path):
     w = _write(tmp_path, GOOD, "mission.txt")
     p = _write_plan(tmp_path, _plan()).rename(tmp_path / "mission.json")
-    assert read_mission_file(w) == read_mission_file(p) == read_waypoints(w)
+    assert read_mission_file(w).items == read_mission_file(p).items == read_waypoints(w).items
 
 
 def test_dispatch_unknown_content(tmp_path):
@@ -538,7 +682,7 @@ _TOKENS = st.sampled_from(["\t", "\n", "\r\n", " ", "0", "1", "16", "-", ".", "e
 
 def _read_any(path: Path) -> None:
     try:
-        read_mission_file(path)
+        read_mission_file(path).items
     except MissionFileError as exc:
         assert "\n" not in str(exc) and str(path) in str(exc)
 

@@ -408,7 +408,7 @@ def test_demo_plan_uploads_to_four_vehicles_at_once(demo_out, faults, capsys):
         assert code == 0 and len(lines) == len(names), captured.out + captured.err
         for name, v, line in zip(names, vehicles, lines):
             assert line.startswith(f"{name}: sysid {v.sysid}") and "verified" in line
-            assert_stored(v, read_waypoints(demo_out / f"{name}.waypoints"))
+            assert_stored(v, read_waypoints(demo_out / f"{name}.waypoints").items)
 
 
 def test_cli_uploads_only_the_vehicles_given_a_link(tmp_path, make_mission, capsys):
@@ -467,7 +467,7 @@ def test_cli_uploads_a_qgc_plan_file_to_px4(tmp_path, make_mission, capsys):
                      "--ack-timeout", "0.3", "--heartbeat-timeout", "3"])
         out = capsys.readouterr().out
         assert code == 0 and f"{len(items) - 1} items uploaded to px4" in out
-        assert_stored(v, prepare_items(read_mission_file(plan), "px4"))
+        assert_stored(v, prepare_items(read_mission_file(plan).items, "px4"))
 
 
 # -- planned firmware against the HEARTBEAT ----------------------------------------------------

@@ -138,25 +138,6 @@ def _plan_vehicles(directory: Path) -> list[tuple[str, Path, int, str | None]]:
     return [(p.stem, p, i + 1, None) for i, p in enumerate(files)]
 
 
-def _plan_file_firmware(path: Path) -> str | None:
-    """The firmware a QGroundControl ``.plan`` was made for, from ``mission.firmwareType``.
-
-    None for other files and for any type but 3 (ArduPilot) and 12 (PX4): QGroundControl
-    writes 0 (MAV_AUTOPILOT_GENERIC) for a plan meant for any firmware.  The file has been
-    read with :func:`~gcs_planner.missionfiles.read_mission_file`, which checked its structure.
-    """
-    from ..items import Firmware
-
-    if path.suffix != ".plan":
-        return None
-    try:
-        kind = json.loads(path.read_text(encoding="utf-8"))["mission"]["firmwareType"]
-    except (OSError, ValueError) as exc:  # changed on disk since it was read
-        raise MissionFileError(f"{path}: cannot read it as a .plan ({exc})") from None
-    firmware = Firmware.from_qgc(kind)
-    return None if firmware is None else firmware.value
-
-
 def _vehicle_file(directory: Path, name: str, entry: dict[str, Any]) -> Path:
     """The mission file of one plan.json vehicle: named in the entry, else <name>.waypoints."""
     candidates: list[Any] = [entry.get("waypoints"), entry.get("plan")]
@@ -223,10 +204,12 @@ def resolve_jobs(source: Path, links: list[str],
             continue
         if name in named_ids:
             sysid = _parse_sysid(named_ids[name], f"--sysid {name}")
-        items = tuple(read_mission_file(path))
-        if firmware is None:
-            firmware = _plan_file_firmware(path)
-        jobs.append(UploadJob(name, link, sysid, items, firmware))
+        read = read_mission_file(path)
+        for warning in read.warnings:
+            print(f"gcs-planner upload: warning: {warning}", file=sys.stderr)
+        if firmware is None and read.firmware is not None:
+            firmware = read.firmware.value
+        jobs.append(UploadJob(name, link, sysid, tuple(read.items), firmware))
     return jobs, skipped
 
 

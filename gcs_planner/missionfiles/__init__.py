@@ -1,8 +1,11 @@
-"""Mission files: QGroundControl ``.waypoints`` (QGC WPL 110) and ``.plan``, ``routes.geojson``.
+"""Mission files, read and written: QGC WPL 110 ``.waypoints``, QGroundControl ``.plan`` and
+legacy ``.mission``, ``routes.geojson``.
 
-Writers take the :class:`~gcs_planner.items.MissionItem` list made by :func:`route_items`
-(home first); readers return the same list, so a file written here reads back identically,
-and files made by QGroundControl or Mission Planner go through the same strict checks.
+One reader per format, each returning a :class:`MissionFile` (items with home first, geofence,
+rally points, firmware, warnings), and :func:`read_mission_file` that picks the reader; the
+writers take the :class:`~gcs_planner.items.MissionItem` list made by :func:`route_items`, so a
+file written here reads back identically.  ``check``, ``upload`` and the tests read through
+these readers only.
 """
 
 from __future__ import annotations
@@ -11,17 +14,18 @@ import os
 from pathlib import Path
 
 from ..errors import MissionFileError
-from ..items import MissionItem
 from .geojson import routes_geojson, write_routes_geojson
 from .layout import ENDS, FRAMES, route_items
-from .plan import (
+from .plan import plan_dict, read_plan, write_plan
+from .record import (
     FenceCircle,
     FencePolygon,
     GeoFence,
-    plan_dict,
-    read_plan,
-    read_plan_geofence,
-    write_plan,
+    MissionFile,
+    RallyPoint,
+    fence_from_items,
+    fence_items,
+    rally_items,
 )
 from .waypoints import format_waypoints, read_waypoints, write_waypoints
 
@@ -31,12 +35,15 @@ __all__ = [
     "FenceCircle",
     "FencePolygon",
     "GeoFence",
+    "MissionFile",
+    "RallyPoint",
+    "fence_from_items",
+    "fence_items",
     "format_waypoints",
     "plan_dict",
-    "read_mission_fence",
+    "rally_items",
     "read_mission_file",
     "read_plan",
-    "read_plan_geofence",
     "read_waypoints",
     "route_items",
     "routes_geojson",
@@ -45,13 +52,16 @@ __all__ = [
     "write_waypoints",
 ]
 
+#: Suffixes of the JSON formats (QGroundControl ``.plan`` and legacy ``.mission``) and of the
+#: text format (``.waypoints``; ArduPilot's autotest missions are ``.txt``).
+JSON_SUFFIXES = (".plan", ".mission")
+TEXT_SUFFIXES = (".waypoints",)
 
-def read_mission_file(path: str | os.PathLike[str]) -> list[MissionItem]:
-    """Read a ``.waypoints`` or ``.plan`` file, whichever it is.
 
-    The suffix decides (``.plan`` -> :func:`read_plan`, ``.waypoints`` ->
-    :func:`read_waypoints`); any other name is recognised by its first bytes (``{`` for a
-    plan, ``QGC WPL`` for a waypoints file).
+def read_mission_file(path: str | os.PathLike[str]) -> MissionFile:
+    """Read any mission file: the suffix picks the reader (``.plan`` / ``.mission`` ->
+    :func:`read_plan`, ``.waypoints`` -> :func:`read_waypoints`); any other name is
+    recognised by its first bytes (``{`` for JSON, ``QGC WPL`` for text).
 
     Raises
     ------
@@ -59,32 +69,20 @@ def read_mission_file(path: str | os.PathLike[str]) -> list[MissionItem]:
         Whatever the reader raises, or an unrecognised file.
     """
     p = Path(path)
-    return read_plan(p) if _is_plan(p) else read_waypoints(p)
+    return read_plan(p) if _is_json(p) else read_waypoints(p)
 
 
-def read_mission_fence(path: str | os.PathLike[str]) -> GeoFence:
-    """The geofence of a mission file: a ``.plan``'s (:func:`read_plan_geofence`); a
-    ``.waypoints`` file has none (an empty :class:`GeoFence`).
-
-    Raises
-    ------
-    MissionFileError
-        As :func:`read_mission_file`, or a malformed fence.
-    """
-    p = Path(path)
-    return read_plan_geofence(p) if _is_plan(p) else GeoFence()
-
-
-def _is_plan(p: Path) -> bool:
-    """True for a ``.plan``, False for a ``.waypoints`` file (see :func:`read_mission_file`)."""
+def _is_json(p: Path) -> bool:
+    """True for a QGroundControl JSON file, False for a QGC WPL text file."""
     suffix = p.suffix.lower()
-    if suffix in (".plan", ".waypoints"):
-        return suffix == ".plan"
+    if suffix in JSON_SUFFIXES + TEXT_SUFFIXES:
+        return suffix in JSON_SUFFIXES
     try:
         with p.open("rb") as fh:
             head = fh.read(64).lstrip(b"\xef\xbb\xbf \t\r\n")
     except FileNotFoundError:
-        raise MissionFileError(f"{p}: no such file; give a .waypoints or .plan file") from None
+        raise MissionFileError(f"{p}: no such file; give a .waypoints, .plan or .mission "
+                               "file") from None
     except OSError as exc:
         raise MissionFileError(f"{p}: cannot read: {exc.strerror}") from None
     if head.startswith(b"{"):

@@ -31,7 +31,6 @@ import json
 import math
 import os
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -49,6 +48,15 @@ from ..items import (
     MissionItem,
     check_items,
     item_problem,
+)
+from .record import (
+    FenceCircle,
+    FencePolygon,
+    GeoFence,
+    MissionFile,
+    RallyPoint,
+    after_home,
+    made_home,
 )
 from .waypoints import read_text_file
 
@@ -94,7 +102,8 @@ def _item_json(it: MissionItem) -> dict[str, Any]:
         "command": it.command,
         "doJumpId": it.seq,
         "frame": it.frame,
-        "params": params + [it.lat_deg, it.lon_deg, it.alt_m],
+        "params": params + [None if math.isnan(v) else v
+                            for v in (it.lat_deg, it.lon_deg, it.alt_m)],
         "type": "SimpleItem",
     }
     # A positional command in frame 2 (MISSION, e.g. LAND "here") has no altitude reference,
@@ -255,35 +264,50 @@ def _load_json(path: Path, text: str) -> Any:
         raise MissionFileError(f"{path}: invalid JSON: {exc}") from None
 
 
-def _read_item(r: _Reader, obj: Any, where: str, seq: int) -> tuple[MissionItem, int | None]:
+def _number_or_null(r: _Reader, value: Any, where: str) -> float:
+    """A JSON number, or null read as NaN (QGroundControl writes NaN as null)."""
+    if value is None:
+        return math.nan
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise r.fail(where, f"{json.dumps(value)[:40]} is not a number")
+    return float(value)
+
+
+def _params(r: _Reader, obj: dict[str, Any], where: str) -> list[Any]:
+    """The 7 params of an item in any of QGroundControl's three layouts: ``params`` of 7
+    (current), ``params`` of 4 plus ``coordinate`` [lat, lon, alt] (QGC 3.1), or
+    ``param1``..``param4`` keys plus ``coordinate`` (the first, ``"type": "missionItem"``)."""
+    if "params" in obj or "param1" not in obj:
+        params = r.get(obj, "params", where, list)
+    else:
+        params = [r.get(obj, f"param{k}", where, (int, float, type(None))) for k in (1, 2, 3, 4)]
+    if "coordinate" in obj and len(params) == 4:
+        coordinate = r.get(obj, "coordinate", where, list)
+        if len(coordinate) != 3:
+            raise r.fail(f"{where}.coordinate", f"{json.dumps(coordinate)[:60]} is not "
+                         "[latitude, longitude, altitude]")
+        params = params + coordinate
+    if len(params) != 7:
+        raise r.fail(f"{where}.params", f"has {len(params)} values, expected 7 "
+                     "(param1-4, latitude, longitude, altitude)")
+    return params
+
+
+def _read_item(r: _Reader, obj: Any, where: str, seq: int, warnings: list[str]
+               ) -> tuple[MissionItem, int | None]:
+    """One SimpleItem (any layout) as a MissionItem, with its ``doJumpId``."""
     if not isinstance(obj, dict):
         raise r.fail(where, "is not an object")
     kind = r.get(obj, "type", where, str)
-    if kind == "ComplexItem":
-        name = obj.get("complexItemType", "?")
-        raise r.fail(where, f"ComplexItem {name!r} is not supported; only SimpleItem "
-                     "missions can be read (in QGroundControl upload the plan, then download "
-                     "it from the vehicle and save: that writes SimpleItems)")
-    if kind != "SimpleItem":
+    if kind not in ("SimpleItem", "missionItem"):
         raise r.fail(f"{where}.type", f"{kind!r}, expected 'SimpleItem'")
     command = r.integer(obj, "command", where)
     frame = r.integer(obj, "frame", where)
     auto = r.get(obj, "autoContinue", where, bool)
     jump_id = r.integer(obj, "doJumpId", where, required=False)
-    params = r.get(obj, "params", where, list)
-    if len(params) != 7:
-        raise r.fail(f"{where}.params", f"has {len(params)} values, expected 7 "
-                     "(param1-4, latitude, longitude, altitude)")
-    values: dict[str, float] = {}
-    for i, (field, v) in enumerate(zip(_PARAM_FIELDS, params)):
-        if v is None and (i < 4 or command not in POSITIONAL_COMMANDS):
-            v = math.nan if i < 4 else 0.0  # QGC writes NaN as null
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise r.fail(f"{where}.params[{i}] ({_PARAM_NAMES[i]})",
-                         f"{json.dumps(v)[:40]} is not a number")
-        values[field] = float(v)
-    item = MissionItem(seq=seq, frame=frame, command=command, autocontinue=int(auto),
-                       **values)
+    values = {field: _number_or_null(r, v, f"{where}.params[{i}] ({_PARAM_NAMES[i]})")
+              for i, (field, v) in enumerate(zip(_PARAM_FIELDS, _params(r, obj, where)))}
+    item = MissionItem(seq=seq, frame=frame, command=command, autocontinue=int(auto), **values)
     problem = item_problem(item)
     if problem is not None:
         field, what = problem
@@ -291,24 +315,30 @@ def _read_item(r: _Reader, obj: Any, where: str, seq: int) -> tuple[MissionItem,
             i = _PARAM_FIELDS.index(field)
             field = f"params[{i}] ({_PARAM_NAMES[i]})"
         raise r.fail(f"{where}.{field}", what)
-    _check_altitude_keys(r, obj, item, where)
+    _check_altitude_keys(r, obj, item, where, warnings)
     return item, jump_id
 
 
-def _check_altitude_keys(r: _Reader, obj: dict[str, Any], item: MissionItem,
-                         where: str) -> None:
-    """QGroundControl flies AltitudeMode/Altitude, not frame/params[6]: they must agree."""
+def _check_altitude_keys(r: _Reader, obj: dict[str, Any], item: MissionItem, where: str,
+                         warnings: list[str]) -> None:
+    """QGroundControl flies AltitudeMode/Altitude, not frame/params[6]: they must agree.
+
+    A mode that is no per-item mode (0 mixed, 5 none) carries nothing: a warning, and the
+    frame and params[6] are what is flown.
+    """
     if not any(k in obj for k in ("AltitudeMode", "Altitude", "AMSLAltAboveTerrain")):
         return
     mode = r.integer(obj, "AltitudeMode", where)
-    altitude = r.get(obj, "Altitude", where, (int, float))
-    above_terrain = r.get(obj, "AMSLAltAboveTerrain", where, (int, float, type(None)))
+    altitude = r.get(obj, "Altitude", where, (int, float, type(None)))
+    above_terrain = r.get(obj, "AMSLAltAboveTerrain", where, (int, float, type(None)),
+                          required=False)
     expected = {_ALT_MODE_RELATIVE: RELATIVE_FRAMES, _ALT_MODE_ABSOLUTE: AMSL_FRAMES,
                 _ALT_MODE_CALC_ABOVE_TERRAIN: AMSL_FRAMES,
                 _ALT_MODE_TERRAIN_FRAME: TERRAIN_FRAMES}.get(mode)
     if expected is None:
-        raise r.fail(f"{where}.AltitudeMode", f"{mode} is not a per-item altitude mode "
-                     "(1 relative, 2 absolute, 3 calculated above terrain, 4 terrain frame)")
+        warnings.append(f"{r.path}: {where}.AltitudeMode {mode} is no per-item altitude mode: "
+                        f"frame {item.frame} and params[6] = {item.alt_m:g} are flown")
+        return
     if item.frame not in expected:
         raise r.fail(f"{where}.AltitudeMode", f"mode {mode} contradicts frame {item.frame}; "
                      "QGroundControl would fly a different altitude than params[6]")
@@ -319,142 +349,169 @@ def _check_altitude_keys(r: _Reader, obj: dict[str, Any], item: MissionItem,
                      "QGroundControl would fly the former")
 
 
-def _read_plan_doc(path: str | os.PathLike[str]) -> tuple[_Reader, dict[str, Any]]:
-    """The top-level JSON object of a ``.plan``, with what QGroundControl insists on checked
-    (fileType "Plan", version 1, groundStation, geoFence, rallyPoints)."""
+# complexItemType -> where QGroundControl keeps its expanded items (None: it keeps none and
+# regenerates them from the pattern when it loads the plan).
+_COMPLEX_ITEMS: dict[str, tuple[str, str] | None] = {
+    "survey": ("TransectStyleComplexItem", "Items"),
+    "CorridorScan": ("TransectStyleComplexItem", "Items"),
+    "StructureScan": None,
+    "fwLandingPattern": None,
+    "vtolLandingPattern": None,
+}
+
+
+def _read_complex(r: _Reader, obj: dict[str, Any], where: str, seq: int,
+                  warnings: list[str]) -> list[tuple[MissionItem, int | None]]:
+    """The expanded items of a ComplexItem (survey, corridor scan), as QGroundControl saves
+    them beside the pattern; a pattern whose items QGroundControl does not save is an error."""
+    name = r.get(obj, "complexItemType", where, str)
+    if name not in _COMPLEX_ITEMS:
+        raise r.fail(f"{where}.complexItemType", f"{name!r} is not a complex item "
+                     f"QGroundControl knows ({', '.join(_COMPLEX_ITEMS)})")
+    place = _COMPLEX_ITEMS[name]
+    inner = obj.get(place[0]) if place is not None else None
+    expanded = inner.get(place[1]) if isinstance(inner, dict) else None
+    if not isinstance(expanded, list):
+        raise r.fail(where, f"ComplexItem {name!r} has no expanded items "
+                     f"({'.'.join(place) if place else 'QGroundControl does not save them'}); "
+                     "in QGroundControl upload the plan, download it from the vehicle and "
+                     "save it: that writes its items")
+    warnings.append(f"{r.path}: {where}: ComplexItem {name!r} read as its {len(expanded)} "
+                    "expanded items")
+    return [_read_item(r, value, f"{where}.{'.'.join(place)}[{k}]", seq + k, warnings)
+            for k, value in enumerate(expanded)]
+
+
+def _read_home(r: _Reader, mission: dict[str, Any], where: str, legacy: bool,
+               warnings: list[str]) -> MissionItem | None:
+    """``plannedHomePosition`` ([lat, lon, alt], or a legacy SimpleItem object); None when it
+    has no position or altitude (the caller makes a home from the items)."""
+    value = r.get(mission, "plannedHomePosition", where, dict if legacy else list)
+    key = f"{where}.plannedHomePosition"
+    if legacy:
+        item, _ = _read_item(r, value, key, 0, warnings)
+        lat, lon, alt = item.lat_deg, item.lon_deg, item.alt_m
+    else:
+        if len(value) != 3:
+            raise r.fail(key, f"{json.dumps(value)[:60]} is not [latitude, longitude, "
+                         "altitude AMSL]")
+        lat, lon, alt = (_number_or_null(r, v, key) for v in value)
+    home = MissionItem(seq=0, frame=Frame.GLOBAL, command=Command.NAV_WAYPOINT, lat_deg=lat,
+                       lon_deg=lon, alt_m=alt, current=1)
+    problem = item_problem(home)
+    if problem is not None:
+        raise r.fail(key, problem[1])
+    if not all(math.isfinite(v) for v in (lat, lon, alt)):
+        warnings.append(f"{r.path}: {key} has no {'altitude' if math.isfinite(lat) else 'position'}"
+                        ": home taken on the ground at the first position")
+        return None
+    return home
+
+
+def _read_mission(r: _Reader, mission: dict[str, Any], where: str, legacy: bool,
+                  warnings: list[str]) -> list[MissionItem]:
+    """The items of a QGroundControl mission object (a plan's ``mission``, a ``.mission``)."""
+    home = _read_home(r, mission, where, legacy, warnings)
+    if legacy and r.get(mission, "complexItems", where, list, required=False):
+        raise r.fail(f"{where}.complexItems", "surveys of a legacy .mission cannot be read; "
+                     "open the file in QGroundControl and save it as a .plan")
+    rows: list[tuple[MissionItem, int | None]] = []
+    for i, obj in enumerate(r.get(mission, "items", where, list)):
+        key = f"{where}.items[{i}]".removeprefix(".")
+        if isinstance(obj, dict) and obj.get("type") == "ComplexItem":
+            rows += _read_complex(r, obj, key, len(rows) + 1, warnings)
+        else:
+            # A legacy item's sequence number is its "id", which DO_JUMP targets name.
+            item, jump_id = _read_item(r, obj, key, len(rows) + 1, warnings)
+            rows.append((item, obj.get("id") if legacy else jump_id))
+    targets: dict[int, int] = {}
+    for k, (_, jump_id) in enumerate(rows):
+        if isinstance(jump_id, int) and not isinstance(jump_id, bool):
+            targets.setdefault(jump_id, k)
+    body = [it for it, _ in rows]
+    for k, it in enumerate(body):
+        if it.command == Command.DO_JUMP and targets.get(int(it.param1)) is None:
+            raise r.fail(f"{where}.items[{k}].params[0]".removeprefix("."),
+                         f"DO_JUMP to doJumpId {it.param1:g}, which no item has")
+    return after_home(home if home is not None else made_home(body), body, targets)
+
+
+def _read_doc(path: str | os.PathLike[str]) -> tuple[_Reader, dict[str, Any]]:
     p, text = read_text_file(path, "QGroundControl .plan")
     doc = _load_json(p, text)
     r = _Reader(p)
     if not isinstance(doc, dict):
         raise r.fail("top level", "is not a JSON object; expected a QGroundControl .plan")
-    file_type = r.get(doc, "fileType", "top level", str)
-    if file_type != "Plan":
-        raise r.fail("fileType", f"{file_type!r}, expected 'Plan' (a QGroundControl .plan; "
-                     "open other QGC files in QGroundControl and save them as a plan)")
-    version = r.integer(doc, "version", "top level")
-    if version != 1:
-        raise r.fail("version", f"{version}, expected 1 (the QGroundControl .plan version)")
-    # QGroundControl refuses a plan without any of these (PlanMasterController,
-    # JsonHelper::validateExternalQGCJsonFile), so a file missing them is not a plan.
-    r.get(doc, "groundStation", "top level", str)
-    r.get(doc, "geoFence", "top level", dict)
-    r.get(doc, "rallyPoints", "top level", dict)
     return r, doc
 
 
-def read_plan(path: str | os.PathLike[str]) -> list[MissionItem]:
-    """Parse a QGroundControl ``.plan`` strictly into mission items, home first.
+def read_plan(path: str | os.PathLike[str]) -> MissionFile:
+    """Read a QGroundControl ``.plan`` (or a legacy ``.mission``) as QGroundControl loads it.
 
-    Parameters
-    ----------
-    path : path-like
-        The ``.plan`` file.
+    Accepted, with a warning where QGroundControl interprets: ``null`` for any param (NaN; a
+    null home altitude or position: home on the ground at the first position), items with 4
+    params plus ``coordinate`` or with ``param1..4`` keys (QGroundControl's older layouts), an
+    ``AltitudeMode`` that is no per-item mode (0), no ``rallyPoints`` / ``geoFence`` /
+    ``groundStation`` section, extra keys, any command and frame MAVLink can carry, and
+    ComplexItems whose expanded items the file holds (survey, corridor scan).  A legacy
+    ``.mission`` (``"fileType": "Mission"``, versions 1 and 2) is read by
+    :func:`_read_mission` likewise.
 
     Returns
     -------
-    list of MissionItem
-        ``plannedHomePosition`` as item 0 (NAV_WAYPOINT, frame 0, current 1), then the
-        SimpleItems as seq 1..n, so that :func:`read_plan` and
-        :func:`~gcs_planner.missionfiles.waypoints.read_waypoints` return the same list for the
-        same mission.  DO_JUMP targets are translated from ``doJumpId`` to sequence numbers
-        as QGroundControl does.
+    MissionFile
+        ``plannedHomePosition`` as item 0 (NAV_WAYPOINT, frame 0, current 1), then the items as
+        seq 1..n, DO_JUMP targets translated from ``doJumpId`` to sequence numbers as
+        QGroundControl does; the geofence, rally points, ``firmwareType`` and ``vehicleType``.
 
     Raises
     ------
     MissionFileError
-        One line naming the file and the JSON key at fault: missing/empty/binary file,
-        invalid JSON, a ``fileType`` other than "Plan", an unsupported version, missing
-        keys, wrong types, the value rules of the ``.waypoints`` reader (frames, commands,
-        finite numbers, lat/lon ranges), ComplexItems, or an unresolvable DO_JUMP.
+        One line naming the file and the JSON key at fault: missing/empty/binary file, invalid
+        JSON, a ``fileType`` other than "Plan" / "Mission", a version other than the plan's 1
+        (mission 2) or the legacy mission's 1 and 2, missing keys, wrong types, the value rules
+        (infinite numbers, lat/lon ranges), a ComplexItem without its expanded items (structure
+        scan, landing patterns: QGroundControl does not save them), an unresolvable DO_JUMP,
+        a malformed fence or rally point.
     """
-    r, doc = _read_plan_doc(path)
+    r, doc = _read_doc(path)
+    warnings: list[str] = []
+    file_type = r.get(doc, "fileType", "top level", str)
+    version = r.integer(doc, "version", "top level")
+    if file_type == "Mission":
+        if version not in (1, 2):
+            raise r.fail("version", f"{version}, expected 1 or 2 (a QGroundControl .mission)")
+        items = _read_mission(r, doc, "", version == 1, warnings)
+        firmware = doc.get("firmwareType", doc.get("MAV_AUTOPILOT"))
+        return MissionFile(r.path, "mission", items, items[0].frame == Frame.GLOBAL,
+                           firmware=Firmware.from_qgc(firmware),
+                           vehicle_type=_int_or_none(doc.get("vehicleType")),
+                           warnings=tuple(warnings))
+    if file_type != "Plan":
+        raise r.fail("fileType", f"{file_type!r}, expected 'Plan' (a QGroundControl .plan; "
+                     "open other QGC files in QGroundControl and save them as a plan)")
+    if version != 1:
+        raise r.fail("version", f"{version}, expected 1 (the QGroundControl .plan version)")
     mission = r.get(doc, "mission", "top level", dict)
     mversion = r.integer(mission, "version", "mission")
     if mversion != 2:
         raise r.fail("mission.version", f"{mversion}, expected 2; re-save the plan with a "
                      "current QGroundControl")
-    r.integer(mission, "firmwareType", "mission")
-    home_pos = r.get(mission, "plannedHomePosition", "mission", list)
-    if len(home_pos) != 3 or any(isinstance(v, bool) or not isinstance(v, (int, float))
-                                 for v in home_pos):
-        raise r.fail("mission.plannedHomePosition", f"{json.dumps(home_pos)[:60]} is not "
-                     "[latitude, longitude, altitude AMSL]")
-    home = MissionItem(seq=0, frame=Frame.GLOBAL, command=Command.NAV_WAYPOINT,
-                       lat_deg=float(home_pos[0]), lon_deg=float(home_pos[1]),
-                       alt_m=float(home_pos[2]), current=1)
-    problem = item_problem(home)
-    if problem is not None:
-        raise r.fail("mission.plannedHomePosition", problem[1])
-    raw_items = r.get(mission, "items", "mission", list)
-    items = [home]
-    jump_ids: dict[int, int] = {}
-    for i, obj in enumerate(raw_items):
-        item, jump_id = _read_item(r, obj, f"mission.items[{i}]", seq=i + 1)
-        if jump_id is not None:
-            jump_ids[jump_id] = item.seq
-        items.append(item)
-    for i, it in enumerate(items[1:]):
-        if it.command == Command.DO_JUMP:
-            target = jump_ids.get(int(it.param1))
-            if target is None:
-                raise r.fail(f"mission.items[{i}].params[0]",
-                             f"DO_JUMP to doJumpId {it.param1:g}, which no item has")
-            items[i + 1] = replace(it, param1=float(target))
-    return items
+    firmware = Firmware.from_qgc(r.integer(mission, "firmwareType", "mission", required=False))
+    items = _read_mission(r, mission, "mission", False, warnings)
+    return MissionFile(
+        r.path, "plan", items, items[0].frame == Frame.GLOBAL,
+        fence=_read_geofence(r, doc, firmware is Firmware.PX4),
+        rally=_read_rally(r, doc), firmware=firmware,
+        vehicle_type=r.integer(mission, "vehicleType", "mission", required=False),
+        warnings=tuple(warnings))
 
 
-# ------------------------------------------------------------------------------- geofence
-
-@dataclass(frozen=True)
-class FencePolygon:
-    """A geofence polygon of a ``.plan``.
-
-    Attributes
-    ----------
-    inclusion : bool
-        True: the vehicle must stay inside; False: it must stay out (a no-fly zone).
-    polygon : tuple of (lat_deg, lon_deg)
-        The vertices (implicitly closed), WGS84 degrees.
-    """
-
-    inclusion: bool
-    polygon: tuple[tuple[float, float], ...]
+def _int_or_none(value: Any) -> int | None:
+    return value if isinstance(value, int) and not isinstance(value, bool) else None
 
 
-@dataclass(frozen=True)
-class FenceCircle:
-    """A geofence circle of a ``.plan``: ``inclusion`` as for :class:`FencePolygon`, the
-    centre (lat_deg, lon_deg) and the radius in metres."""
-
-    inclusion: bool
-    center: tuple[float, float]
-    radius_m: float
-
-
-@dataclass(frozen=True)
-class GeoFence:
-    """The geofence of a ``.plan`` (QGroundControl ``GeoFenceController``, version 2).
-
-    Attributes
-    ----------
-    polygons, circles : tuple
-        :class:`FencePolygon` and :class:`FenceCircle`, in file order.
-    inclusion_union : bool
-        How several inclusion zones combine.  PX4 (``firmwareType`` 12): the vehicle must be
-        inside at least one (``Geofence::checkPointAgainstAllGeofences``).  ArduPilot, and
-        any other firmware: inside every one (``AC_PolyFence_loader::breached``; the
-        ``FENCE_OPTIONS`` bit "inclusion union" changes that on the vehicle, the stricter
-        default is what is checked).
-    """
-
-    polygons: tuple[FencePolygon, ...] = ()
-    circles: tuple[FenceCircle, ...] = ()
-    inclusion_union: bool = False
-
-    @property
-    def empty(self) -> bool:
-        """True when the fence has no zone."""
-        return not (self.polygons or self.circles)
+# ------------------------------------------------------------------------ fence and rally
 
 
 def _latlon_pair(r: _Reader, value: Any, where: str) -> tuple[float, float]:
@@ -481,8 +538,8 @@ def _fence_zone_version(r: _Reader, obj: Any, where: str) -> bool:
     return bool(r.get(obj, "inclusion", where, bool))
 
 
-def read_plan_geofence(path: str | os.PathLike[str]) -> GeoFence:
-    """The geofence of a QGroundControl ``.plan``: its polygons and circles.
+def _read_geofence(r: _Reader, doc: dict[str, Any], union: bool) -> GeoFence:
+    """The ``geoFence`` of a plan: its polygons and circles.
 
     QGroundControl ignores a ``geoFence`` without a version or of version 1 (its old format),
     and so does this reader (an empty fence); version 2 is read strictly, as QGroundControl
@@ -494,29 +551,8 @@ def read_plan_geofence(path: str | os.PathLike[str]) -> GeoFence:
                      "circles": [{"version": 1, "inclusion": true,
                                   "circle": {"center": [lat, lon], "radius": metres}}, ...],
                      "breachReturn": [lat, lon, alt]}          # optional, not a zone
-
-    Parameters
-    ----------
-    path : path-like
-        The ``.plan`` file.
-
-    Returns
-    -------
-    GeoFence
-        ``inclusion_union`` from the mission's ``firmwareType`` (PX4: union).
-
-    Raises
-    ------
-    MissionFileError
-        What :func:`read_plan` raises for the top level, and a malformed fence: missing
-        keys, wrong types, a polygon of fewer than 3 vertices, coordinates out of range, a
-        radius that is not a positive number of metres.
     """
-    r, doc = _read_plan_doc(path)
-    fence = doc["geoFence"]
-    mission = doc.get("mission")
-    firmware = mission.get("firmwareType") if isinstance(mission, dict) else None
-    union = Firmware.from_qgc(firmware) is Firmware.PX4
+    fence = r.get(doc, "geoFence", "top level", dict, required=False) or {}
     if fence.get("version") in (None, 1):
         return GeoFence(inclusion_union=union)
     version = r.integer(fence, "version", "geoFence")
@@ -550,3 +586,17 @@ def read_plan_geofence(path: str | os.PathLike[str]) -> GeoFence:
     if "breachReturn" in fence:
         _latlon_pair(r, fence["breachReturn"], "geoFence.breachReturn")
     return GeoFence(tuple(polygons), tuple(circles), union)
+
+
+def _read_rally(r: _Reader, doc: dict[str, Any]) -> tuple[RallyPoint, ...]:
+    """``rallyPoints.points``: [lat, lon, alt above home] each (``RallyPointController``)."""
+    rally = r.get(doc, "rallyPoints", "top level", dict, required=False) or {}
+    points = []
+    for i, value in enumerate(r.get(rally, "points", "rallyPoints", list, required=False) or []):
+        where = f"rallyPoints.points[{i}]"
+        lat, lon = _latlon_pair(r, value, where)
+        if len(value) != 3 or not math.isfinite(value[2]):
+            raise r.fail(where, f"{json.dumps(value)[:60]} is not [latitude, longitude, "
+                         "altitude]")
+        points.append(RallyPoint(lat, lon, float(value[2])))
+    return tuple(points)

@@ -23,8 +23,20 @@ from pathlib import Path
 
 from ..atomic import write_text_atomic
 from ..errors import MissionFileError
-from ..items import Command, MissionItem, check_items, home_problem, item_problem
+from ..items import (
+    AMSL_FRAMES,
+    Command,
+    Family,
+    Frame,
+    MissionItem,
+    check_items,
+    describe_command,
+    describe_frame,
+    family,
+    item_problem,
+)
 from .layout import LATLON_DECIMALS
+from .record import MissionFile, RallyPoint, after_home, fence_from_items, made_home
 
 HEADER = "QGC WPL 110"
 #: Larger files are refused unread (10 000 items take about 1 MB as text, 6 MB as a plan).
@@ -166,7 +178,7 @@ def _check_fields(fields: list[str], where: str) -> None:
 
 
 def _param_value(text: str) -> float:
-    """A param1-4 field; NaN as the one :data:`math.nan` object, so that items read back
+    """A number field; NaN as the one :data:`math.nan` object, so that items read back
     compare equal to those written (NaN != NaN, but equality of dataclass fields and of
     containers takes an identical object as equal)."""
     value = float(text)
@@ -177,76 +189,138 @@ def _item(f: list[str]) -> MissionItem:
     return MissionItem(seq=int(f[0]), current=int(f[1]), frame=int(f[2]), command=int(f[3]),
                        param1=_param_value(f[4]), param2=_param_value(f[5]),
                        param3=_param_value(f[6]), param4=_param_value(f[7]),
-                       lat_deg=float(f[8]), lon_deg=float(f[9]), alt_m=float(f[10]),
+                       lat_deg=_param_value(f[8]), lon_deg=_param_value(f[9]),
+                       alt_m=_param_value(f[10]),
                        autocontinue=int(f[11]))
 
 
-def read_waypoints(path: str | os.PathLike[str]) -> list[MissionItem]:
-    """Parse a ``QGC WPL 110`` file strictly.
+def read_waypoints(path: str | os.PathLike[str]) -> MissionFile:
+    """Read a ``QGC WPL 110`` (or QGroundControl's older ``QGC WPL 120``) file.
 
-    Blank lines are skipped (MAVProxy does the same); everything else must be an item
-    QGroundControl would load and the planner's checker can fly.
-
-    Parameters
-    ----------
-    path : path-like
-        The ``.waypoints`` file.
+    Accepts what the tools that write these files load again, with a warning for each
+    oddity: ``#`` comment lines and blank lines (ArduPilot's autotest missions; MAVProxy skips
+    them, QGroundControl refuses comments), CRLF line ends, no final newline, fields separated
+    by spaces (MAVProxy splits on whitespace; QGroundControl needs tabs), sequence numbers that
+    are not 0..n-1 (MAVProxy and QGroundControl renumber in file order), a file without a home
+    row (seq 0 a NAV_TAKEOFF or any command but a waypoint: the PX4 / MAVSDK convention; and
+    every ``QGC WPL 120`` file), a header-only file (an empty mission), Mission Planner's home
+    with command 0, any command and frame that MAVLink can carry.  Fence items
+    (NAV_FENCE_* 5000-5004, as MAVProxy saves a fence) and rally points (5100) become the
+    file's :attr:`~MissionFile.fence` and :attr:`~MissionFile.rally`.
 
     Returns
     -------
-    list of MissionItem
-        Home (seq 0) first.  Mission Planner's home with command 0 is read as
-        NAV_WAYPOINT, as pymavlink does.
+    MissionFile
+        Home (seq 0) first; a home made at the first position when the file has none.
 
     Raises
     ------
     MissionFileError
         One line, ``file:line: what is wrong``, for a missing, empty or binary file, a wrong
-        header, a line without 12 tab-separated fields, a non-numeric, NaN or infinite
-        value, latitude/longitude out of range, an unknown frame, an unsupported command,
-        sequence numbers other than 0..n-1, or no home item.
+        header, a line without 12 fields, a non-numeric or infinite value, latitude/longitude
+        out of range on a positional item, a frame or command that MAVLink cannot carry, or a
+        DO_JUMP whose target is ambiguous (repeated sequence numbers).
     """
     p, text = read_text_file(path, "QGC WPL 110 .waypoints")
     lines = text.split("\n")  # not splitlines(): form feeds etc. are not line breaks here
     header = lines[0].rstrip("\r")
-    if header != HEADER:
+    warnings: list[str] = []
+    version = header.strip()
+    if version not in (HEADER, "QGC WPL 120"):
         shown = header if len(header) <= 40 else header[:40] + "..."
         raise MissionFileError(f"{p}:1: wrong header {shown!r}; a .waypoints file starts "
                                f"with {HEADER!r} (convert other formats in QGroundControl "
                                "or Mission Planner)")
-    items: list[MissionItem] = []
-    home_line = 0
+    if version != header:
+        warnings.append(f"{p}:1: spaces around the header (QGroundControl refuses it)")
+    rows: list[tuple[int, MissionItem]] = []   # (line number, item as the file gives it)
+    comments = spaced = 0
     for lineno, line in enumerate(lines[1:], start=2):
         line = line.rstrip("\r")
         if not line.strip():
             continue
         where = f"{p}:{lineno}"
         if line.lstrip().startswith("#"):
-            raise MissionFileError(f"{where}: comment line; QGroundControl rejects comments "
-                                   "in QGC WPL 110 files, remove it")
+            comments += 1
+            continue
         fields = line.split("\t")  # exactly as QGroundControl splits
+        if len(fields) != len(_COLUMNS) and len(line.split()) == len(_COLUMNS):
+            fields = line.split()  # as MAVProxy (pymavlink mavwp) splits
+            spaced += 1
         if len(fields) != len(_COLUMNS):
-            if " " in line and len(line.split()) == len(_COLUMNS):
-                raise MissionFileError(f"{where}: fields are separated by spaces; QGC WPL 110 "
-                                       "needs tabs (QGroundControl rejects the line)")
             raise MissionFileError(f"{where}: {len(fields)} tab-separated fields, expected "
                                    f"{len(_COLUMNS)} (seq current frame command param1-4 lat "
                                    "lon alt autocontinue); the line is truncated or malformed")
-        if not _LINE_RE.fullmatch(line):
+        if not _LINE_RE.fullmatch("\t".join(fields)):
             fields = [raw.strip() for raw in fields]  # spaces around a field are harmless
             _check_fields(fields, where)
         item = _item(fields)
-        if item.seq != len(items):
-            raise MissionFileError(f"{where}: sequence number {item.seq}, expected "
-                                   f"{len(items)}; items must be numbered 0..n-1 in order")
-        if item.seq == 0 and item.command == 0:
-            item = replace(item, command=Command.NAV_WAYPOINT)  # Mission Planner's home
         problem = item_problem(item)
         if problem is not None:
             raise MissionFileError(f"{where}: {_column(problem[0])}: {problem[1]}")
-        items.append(item)
-        home_line = home_line or lineno
-    problem = home_problem(items)
-    if problem is not None:
-        raise MissionFileError(f"{p}:{home_line}: {problem}" if items else f"{p}: {problem}")
-    return items
+        rows.append((lineno, item))
+    if comments:
+        warnings.append(f"{p}: {comments} comment line(s) skipped (QGroundControl refuses "
+                        "comments in QGC WPL 110 files)")
+    if spaced:
+        warnings.append(f"{p}: {spaced} line(s) not of 12 tab-separated fields but of 12 "
+                        "separated by whitespace (MAVProxy reads them, QGroundControl refuses "
+                        "them)")
+    return _mission_file(p, version, rows, warnings)
+
+
+def _mission_file(p: Path, version: str, rows: list[tuple[int, MissionItem]],
+                  warnings: list[str]) -> MissionFile:
+    """Home, renumbering, DO_JUMP targets, fence and rally items of the rows of a file."""
+    seqs = [it.seq for _, it in rows]
+    if seqs != list(range(len(rows))) and rows:
+        lineno, it = next((r for i, r in enumerate(rows) if r[1].seq != i), rows[0])
+        warnings.append(f"{p}:{lineno}: sequence number {it.seq} where {seqs.index(it.seq)} "
+                        "was expected: items renumbered in file order (as MAVProxy and "
+                        "QGroundControl do)")
+    first = rows[0][1] if rows else None
+    home_in_file = (version == HEADER and first is not None
+                    and first.command in (0, Command.NAV_WAYPOINT))
+    if not rows:
+        warnings.append(f"{p}: no items after the header: an empty mission")
+    elif not home_in_file:
+        why = ("QGC WPL 120 files have none" if version != HEADER else
+               f"seq 0 is {describe_command(first.command)}, the PX4 / MAVSDK convention")
+        warnings.append(f"{p}:{rows[0][0]}: no home row ({why}): home taken at the first "
+                        "position, on the ground where the vehicle arms")
+    # DO_JUMP targets name sequence numbers as the file writes them.
+    by_seq: dict[int, int] = {}
+    repeated = {s for s in seqs if seqs.count(s) > 1}
+    for i, s in enumerate(seqs):
+        by_seq.setdefault(s, i)
+    for lineno, it in rows:
+        if it.command == Command.DO_JUMP and int(it.param1) in repeated:
+            raise MissionFileError(f"{p}:{lineno}: DO_JUMP to seq {it.param1:g}, which "
+                                   "several items have: renumber the file")
+    body = [it for _, it in rows]
+    offset = 1 if home_in_file else 0
+    home = body[0] if home_in_file else made_home(body)
+    if home_in_file and home.command == 0:
+        home = replace(home, command=Command.NAV_WAYPOINT)  # Mission Planner's home
+    if home_in_file and home.frame not in AMSL_FRAMES:
+        # QGroundControl takes the home row's altitude as AMSL whatever its frame says.
+        warnings.append(f"{p}:{rows[0][0]}: home row in frame {describe_frame(home.frame)}: "
+                        "its altitude read as AMSL, as QGroundControl does")
+        home = replace(home, frame=Frame.GLOBAL)
+    rest = body[offset:]
+    targets = {s: i - offset for s, i in by_seq.items() if i >= offset}
+    kinds = [family(it.command) for it in rest]
+    mission = [it for it, k in zip(rest, kinds) if k not in (Family.FENCE, Family.RALLY)]
+    fence_rows = [it for it, k in zip(rest, kinds) if k is Family.FENCE]
+    rally = tuple(RallyPoint(it.lat_deg, it.lon_deg, it.alt_m)
+                  for it, k in zip(rest, kinds) if k is Family.RALLY)
+    if len(mission) != len(rest):
+        kept = [i for i, k in enumerate(kinds) if k not in (Family.FENCE, Family.RALLY)]
+        position = {old: new for new, old in enumerate(kept)}
+        targets = {s: position[i] for s, i in targets.items() if i in position}
+        warnings.append(f"{p}: {len(fence_rows)} fence and {len(rally)} rally item(s) read as "
+                        "the file's geofence and rally points (mission types FENCE and RALLY)")
+    fence, problems = fence_from_items(fence_rows)
+    warnings += [f"{p}: {w}" for w in problems]
+    return MissionFile(p, version, after_home(home, mission, targets), home_in_file,
+                       fence=fence, rally=rally, warnings=tuple(warnings))
