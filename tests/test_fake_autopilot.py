@@ -200,8 +200,8 @@ def test_clear_set_current_and_commands(vehicle, gcs):
     ver = gcs.expect("AUTOPILOT_VERSION")
     assert ver.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
     gcs.send(mavlink.MAVLink_command_long_message(
-        1, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0))
-    assert gcs.expect("COMMAND_ACK", command=mavlink.MAV_CMD_COMPONENT_ARM_DISARM,
+        1, 1, mavlink.MAV_CMD_DO_GRIPPER, 0, 1, 0, 0, 0, 0, 0, 0))
+    assert gcs.expect("COMMAND_ACK", command=mavlink.MAV_CMD_DO_GRIPPER,
                       result=mavlink.MAV_RESULT_UNSUPPORTED)
     gcs.send(mavlink.MAVLink_mission_clear_all_message(1, 1, 0))
     assert gcs.expect("MISSION_ACK", type=mavlink.MAV_MISSION_ACCEPTED)

@@ -209,7 +209,8 @@ def test_clear_and_set_current(make_mission):
                 gcs.read(0.05)
         assert v.current == 3
         r = upload_mission(v.gcs_url, items[:4], options=opt)
-        assert r.ok and v.current == 0 and len(v.mission) == 4
+        # Asked for item 0 (home), ArduPilot restarts the mission at item 1.
+        assert r.ok and v.current == 1 and len(v.mission) == 4
 
 
 def test_shared_link_reaches_only_the_named_sysid(make_mission):

@@ -13,6 +13,7 @@ from typing import Any
 
 _EXPORTS = {
     "FakeAutopilot": "fake_autopilot", "Faults": "fake_autopilot", "Timing": "fake_autopilot",
+    "Battery": "fake_flight", "FlightFaults": "fake_flight", "FlightOptions": "fake_flight",
     "Link": "link", "Tolerance": "link", "compare_items": "link", "load_signing_key": "link",
     "UploadJob": "upload", "UploadOptions": "upload", "UploadResult": "upload",
     "download_mission": "upload", "prepare_items": "upload", "upload_all": "upload",

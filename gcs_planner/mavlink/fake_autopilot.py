@@ -18,7 +18,14 @@ following ArduPilot's ``MissionItemProtocol`` rather than the idealised protocol
 * MISSION_CLEAR_ALL, MISSION_SET_CURRENT and ``MAV_CMD_DO_SET_MISSION_CURRENT``,
   MISSION_CURRENT; AUTOPILOT_VERSION on request (MAVSDK asks for it); any other command gets
   ``MAV_RESULT_UNSUPPORTED``.
-* HEARTBEAT, SYS_STATUS, GLOBAL_POSITION_INT (at home) and MISSION_CURRENT at 1 Hz.
+* It flies (:mod:`~gcs_planner.mavlink.fake_flight`): arming, SET_MODE / DO_SET_MODE,
+  MAV_CMD_MISSION_START, RTL / LAND, the mission flown by the checker's flight model at
+  ``FlightOptions.speedup``, a battery, flight faults.  HEARTBEAT (mode, armed), SYS_STATUS
+  (battery), EXTENDED_SYS_STATE and MISSION_CURRENT at 1 Hz, GLOBAL_POSITION_INT once per
+  vehicle second (4..50 Hz), MISSION_ITEM_REACHED and STATUSTEXT as things happen.
+* ``outputs``: more links the vehicle serves at once, as ArduPilot serves a GCS on each of
+  its telemetry ports (SITL ``--out``): telemetry and replies go out on every link, requests
+  are taken from any.
 
 ``firmware="px4"`` behaves like PX4 instead: HEARTBEAT autopilot ``MAV_AUTOPILOT_PX4``, no
 home item (seq 0 is the first mission item), 250 ms re-requests, 5 s transfer timeout, and the
@@ -35,6 +42,7 @@ from __future__ import annotations
 import heapq
 import math
 import random
+import select
 import threading
 import time
 from collections import deque
@@ -54,6 +62,7 @@ from ..items import (
     Frame,
     MissionItem,
 )
+from .fake_flight import FakeFlight, FlightOptions
 from .link import Link, item_from_msg, item_to_msg, mavlink
 
 FIRMWARES = Firmware.names()
@@ -63,8 +72,6 @@ SUPPORTED_FRAMES = ALTITUDE_FRAMES | {Frame.MISSION}
 # A mission holds every command of the vocabulary but the fence and rally items, which
 # belong to the other two mission types; an unknown command is refused, as ArduPilot does.
 SUPPORTED_COMMANDS = frozenset(Command) - FAMILIES[Family.FENCE] - FAMILIES[Family.RALLY]
-# MAV_MODE_FLAG_CUSTOM_MODE_ENABLED: ArduPilot always sets it.
-_BASE_MODE = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
 _CAPABILITIES = (mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
                  | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
                  | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
@@ -240,6 +247,11 @@ class FakeAutopilot:
         MAV_AUTOPILOT sent in the HEARTBEAT (default: the firmware's); e.g.
         MAV_AUTOPILOT_GENERIC for a vehicle a ground station cannot identify, with the
         mission protocol of ``firmware``.
+    flight : FlightOptions
+        How it flies: speed-up, DEM, speeds, battery, flight faults, AUTO_OPTIONS.
+    outputs : sequence of str
+        More connection strings served at once (``udpout:HOST:PORT`` to a ground station
+        listening there), with the faults of ``faults``.
     """
 
     def __init__(self, listen: str = "udpin:127.0.0.1:0", *, sysid: int = 1, compid: int = 1,
@@ -247,7 +259,8 @@ class FakeAutopilot:
                  home: tuple[float, float, float] = (33.2185, -98.1580, 320.0),
                  capacity: int = 1000, faults: Faults = Faults(),
                  signing_key: bytes | None = None, timing: Timing | None = None,
-                 autopilot: int | None = None) -> None:
+                 autopilot: int | None = None, flight: FlightOptions = FlightOptions(),
+                 outputs: Sequence[str] = ()) -> None:
         if firmware not in FIRMWARES:
             raise GcsPlannerError(f"firmware {firmware!r}: use one of {', '.join(FIRMWARES)}")
         if not 1 <= sysid <= 255:
@@ -256,17 +269,20 @@ class FakeAutopilot:
             raise GcsPlannerError(f"capacity {capacity}: give at least 1 item")
         self.sysid, self.compid, self.firmware = sysid, compid, firmware
         self.mav_type, self.capacity, self.faults = mav_type, capacity, faults
-        self.home_lat_deg, self.home_lon_deg, self.home_amsl_m = home
         self.timing = timing or Timing.of(firmware)
         if autopilot is None:
             autopilot = (mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA if firmware == "ardupilot"
                          else mavlink.MAV_AUTOPILOT_PX4)
         self.autopilot = autopilot
-        self.link = FaultyLink(listen, faults, source_system=sysid, source_component=compid,
-                               signing_key=signing_key, require_signed=True)
+        self.links = [FaultyLink(device, faults, source_system=sysid, source_component=compid,
+                                 signing_key=signing_key, require_signed=True)
+                      for device in (listen, *outputs)]
+        self.link = self.links[0]
         self._lock = threading.Lock()
         self._mission: list[MissionItem] = []
-        self._current = 0
+        self.flight = FakeFlight(firmware=firmware, home=home, options=flight,
+                                 now=time.monotonic())
+        self.heard_while_lost = 0  # messages addressed to it after its radio went silent
         self._upload: _Upload | None = None
         self._last_gcs: tuple[int, int] | None = None  # who completed the last upload
         self.uploads_completed = 0
@@ -274,8 +290,7 @@ class FakeAutopilot:
         self.acks_sent: deque[tuple[tuple[int, int], str]] = deque(maxlen=1000)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
-        self._next_telemetry = 0.0
-        self._boot = time.monotonic()
+        self._next_telemetry = self._next_position = 0.0
 
     # -- public ---------------------------------------------------------------------------
 
@@ -303,8 +318,36 @@ class FakeAutopilot:
 
     @property
     def current(self) -> int:
+        """The current mission item, as the firmware numbers it."""
         with self._lock:
             return self._current
+
+    @property
+    def _current(self) -> int:
+        return max(self.flight.current - self.flight.seq_offset, 0)
+
+    @property
+    def home_lat_deg(self) -> float:
+        return self.flight.home[0]
+
+    @property
+    def home_lon_deg(self) -> float:
+        return self.flight.home[1]
+
+    @property
+    def home_amsl_m(self) -> float:
+        return self.flight.home[2]
+
+    def state(self) -> dict[str, Any]:
+        """A snapshot of the simulated flight (tests, the CLI log)."""
+        with self._lock:
+            f = self.flight
+            lat, lon = f.reported_latlon()
+            return {"mode": f.mode.name, "armed": f.armed, "airborne": f.airborne,
+                    "lost": f.lost, "crashed": f.crashed, "lat_deg": lat, "lon_deg": lon,
+                    "alt_amsl_m": f.z, "current": self._current, "battery_pct": f.battery_pct,
+                    "flight_s": f.flight_s, "sim_s": f.sim_s,
+                    "mission_complete": f.mission_complete}
 
     @property
     def bad_frames(self) -> int:
@@ -330,11 +373,12 @@ class FakeAutopilot:
         return self
 
     def stop(self) -> None:
-        """Stop the thread and close the link."""
+        """Stop the thread and close the links."""
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=5.0)
-        self.link.close()
+        for link in self.links:
+            link.close()
 
     def __enter__(self) -> FakeAutopilot:
         return self.start()
@@ -356,13 +400,30 @@ class FakeAutopilot:
     def _run(self) -> None:
         while not self._stop.is_set():
             now = time.monotonic()
+            with self._lock:
+                self.flight.update(now)
+                events = self.flight.take_messages()
+                lost = self.flight.lost
+            for msg in events:
+                self._send(msg)
             if now >= self._next_telemetry:
                 self._send_telemetry()
                 self._next_telemetry = now + self.timing.telemetry_s
+            if now >= self._next_position:
+                with self._lock:
+                    msg = self.flight.global_position()
+                    self._next_position = now + self.flight.position_period_s()
+                self._send(msg)
             with self._lock:
-                self._upload_timers(now)
-            wait = min(self._next_telemetry - now, 0.05, max(self.link.next_due_s(), 0.0))
-            for msg in self.link.read(max(wait, 0.0)):
+                if not lost:
+                    self._upload_timers(now)
+            wait = min(self._next_telemetry - now, self._next_position - now, 0.05,
+                       *(max(link.next_due_s(), 0.0) for link in self.links))
+            for msg in self._read(max(wait, 0.0)):
+                if lost:  # the radio is dead: nothing is heard (but count what was sent to it)
+                    if hasattr(msg, "target_system") and self._for_me(msg):
+                        self.heard_while_lost += 1
+                    continue
                 try:
                     with self._lock:
                         self._handle(msg)
@@ -370,27 +431,41 @@ class FakeAutopilot:
                     # A frame with a valid CRC but nonsense fields must not kill the vehicle.
                     self.link.bad_frames += 1
 
+    def _read(self, timeout_s: float) -> list[Any]:
+        """Input from every link, waiting up to ``timeout_s`` for the first."""
+        if len(self.links) == 1:
+            return self.link.read(timeout_s)
+        fds = [fd for link in self.links if (fd := getattr(link.conn, "fd", None)) is not None]
+        try:
+            select.select(fds, [], [], timeout_s)
+        except (OSError, ValueError):
+            pass
+        return [msg for link in self.links for msg in link.read(0.0)]
+
     def _send(self, msg: Any) -> None:
-        self.link.send(msg)
+        if self.flight.lost:
+            return
+        for link in self.links:
+            link.send(msg)
 
     def _send_telemetry(self) -> None:
-        self._send(mavlink.MAVLink_heartbeat_message(
-            self.mav_type, self.autopilot, _BASE_MODE, 0, mavlink.MAV_STATE_STANDBY, 3))
-        self._send(mavlink.MAVLink_sys_status_message(
-            0, 0, 0, 100, 12600, 0, 100, 0, 0, 0, 0, 0, 0))
-        boot_ms = int((time.monotonic() - self._boot) * 1000) & 0xFFFFFFFF
-        self._send(mavlink.MAVLink_global_position_int_message(
-            boot_ms, round(self.home_lat_deg * 1e7), round(self.home_lon_deg * 1e7),
-            round(self.home_amsl_m * 1000), 0, 0, 0, 0, 0))
         with self._lock:
-            seq, total = self._current, self._download_count()
-        self._send(mavlink.MAVLink_mission_current_message(seq, total))
+            f = self.flight
+            msgs = [f.heartbeat(self.mav_type, self.autopilot), f.sys_status(),
+                    f.extended_sys_state(), f.mission_current()]
+        for msg in msgs:
+            self._send(msg)
 
     # -- mission store --------------------------------------------------------------------
 
     def _home_item(self) -> MissionItem:
-        return MissionItem(seq=0, frame=Frame.GLOBAL, command=Command.NAV_WAYPOINT, lat_deg=self.home_lat_deg,
-                           lon_deg=self.home_lon_deg, alt_m=self.home_amsl_m, current=0)
+        return self.flight.home_item()
+
+    def _flight_items(self) -> list[MissionItem]:
+        """The stored mission as it is flown: home at 0, ArduPilot's numbering."""
+        if self.firmware == "px4":
+            return [self._home_item()] + [it.with_seq(i + 1) for i, it in enumerate(self._mission)]
+        return self._download_items()
 
     def _download_items(self) -> list[MissionItem]:
         if self.firmware == "px4":
@@ -503,8 +578,7 @@ class FakeAutopilot:
 
     def _commit(self, items: Sequence[MissionItem], gcs: tuple[int, int]) -> None:
         self._mission = list(items)
-        if self._current >= self._download_count():  # ArduPilot keeps a current that fits
-            self._current = 0
+        self.flight.set_mission(self._flight_items())  # keeps a current that fits
         self._last_gcs = gcs
         self.uploads_completed += 1
         self._ack(gcs, mavlink.MAV_MISSION_ACCEPTED)
@@ -544,25 +618,27 @@ class FakeAutopilot:
             return
         self._upload = None
         self._mission = []
-        self._current = 0
+        self.flight.set_mission(self._flight_items())
         self._ack(gcs, mavlink.MAV_MISSION_ACCEPTED, msg.mission_type)
 
-    def _set_current(self, seq: int) -> bool:
-        if not 0 <= seq < max(self._download_count(), 1):
-            return False
-        self._current = seq
-        self._send(mavlink.MAVLink_mission_current_message(seq, self._download_count()))
-        return True
-
     def _on_set_current(self, msg: Any, gcs: tuple[int, int], now: float) -> None:
-        if not self._set_current(msg.seq):
-            self._send(mavlink.MAVLink_mission_current_message(
-                self._current, self._download_count()))
+        ok = self.flight.set_current(msg.seq)
+        current = self.flight.mission_current()
+        if ok:  # ArduPilot echoes the seq asked for, even 0 (GCSs take it as the ACK)
+            current.seq = msg.seq
+        self._send(current)
+
+    def _on_set_mode(self, msg: Any, gcs: tuple[int, int], now: float) -> None:
+        if msg.base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            self.flight.set_mode(msg.custom_mode)
 
     def _on_command(self, msg: Any, gcs: tuple[int, int], now: float) -> None:
         cmd, result = msg.command, mavlink.MAV_RESULT_UNSUPPORTED
-        if cmd == mavlink.MAV_CMD_DO_SET_MISSION_CURRENT:
-            ok = self._set_current(int(msg.param1))
+        flown = self.flight.command(cmd, [msg.param1, msg.param2, msg.param3, msg.param4])
+        if flown is not None:
+            result = flown
+        elif cmd == mavlink.MAV_CMD_DO_SET_MISSION_CURRENT:
+            ok = self.flight.set_current(int(msg.param1))
             result = mavlink.MAV_RESULT_ACCEPTED if ok else mavlink.MAV_RESULT_DENIED
         elif cmd == mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES or (
                 cmd == mavlink.MAV_CMD_REQUEST_MESSAGE
@@ -598,6 +674,7 @@ _HANDLERS = {
     "MISSION_REQUEST": FakeAutopilot._on_request,
     "MISSION_CLEAR_ALL": FakeAutopilot._on_clear,
     "MISSION_SET_CURRENT": FakeAutopilot._on_set_current,
+    "SET_MODE": FakeAutopilot._on_set_mode,
     "COMMAND_LONG": FakeAutopilot._on_command,
     "COMMAND_INT": FakeAutopilot._on_command,
 }
