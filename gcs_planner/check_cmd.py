@@ -27,6 +27,7 @@ if TYPE_CHECKING:
     from .checks import CheckReport
     from .mission import Mission
     from .separation import FlownPath, VehicleMission
+    from .terrain import Terrain
 
 HELP = "pre-flight checks of planned or foreign missions (.waypoints / .plan) over a DEM"
 PLAN_JSON = "plan.json"
@@ -64,7 +65,6 @@ def run(args: argparse.Namespace) -> int:
     """Run the checks; 0 when all pass, 1 when one fails (GcsPlannerError -> 2)."""
     from .checks import run_checks
     from .mission import load_mission
-    from .terrain import load_terrain
 
     for name, zero_ok in (("min_clearance", True), ("tolerance", True),
                           ("task_radius", False), ("time_step", False)):
@@ -93,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
                                f"{len(files)} were given")
         files = [(args.vehicle, files[0][1])]
     missions = _read_missions(files, mission, delays)
-    terrain = load_terrain(dem)
+    terrain = _flown_area(dem, missions, mission)
     report = run_checks(missions, terrain, mission, min_clearance_m=args.min_clearance,
                         tolerance_m=args.tolerance, task_radius_m=args.task_radius,
                         time_step_s=args.time_step)
@@ -103,6 +103,24 @@ def run(args: argparse.Namespace) -> int:
             print(f"gcs-planner check: wrote {path}", file=sys.stderr)
     sys.stdout.write(report.to_json() if args.json else report.to_text())
     return 0 if report.passed else 1
+
+
+def _flown_area(dem: Path | list[Path] | tuple[Path, ...], missions: list[VehicleMission],
+                mission: Mission | None) -> Terrain:
+    """The DEM around what is checked (the items' positions and the mission's points, with
+    the planner's margin): a flight in a corner of a tile, or of a mosaic, reads that corner."""
+    import numpy as np
+
+    from .area import points_bounds
+    from .terrain import open_dem
+
+    source = open_dem(dem)
+    points = [(it.lat_deg, it.lon_deg) for vm in missions for it in vm.items
+              if it.has_position]
+    if mission is not None:
+        points += [(p.lat_deg, p.lon_deg) for p in (*mission.vehicles, *mission.tasks)]
+    lat, lon = np.array(points, dtype=float).reshape(-1, 2).T
+    return source.read(points_bounds(source, lat, lon))[0]
 
 
 def _read_plan_json(out_dir: Path) -> tuple[list[tuple[str, Path]], Path | list[Path] | None,

@@ -189,6 +189,18 @@ class DistanceOracle:
         src = ", from the cache" if self.from_cache else ""
         return f"DistanceOracle({len(self.names)} points on {self.space!r}{src})"
 
+    def reach_m(self) -> tuple[float, float, float, float]:
+        """(xmin, ymin, xmax, ymax) that any path as short as a computed one stays within.
+
+        Every move costs at least its horizontal length, so a path from cell centre ``a`` to
+        ``b`` through a point ``p`` is at least ``|a - p| + |p - b|`` long: paths of length
+        ``d`` lie in the ellipse with foci ``a``, ``b`` and that sum ``d``.  The union of the
+        pairs' ellipses is where a shorter path than a computed one could go; a grid that
+        holds that area gives the same distances as any larger grid.
+        """
+        return reach_bounds(self.space, self.cells, self.dist - self.legs_m[:, None]
+                            - self.legs_m[None, :])
+
     def cell_path(self, i: int, j: int) -> np.ndarray:
         """Graph nodes from point ``i``'s cell to point ``j``'s cell, both included."""
         if i == j:
@@ -217,6 +229,27 @@ class DistanceOracle:
         x, y = self.space.terrain.xy(row, col)
         centres = np.column_stack([x, y, self.space.altitude_m[row, col]])
         return np.vstack([exact[:1], centres, exact[1:]])
+
+
+def reach_bounds(space: ConfigSpace, cells: np.ndarray,
+                 grid_dist: np.ndarray) -> tuple[float, float, float, float]:
+    """Bounding box of the ellipses of :meth:`DistanceOracle.reach_m` for the pairs of
+    ``cells`` at the centre-to-centre distances ``grid_dist`` (M x M, upper triangle read;
+    the diagonal and non-finite entries are skipped)."""
+    x, y = space.terrain.xy(*space.cell_of(cells))
+    i, j = np.triu_indices(len(cells), 1)
+    d = grid_dist[i, j]
+    keep = np.isfinite(d)
+    i, j, d = i[keep], j[keep], d[keep]
+    if d.size == 0:
+        return float(x.min()), float(y.min()), float(x.max()), float(y.max())
+    dx, dy = x[j] - x[i], y[j] - y[i]
+    a2 = 0.25 * d * d  # squared semi-major axis; half-widths sqrt(a^2 - (d_other / 2)^2)
+    hx = np.sqrt(np.maximum(a2 - 0.25 * dy * dy, 0.0))
+    hy = np.sqrt(np.maximum(a2 - 0.25 * dx * dx, 0.0))
+    cx, cy = 0.5 * (x[i] + x[j]), 0.5 * (y[i] + y[j])
+    return (float((cx - hx).min()), float((cy - hy).min()), float((cx + hx).max()),
+            float((cy + hy).max()))
 
 
 def cache_dir() -> Path:
@@ -249,6 +282,10 @@ def _snap(space: ConfigSpace, points_xy: np.ndarray, names: Sequence[str]) -> np
     return space.node(row, col)
 
 
+class UnreachableError(PlanningError):
+    """Points that no path of the configuration space joins (the message names them)."""
+
+
 def _unreachable(space: ConfigSpace, cells: np.ndarray, names: Sequence[str]) -> PlanningError:
     """The error naming the points cut off from the main group of points.
 
@@ -269,7 +306,7 @@ def _unreachable(space: ConfigSpace, cells: np.ndarray, names: Sequence[str]) ->
     cut = [names[k] for k in np.flatnonzero(point_labels != main)]
     listed = ", ".join(cut[:5]) + (f" and {len(cut) - 5} more" if len(cut) > 5 else "")
     verb = "is" if len(cut) == 1 else "are"
-    return PlanningError(f"{listed} {verb} unreachable from {anchor}: enclosed by no-fly zones "
+    return UnreachableError(f"{listed} {verb} unreachable from {anchor}: enclosed by no-fly zones "
                          "/ ceiling / nodata; move it or relax the constraints")
 
 

@@ -132,11 +132,12 @@ def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | N
     from .checks import VehicleMission, deconflict, run_checks
     from .missionfiles import route_items
     from .mission import locate_points, no_fly_xy
-    from .oracle import compute_oracle
+    from .oracle import UnreachableError, compute_oracle
     from .planners import solve
     from .space import build_space
     from .stitch import stitch_routes
-    from .terrain import load_terrain_and_native
+    from .area import AreaOfInterest
+    from .terrain import open_dem
 
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
@@ -144,7 +145,7 @@ def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | N
     def lap(stage: str) -> None:
         nonlocal t0
         now = time.perf_counter()
-        timings[stage] = now - t0
+        timings[stage] = timings.get(stage, 0.0) + now - t0
         t0 = now
 
     if alpha is not None and not (math.isfinite(alpha) and 0.0 <= alpha <= 1.0):
@@ -158,20 +159,33 @@ def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | N
         raise MissionError(f"--frame terrain: {mission.path}: {who} PX4 (firmware: px4), which "
                            "rejects terrain-frame mission items; use --frame relative or amsl")
     alpha = mission.alpha if alpha is None else float(alpha)
-    # Legs are checked against the DEM at its native resolution, as `check` does; a coarser
-    # planning grid is derived from the same read (and its peaks from that native grid).
-    terrain, native = load_terrain_and_native(mission.dem_files, mission.resolution_m)
-    space = build_space(terrain, safety_height_m=mission.safety_height_m,
-                        no_fly=no_fly_xy(mission, terrain),
-                        ceiling_amsl_m=mission.ceiling_amsl_m)
-    points_xy, _ = locate_points(mission, terrain, space)
     labels = ([f"start of vehicle {v.name}" for v in mission.vehicles]
               + [f"task {t.name}" for t in mission.tasks])
-    lap("load")
-    _log(f"{mission.name}: {len(mission.vehicles)} vehicles, {len(mission.tasks)} tasks on "
-         f"{terrain}")
-    oracle = compute_oracle(space, points_xy, labels)
-    lap("oracle")
+    # Only the mission's area of the DEM is read (gcs_planner.area), larger if a path needs.
+    area = AreaOfInterest(open_dem(mission.dem_files), mission)
+    while True:
+        # Legs are checked against the DEM at its native resolution, as `check` does; a
+        # coarser planning grid is derived from the same read (its peaks from that grid).
+        terrain, native = area.read(mission.resolution_m)
+        space = build_space(terrain, safety_height_m=mission.safety_height_m,
+                            no_fly=no_fly_xy(mission, terrain),
+                            ceiling_amsl_m=mission.ceiling_amsl_m)
+        points_xy, _ = locate_points(mission, terrain, space)
+        lap("load")
+        _log(f"{mission.name}: {len(mission.vehicles)} vehicles, {len(mission.tasks)} tasks on "
+             f"{terrain}")
+        try:
+            oracle = compute_oracle(space, points_xy, labels)
+        except UnreachableError:
+            if not area.widen(terrain):
+                raise
+            _log("points are not joined in the area read: reading a larger one")
+            continue
+        finally:
+            lap("oracle")
+        if area.fits(terrain, oracle.reach_m()):
+            break
+        _log("a shortest path reaches the edge of the area read: reading a larger one")
     closed = bool(return_home or mission.return_home)
     solution = solve(oracle.dist, len(mission.vehicles), alpha=alpha, method=method, seed=seed,
                      time_limit=time_limit, closed=closed)

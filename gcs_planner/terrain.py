@@ -267,8 +267,10 @@ class Terrain:
         return float(lat.min()), float(lon.min()), float(lat.max()), float(lon.max())
 
     def describe_extent(self) -> str:
-        """A short human description of the covered area, e.g. for 'outside the DEM' errors."""
-        lat0, lon0, lat1, lon1 = self.latlon_bounds()
+        """A short human description of the covered area, e.g. for 'outside the DEM' errors:
+        the whole DEM's for a window read from one."""
+        lat0, lon0, lat1, lon1 = (self.latlon_bounds() if self.dem is None
+                                  else self.dem.latlon_bounds())
         return f"lat {lat0:.5f}..{lat1:.5f}, lon {lon0:.5f}..{lon1:.5f}"
 
     def fingerprint(self) -> str:
@@ -421,6 +423,26 @@ class Dem:
     def __repr__(self) -> str:
         return f"Dem({self.name}, {self.shape[0]}x{self.shape[1]} cells, {self.crs})"
 
+    def latlon_bounds(self) -> tuple[float, float, float, float]:
+        """(lat_min, lon_min, lat_max, lon_max) of the mosaic's outer edges, for messages."""
+        rows, cols = self.shape
+        r = np.array([0.0, rows / 2, rows])
+        c = np.array([0.0, cols / 2, cols])
+        gc, gr = np.meshgrid(c, r)
+        sx, sy = self.transform * (gc.ravel(), gr.ravel())
+        lon, lat = _transform(self.crs, WGS84, np.asarray(sx), np.asarray(sy))
+        return float(lat.min()), float(lon.min()), float(lat.max()), float(lon.max())
+
+    def is_whole(self, terrain: Terrain) -> tuple[bool, bool, bool, bool]:
+        """Whether ``terrain`` (read from this DEM) reaches the lattice's west, south, east
+        and north edges: the sides on which no more can be read."""
+        transform, (rows, cols) = self.lattice(None if math.isclose(
+            terrain.cell_m, self.native_cell_m, rel_tol=1e-9) else terrain.cell_m)
+        xmin, ymin, xmax, ymax = terrain.bounds
+        tol = 0.01 * terrain.cell_m
+        return (xmin <= transform.c + tol, ymin <= transform.f - rows * transform.a + tol,
+                xmax >= transform.c + cols * transform.a - tol, ymax >= transform.f - tol)
+
     @functools.lru_cache(maxsize=4)  # noqa: B019 - a handful of resolutions per DEM
     def lattice(self, resolution_m: float | None = None) -> tuple[Affine, tuple[int, int]]:
         """The metric grid over the whole DEM at ``resolution_m`` (default: native).
@@ -450,16 +472,17 @@ class Dem:
                resolution_m: float | None = None) -> tuple[int, int, int, int]:
         """(row_off, col_off, rows, cols) of the lattice cells touching ``bounds_m``
         (xmin, ymin, xmax, ymax in ``metric_crs``), clipped to the lattice; all of it for
-        None."""
+        None.  Never empty: a rectangle off the DEM gets the lattice cell nearest to it (so
+        that a point there is reported as outside the DEM, not as an empty read)."""
         transform, (rows, cols) = self.lattice(resolution_m)
         if bounds_m is None:
             return 0, 0, rows, cols
         xmin, ymin, xmax, ymax = bounds_m
         cell = transform.a
-        c0 = min(max(math.floor((xmin - transform.c) / cell), 0), cols)
-        c1 = min(max(math.ceil((xmax - transform.c) / cell), c0), cols)
-        r0 = min(max(math.floor((transform.f - ymax) / cell), 0), rows)
-        r1 = min(max(math.ceil((transform.f - ymin) / cell), r0), rows)
+        c0 = min(max(math.floor((xmin - transform.c) / cell), 0), cols - 1)
+        c1 = min(max(math.ceil((xmax - transform.c) / cell), c0 + 1), cols)
+        r0 = min(max(math.floor((transform.f - ymax) / cell), 0), rows - 1)
+        r1 = min(max(math.ceil((transform.f - ymin) / cell), r0 + 1), rows)
         return r0, c0, r1 - r0, c1 - c0
 
     def read(self, bounds_m: tuple[float, float, float, float] | None = None,
@@ -514,11 +537,8 @@ class Dem:
             planning = Terrain(planning.elevation_m, planning.valid, planning.transform,
                                self.metric_crs, planning.path,
                                _cell_peaks(native, planning.transform, planning.shape), dem=self)
-        if not planning.valid.any():
-            if bounds_m is None:
-                raise DemError(f"{self.name}: every cell of the DEM is nodata")
-            raise DemError(f"{self.name}: no cell of the DEM holds data in the area "
-                           f"{_describe_bounds(self.metric_crs, bounds_m)}")
+        if bounds_m is None and not planning.valid.any():
+            raise DemError(f"{self.name}: every cell of the DEM is nodata")
         return planning, native
 
     def _grid(self, resolution_m: float | None, win: tuple[int, int, int, int]) -> Terrain:
@@ -795,12 +815,6 @@ def _tile_meta(path: Path) -> dict:
     meta["scale_m"] = meta["scale"] * to_metres
     meta["offset_m"] = meta["offset"] * to_metres
     return meta
-
-
-def _describe_bounds(crs: CRS, bounds_m: tuple[float, float, float, float]) -> str:
-    xmin, ymin, xmax, ymax = bounds_m
-    lon, lat = _transform(crs, WGS84, np.array([xmin, xmax]), np.array([ymin, ymax]))
-    return f"lat {lat.min():.5f}..{lat.max():.5f}, lon {lon.min():.5f}..{lon.max():.5f}"
 
 
 def _crs_name(crs: CRS) -> str:

@@ -528,3 +528,52 @@ def test_a_mission_across_a_tile_edge_plans_on_the_mosaic(srtm_tiles, tmp_path):
     out_buf, err_buf = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out_buf), contextlib.redirect_stderr(err_buf):
         assert main(["check", str(out), "--no-plots"]) == 0, out_buf.getvalue()
+
+
+@pytest.mark.parametrize("gap", [True, False])
+def test_a_detour_beyond_the_area_read_grows_it_to_the_whole_dem_distances(tmp_path, capsys, gap):
+    # A 30 km plain cut by a ridge above the ceiling from its north edge to 3 km short of the
+    # south edge; points 3 km either side of it.  The first window (their box plus 2 km) is
+    # cut in two.  With a gap in the ridge 3.7 km south of the points, they are joined in it,
+    # but the paths' ellipses reach past its edge: it grows to hold them.  Without the gap,
+    # the window grows until the ridge's end is in it (here: the whole DEM).
+    import rasterio
+    from rasterio.transform import from_origin
+
+    from gcs_planner.mission import no_fly_xy
+    from gcs_planner.oracle import compute_oracle
+    from gcs_planner.pipeline import plan_mission
+    from gcs_planner.space import build_space
+    from gcs_planner.terrain import utm_crs
+
+    x0, y0, cell, n = 700_000.0, 4_100_000.0, 100.0, 300
+    z = np.full((n, n), 300.0, dtype=np.float32)
+    z[: n - 30, 148:152] = 900.0
+    if gap:
+        z[155:159, 148:152] = 300.0
+    path = tmp_path / "ridge.tif"
+    with rasterio.open(path, "w", driver="GTiff", width=n, height=n, count=1, dtype="float32",
+                       crs=utm_crs(37.0, -85.0), transform=from_origin(x0, y0, cell, cell)) as ds:
+        ds.write(z, 1)
+    t = load_terrain(path)
+    (la, lb, lc), (oa, ob, oc) = t.to_latlon(np.array([x0 + 12_000, x0 + 18_000, x0 + 12_000]),
+                                             np.array([y0 - 12_000, y0 - 12_000, y0 - 14_000]))
+    mission_path = tmp_path / "ridge.yaml"
+    mission_path.write_text(
+        f"name: ridge\ndem: {path}\nsafety_height_m: 40\nceiling_amsl_m: 600\n"
+        f"vehicles:\n  - {{name: uav1, lat: {la:.8f}, lon: {oa:.8f}}}\n"
+        f"tasks:\n  - {{name: east, lat: {lb:.8f}, lon: {ob:.8f}}}\n"
+        f"  - {{name: south, lat: {lc:.8f}, lon: {oc:.8f}}}\n")
+    mission = load_mission(mission_path)
+    result = plan_mission(mission, end="land")
+    log = capsys.readouterr().err
+    whole = build_space(t, safety_height_m=40, no_fly=no_fly_xy(mission, t), ceiling_amsl_m=600)
+    reference = compute_oracle(whole, result.oracle.points_xy, result.oracle.names, cache=False)
+    np.testing.assert_array_equal(result.oracle.dist, reference.dist)
+    if gap:
+        assert "a shortest path reaches the edge of the area read" in log
+        assert result.space.terrain.valid.size < t.valid.size  # a window, not the whole DEM
+        assert result.oracle.dist[0, 1] < 10_000    # through the gap
+    else:
+        assert "points are not joined in the area read" in log
+        assert result.oracle.dist[0, 1] > 30_000    # around the ridge's end
