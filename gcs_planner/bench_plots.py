@@ -114,8 +114,8 @@ def route_figure(mission: Any, oracle: Any, routes: Sequence[Sequence[int]],
         colour[space.blocked[rr, cc] & terrain.valid[rr, cc]] = (0.85, 0.15, 0.15, 1.0)
         ax3.plot_surface((gx - xmin) / 1e3, (gy - ymin) / 1e3, z, facecolors=colour, rstride=1,
                          cstride=1, linewidth=0, antialiased=False, shade=False, alpha=0.75, zorder=1)
-        for _, poly in no_fly_xy(mission, terrain):
-            ring = np.vstack([poly, poly[:1]])
+        for ring in (r for _, zone in no_fly_xy(mission, terrain) for r in zone.rings):
+            ring = np.vstack([ring, ring[:1]])
             t = np.linspace(0.0, 1.0, 20)[:-1, None]
             dense = np.vstack([a + t * (b - a) for a, b in zip(ring[:-1], ring[1:])] + [ring[:1]])
             h = terrain.height(dense[:, 0], dense[:, 1])

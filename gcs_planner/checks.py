@@ -49,6 +49,7 @@ from . import items as mi
 from .errors import DemError, MissionError
 from .mission import no_fly_xy
 from .items import describe_command, home_problem, item_problem
+from .polygons import PolygonXY, ZoneShape, hole_free_pieces
 from .separation import (
     ALTITUDE_FRAMES,
     CLIMB,
@@ -546,26 +547,21 @@ def _coverage(ctx: _Context, path: FlownPath, holes: np.ndarray) -> None:
                 unit="samples")
 
 
-def _inside(px: np.ndarray, py: np.ndarray, poly: np.ndarray) -> np.ndarray:
-    """Even-odd point-in-polygon test, vectorised over points and edges."""
-    x0, y0 = poly[:, 0], poly[:, 1]
-    x1, y1 = np.roll(x0, -1), np.roll(y0, -1)
-    px, py = px[:, None], py[:, None]
-    straddle = (y0 > py) != (y1 > py)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        xcross = x0 + (py - y0) * (x1 - x0) / (y1 - y0)
-    return np.count_nonzero(straddle & (px < xcross), axis=1) % 2 == 1
+def _inside(px: np.ndarray, py: np.ndarray, poly: ZoneShape) -> np.ndarray:
+    """Even-odd point-in-polygon test (holes are outside), vectorised over points and edges."""
+    return PolygonXY.of(poly).contains(px, py)
 
 
-def _crossings(a: np.ndarray, b: np.ndarray, poly: np.ndarray) -> list[np.ndarray]:
+def _crossings(a: np.ndarray, b: np.ndarray, poly: ZoneShape) -> list[np.ndarray]:
     """Parameters t in [0, 1] where each segment a->b meets the polygon boundary.
 
     Exact segment-segment intersection (orientation tests) of every segment against every
-    edge; touching counts, collinear overlaps give both ends of the overlap.
+    edge of every ring; touching counts, collinear overlaps give both ends of the overlap.
     """
+    starts, ends = PolygonXY.of(poly).edges
     p, r = a[:, None, :], (b - a)[:, None, :]
-    q = poly[None, :, :]
-    s = (np.roll(poly, -1, axis=0) - poly)[None, :, :]
+    q = starts[None, :, :]
+    s = (ends - starts)[None, :, :]
     cross = lambda u, v: u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]  # noqa: E731
     rxs = cross(r, s)
     qp = q - p
@@ -611,20 +607,20 @@ def _circle_crossings(a: np.ndarray, b: np.ndarray, center: np.ndarray,
 
 @dataclass(frozen=True)
 class _Zone:
-    """A zone in metres: a polygon (V, 2) or a circle (``center``, ``radius_m``).
+    """A zone in metres: a polygon (holes are outside it) or a circle (``center``, ``radius_m``).
 
     ``name`` is what messages show: the mission's zone name, or "geofence polygon 1" /
     "geofence circle 1" for a ``.plan``'s own fence (numbered in file order).
     """
 
     name: str
-    polygon: np.ndarray | None = None
+    polygon: PolygonXY | None = None
     center: np.ndarray | None = None
     radius_m: float = 0.0
 
     def bbox(self) -> tuple[np.ndarray, np.ndarray]:
         if self.polygon is not None:
-            return self.polygon.min(axis=0), self.polygon.max(axis=0)
+            return self.polygon.bounds
         return self.center - self.radius_m, self.center + self.radius_m
 
     def inside(self, px: np.ndarray, py: np.ndarray) -> np.ndarray:
@@ -659,13 +655,14 @@ def _fence_zones(fence: GeoFence | None, terrain: Terrain,
                  mission: Mission | None) -> tuple[list[_Zone], list[_Zone]]:
     """A ``.plan``'s fence as (no-fly zones, inclusion zones) in metres.
 
-    An exclusion polygon with the vertices of one of the mission's no-fly zones (as
-    ``write_plan`` writes them) is that zone, already checked: it is left out.
+    An exclusion polygon with the vertices of one of the mission's no-fly zones, or of one
+    of the hole-free pieces of a holed zone (as ``write_plan`` writes them), is that zone,
+    already checked: it is left out.
     """
     if fence is None or fence.empty:
         return [], []
-    known = [np.array(z.polygon, dtype=float) for z in (mission.no_fly if mission else ())]
-    known = [k[:-1] if len(k) > 1 and np.array_equal(k[0], k[-1]) else k for k in known]
+    known = [piece for z in (mission.no_fly if mission else ())
+             for piece in hole_free_pieces(z.polygon, z.holes)]
     exclusions: list[_Zone] = []
     inclusions: list[_Zone] = []
     for i, zone in enumerate(fence.polygons, start=1):
@@ -675,7 +672,7 @@ def _fence_zones(fence: GeoFence | None, terrain: Terrain,
             continue
         x, y = terrain.to_xy(latlon[:, 0], latlon[:, 1])
         (inclusions if zone.inclusion else exclusions).append(
-            _Zone(f"geofence polygon {i}", polygon=np.column_stack([x, y])))
+            _Zone(f"geofence polygon {i}", polygon=PolygonXY(np.column_stack([x, y]))))
     for i, circle in enumerate(fence.circles, start=1):
         lat, lon = circle.center
         # The radius in grid metres: the projected distance to the point radius_m north of

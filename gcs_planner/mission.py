@@ -34,7 +34,7 @@ import math
 import os
 import re
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -42,14 +42,18 @@ import numpy as np
 import yaml
 
 from .errors import MissionError
+from .gis import warn
 from .items import Firmware
+from .polygons import PolygonXY
 
 if TYPE_CHECKING:
+    from .gis import Feature, GisLayer
     from .space import ConfigSpace
     from .terrain import Terrain
 
 __all__ = [
     "Mission", "NoFlyZone", "Task", "Vehicle", "load_mission", "locate_points", "no_fly_xy",
+    "read_task_file",
 ]
 
 
@@ -59,6 +63,7 @@ class Vehicle:
 
     ``reserve`` is the fraction of endurance (time and range) kept back, ``capacity`` the
     number of mission items its autopilot stores, ``sysid`` its MAVLink system id.
+    ``source`` names the GIS feature it came from, for messages (not compared).
     ``firmware`` is its autopilot, a key of :class:`gcs_planner.items.Firmware`
     (``"ardupilot"`` or ``"px4"``): it decides the yaw parameter of the mission items and
     the ``firmwareType`` of its ``.plan``, and PX4 refuses terrain-frame items.
@@ -76,23 +81,31 @@ class Vehicle:
     sysid: int | None = None
     capacity: int | None = None
     firmware: str = "ardupilot"
+    source: str | None = field(default=None, compare=False, repr=False)
 
 
 @dataclass(frozen=True)
 class Task:
-    """A point to visit."""
+    """A point to visit; ``source`` names the GIS feature it came from (not compared)."""
 
     name: str
     lat_deg: float
     lon_deg: float
+    source: str | None = field(default=None, compare=False, repr=False)
 
 
 @dataclass(frozen=True)
 class NoFlyZone:
-    """A polygon no vehicle may enter; vertices are ``(lat, lon)`` degrees, not closed."""
+    """A polygon no vehicle may enter, less its holes (a hole is flyable).
+
+    Vertices are ``(lat, lon)`` degrees; rings are not closed (the first vertex is not
+    repeated).  ``source`` says where the zone came from, for messages (not compared).
+    """
 
     name: str
     polygon: tuple[tuple[float, float], ...]
+    holes: tuple[tuple[tuple[float, float], ...], ...] = ()
+    source: str | None = field(default=None, compare=False, repr=False)
 
 
 @dataclass(frozen=True)
@@ -203,7 +216,7 @@ _TASK: dict[str, _Field] = {
     "lat": _Field("number", rule=_LAT),
     "lon": _Field("number", rule=_LON),
 }
-_NOFLY_KEYS = ("name", "polygon")
+_NOFLY_KEYS = ("name", "polygon", "holes")
 
 # Vehicle names become output file names: keep them portable.
 _VEHICLE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
@@ -235,8 +248,8 @@ _Loader.add_implicit_resolver(
 class _Checker:
     """Turns raw YAML/CSV values into typed ones; every failure names file and field."""
 
-    def __init__(self, path: Path) -> None:
-        self.path = path
+    def __init__(self, path: Path | str) -> None:
+        self.path = path  # a file, or a feature of one (gis.GisLayer.where)
 
     def fail(self, where: str, message: str) -> MissionError:
         return MissionError(f"{self.path}: {where}: {message}" if where else f"{self.path}: {message}")
@@ -375,9 +388,9 @@ def load_mission(path: str | os.PathLike[str]) -> Mission:
     base = path.parent
     dem_files = _dem_files(check, raw["dem"], base)
 
-    vehicles = tuple(_vehicles(check, raw["vehicles"]))
+    vehicles = tuple(_vehicles(check, raw["vehicles"], base))
     tasks = tuple(_tasks(check, raw["tasks"], base))
-    no_fly = tuple(_no_fly(check, raw.get("no_fly")))
+    no_fly = tuple(_no_fly(check, raw.get("no_fly"), base))
     _unique_across(check, vehicles, tasks)
 
     if top["safety_height_m"] > top["max_agl_m"]:
@@ -425,43 +438,75 @@ def _dem_files(check: _Checker, raw: Any, base: Path) -> tuple[Path, ...]:
     return tuple(files)
 
 
-def _vehicles(check: _Checker, raw: Any) -> list[Vehicle]:
+@dataclass(frozen=True)
+class _Item:
+    """One validated vehicle or task record and how messages name it."""
+
+    fields: dict[str, Any]
+    check: _Checker      # raises with the item's location
+    name_at: str         # where its name is: "tasks[2].name", or the feature's name property
+    label: str           # how other messages refer to it: "tasks[2]", or the feature
+    source: str | None   # the feature (file, layer, index), for Task/Vehicle.source
+
+
+def _entries(check: _Checker, raw: Any, section: str, what: str) -> list[tuple[str, Any]]:
+    """The items of a section with their field names: a list (records and file references
+    mixed) or one file reference (``{file: ...}``)."""
+    if isinstance(raw, dict) and "file" in raw:
+        return [(section, raw)]
+    return [(f"{section}[{i}]", item) for i, item in enumerate(check.sequence(raw, section, what))]
+
+
+def _is_file_ref(item: Any) -> bool:
+    return isinstance(item, dict) and "file" in item
+
+
+def _items(check: _Checker, raw: Any, section: str, what: str, schema: Mapping[str, _Field],
+           base: Path) -> list[_Item]:
+    """The records of a vehicles or tasks section, from the YAML and the files it names;
+    names unique across all of them."""
+    items: list[_Item] = []
+    for where, item in _entries(check, raw, section, what):
+        if _is_file_ref(item):
+            items += _file_items(check, item, where, base, section, schema)
+        else:
+            items.append(_Item(check.record(item, schema, where), check, f"{where}.name",
+                               where, None))
+    seen: dict[str, str] = {}
+    for it in items:
+        _no_duplicate(it.check, it.fields["name"], seen, it.label, it.name_at)
+    return items
+
+
+def _vehicles(check: _Checker, raw: Any, base: Path) -> list[Vehicle]:
     out: list[Vehicle] = []
-    seen: dict[str, int] = {}
-    sysids: dict[int, int] = {}
-    for i, item in enumerate(check.sequence(raw, "vehicles", "vehicle")):
-        where = f"vehicles[{i}]"
-        f = check.record(item, _VEHICLE, where)
-        _no_duplicate(check, f["name"], seen, i, f"{where}.name", "vehicles")
+    sysids: dict[int, str] = {}
+    for it in _items(check, raw, "vehicles", "vehicle", _VEHICLE, base):
+        f = it.fields
         if f["sysid"] is not None:
             if f["sysid"] in sysids:
-                raise check.fail(f"{where}.sysid", f"{f['sysid']} is already the sysid of "
-                                 f"vehicles[{sysids[f['sysid']]}]; each vehicle needs its own")
-            sysids[f["sysid"]] = i
+                at = "sysid" if it.source else f"{it.label}.sysid"
+                raise it.check.fail(at, f"{f['sysid']} is already the sysid of "
+                                    f"{sysids[f['sysid']]}; each vehicle needs its own")
+            sysids[f["sysid"]] = it.label
         out.append(Vehicle(
             name=f["name"], lat_deg=f["lat"], lon_deg=f["lon"], speed_mps=f["speed_mps"],
             climb_rate_mps=f["climb_rate_mps"], max_flight_time_s=f["max_flight_time_s"],
             max_range_m=f["max_range_m"], reserve=f["reserve"], start_delay_s=f["start_delay_s"],
-            sysid=f["sysid"], capacity=f["capacity"], firmware=f["firmware"],
+            sysid=f["sysid"], capacity=f["capacity"], firmware=f["firmware"], source=it.source,
         ))
     return out
 
 
 def _tasks(check: _Checker, raw: Any, base: Path) -> list[Task]:
-    if isinstance(raw, dict):
-        check.unknown_keys(raw, ["csv"], "tasks")
+    if isinstance(raw, dict) and "file" not in raw:
+        check.unknown_keys(raw, ["file", "csv"], "tasks")
         if "csv" not in raw:
-            raise check.fail("tasks", "missing field 'csv' (or give a list of tasks)")
+            raise check.fail("tasks", "missing field 'file' (or give a list of tasks)")
         csv_name = check.value(raw["csv"], _Field("str"), "tasks.csv")
         return _tasks_csv(check, base / csv_name)
-    out: list[Task] = []
-    seen: dict[str, int] = {}
-    for i, item in enumerate(check.sequence(raw, "tasks", "task")):
-        where = f"tasks[{i}]"
-        f = check.record(item, _TASK, where)
-        _no_duplicate(check, f["name"], seen, i, f"{where}.name", "tasks")
-        out.append(Task(f["name"], f["lat"], f["lon"]))
-    return out
+    return [Task(it.fields["name"], it.fields["lat"], it.fields["lon"], source=it.source)
+            for it in _items(check, raw, "tasks", "task", _TASK, base)]
 
 
 def _tasks_csv(mission_check: _Checker, csv_path: Path) -> list[Task]:
@@ -484,14 +529,14 @@ def _tasks_csv(mission_check: _Checker, csv_path: Path) -> list[Task]:
         if key not in columns:
             raise check.fail(f"line {header_line}", f"missing column '{key}' (header must be name,lat,lon)")
     out: list[Task] = []
-    seen: dict[str, int] = {}
+    seen: dict[str, str] = {}
     for n, row in rows[1:]:
         where = f"line {n}"
         if len(row) != len(columns):
             raise check.fail(where, f"{len(row)} values for {len(columns)} columns")
         cells = {c: v if c == "name" else _csv_number(v) for c, v in zip(columns, row)}
         f = check.record(cells, _TASK, where, sep=": ")
-        _no_duplicate(check, f["name"], seen, n, f"{where}: name", "lines", index_is_line=True)
+        _no_duplicate(check, f["name"], seen, where, f"{where}: name")
         out.append(Task(f["name"], f["lat"], f["lon"]))
     if not out:
         raise check.fail("", "no tasks; a mission needs at least one task")
@@ -507,24 +552,37 @@ def _csv_number(cell: str) -> Any:
         return text
 
 
-def _no_fly(check: _Checker, raw: Any) -> list[NoFlyZone]:
+def _no_fly(check: _Checker, raw: Any, base: Path) -> list[NoFlyZone]:
+    """Inline zones (names unique) and the zones of the files named (names as they come:
+    airspace files repeat them)."""
     if raw is None:
         return []
+    if _is_file_ref(raw):
+        return _file_zones(check, raw, "no_fly", base)
     if not isinstance(raw, list):
         raise check.fail("no_fly", f"expected a list of zones, got {_show(raw)}")
     out: list[NoFlyZone] = []
-    seen: dict[str, int] = {}
+    seen: dict[str, str] = {}
     for i, item in enumerate(raw):
         where = f"no_fly[{i}]"
+        if _is_file_ref(item):
+            out += _file_zones(check, item, where, base)
+            continue
         if not isinstance(item, dict):
             raise check.fail(where, f"expected a mapping of name, polygon, got {_show(item)}")
         check.unknown_keys(item, _NOFLY_KEYS, where)
-        for key in _NOFLY_KEYS:
+        for key in ("name", "polygon"):
             if key not in item:
                 raise check.fail(where, f"missing field '{key}'")
         name = check.value(item["name"], _Field("name"), f"{where}.name")
-        _no_duplicate(check, name, seen, i, f"{where}.name", "no_fly")
-        out.append(NoFlyZone(name, _polygon(check, item["polygon"], f"{where}.polygon")))
+        _no_duplicate(check, name, seen, where, f"{where}.name")
+        outer = _polygon(check, item["polygon"], f"{where}.polygon")
+        raw_holes = item.get("holes") or []
+        if not isinstance(raw_holes, list):
+            raise check.fail(f"{where}.holes", f"expected a list of rings, got {_show(raw_holes)}")
+        holes = tuple(_polygon(check, h, f"{where}.holes[{j}]") for j, h in enumerate(raw_holes))
+        _zone_layout(check, outer, holes, where)
+        out.append(NoFlyZone(name, outer, holes))
     return out
 
 
@@ -552,6 +610,43 @@ def _polygon(check: _Checker, raw: Any, where: str) -> tuple[tuple[float, float]
     if abs(_signed_area(pts)) < 1e-14:
         raise check.fail(where, "has no area (its vertices are on one line)")
     return tuple(vertices)
+
+
+def _zone_layout(check: _Checker, outer: Sequence[tuple[float, float]],
+                 holes: Sequence[Sequence[tuple[float, float]]], where: str,
+                 rings_checked: bool = True) -> None:
+    """A zone's rings together: not across the antimeridian, a valid polygon (OGC: rings
+    simple, every hole inside the exterior, holes apart).  ``rings_checked``: each ring was
+    already found simple (:func:`_polygon`), so a zone without holes is valid."""
+    lons = [lon for ring in (outer, *holes) for _, lon in ring]
+    if max(lons) - min(lons) > 180.0:
+        raise check.fail(where, f"spans longitudes {min(lons):g} to {max(lons):g}: it crosses "
+                         "the antimeridian (180 degrees); split it there into two zones")
+    if not holes and rings_checked:
+        return
+    import shapely
+
+    polygon = shapely.Polygon([(lon, lat) for lat, lon in outer],
+                              [[(lon, lat) for lat, lon in h] for h in holes])
+    reason = shapely.is_valid_reason(polygon)
+    if reason != "Valid Geometry":
+        what = "its holes do not fit its exterior" if holes and rings_checked else \
+            "is not a valid polygon"
+        raise check.fail(where, f"{what}: {_validity(reason)}")
+
+
+def _validity(reason: str) -> str:
+    """A GEOS validity reason ("Hole lies outside shell[-84.2 36.6]") as a message part,
+    its location as (lat, lon)."""
+    what, _, at = reason.partition("[")
+    parts = at.rstrip("]").split()
+    if len(parts) >= 2:
+        try:
+            lon, lat = float(parts[0]), float(parts[1])
+        except ValueError:
+            return what.lower()
+        return f"{what.lower()} at ({lat:.6f}, {lon:.6f})"
+    return what.lower()
 
 
 def _signed_area(pts: np.ndarray) -> float:
@@ -589,20 +684,228 @@ def _self_intersection(pts: np.ndarray) -> tuple[int, int] | None:
     return (int(i[k[0]]), int(j[k[0]])) if k.size else None
 
 
-def _no_duplicate(check: _Checker, name: str, seen: dict[str, int], index: int, where: str,
-                  section: str, index_is_line: bool = False) -> None:
+def _no_duplicate(check: _Checker, name: str, seen: dict[str, str], label: str,
+                  where: str) -> None:
+    """``seen`` maps each name to how messages refer to its first holder (``label``)."""
     if name in seen:
-        first = f"line {seen[name]}" if index_is_line else f"{section}[{seen[name]}]"
-        raise check.fail(where, f"duplicate name {name!r} (also {first}); names must be unique")
-    seen[name] = index
+        raise check.fail(where, f"duplicate name {name!r} (also {seen[name]}); names must be unique")
+    seen[name] = label
 
 
 def _unique_across(check: _Checker, vehicles: Sequence[Vehicle], tasks: Sequence[Task]) -> None:
-    vnames = {v.name: i for i, v in enumerate(vehicles)}
+    vnames = {v.name: v.source or f"vehicles[{i}]" for i, v in enumerate(vehicles)}
     for i, t in enumerate(tasks):
         if t.name in vnames:
-            raise check.fail(f"tasks[{i}].name", f"{t.name!r} is also the name of "
-                             f"vehicles[{vnames[t.name]}]; vehicle and task names must differ")
+            where = f"{t.source} ({t.name})" if t.source else f"{check.path}: tasks[{i}].name"
+            raise MissionError(f"{where}: {t.name!r} is also the name of {vnames[t.name]}; "
+                               "vehicle and task names must differ")
+
+
+# -- GIS files: tasks, vehicles and zones from features ---------------------------------------
+
+#: Keys of a file reference (``tasks: {file: poles.geojson, name: pole_id}``): the file, its
+#: layer, the property the names come from, the CRS of files that declare none (or a wrong
+#: one), a CSV's latitude and longitude columns.
+_REF_KEYS = ("file", "layer", "name", "crs", "lat", "lon")
+#: Fields every KML placemark has (GDAL's LIBKML driver): never mistaken for vehicle fields.
+_KML_FIELDS = frozenset({"id", "name", "description", "timestamp", "begin", "end",
+                         "altitudemode", "tessellate", "extrude", "visibility", "draworder",
+                         "icon", "snippet"})
+
+
+def read_task_file(path: str | os.PathLike[str], *, name: str | None = None,
+                   layer: str | None = None, crs: str | None = None) -> list[Task]:
+    """The tasks of a GIS file, as a mission file's ``tasks: {file: ...}`` reads them.
+
+    Parameters
+    ----------
+    path : path-like
+        GeoJSON, KML/KMZ, Shapefile, GeoPackage or CSV (lat/lon columns) of Point or
+        MultiPoint features (a MultiPoint gives one task per point, ``<name>-1``, ...).
+    name : str, optional
+        The property the task names come from; default the features' ``name`` (any case),
+        else ``<layer>-<index>``.
+    layer, crs
+        As :func:`gcs_planner.gis.read_layers`.
+
+    Returns
+    -------
+    list of Task
+        In file order, each with its ``source`` (file, layer, feature) for messages.
+
+    Raises
+    ------
+    MissionError
+        One line naming the file, layer, feature and field.
+    """
+    path = Path(path)
+    ref = {"file": path.name, **{k: v for k, v in (("name", name), ("layer", layer),
+                                                      ("crs", crs)) if v is not None}}
+    items = _file_items(_Checker(path), ref, "", path.parent, "tasks", _TASK)
+    seen: dict[str, str] = {}
+    for it in items:
+        _no_duplicate(it.check, it.fields["name"], seen, it.label, it.name_at)
+    return [Task(it.fields["name"], it.fields["lat"], it.fields["lon"], source=it.source)
+            for it in items]
+
+
+def _open_ref(check: _Checker, ref: dict, where: str, base: Path,
+              extra: Sequence[str] = ()) -> tuple[list[GisLayer], str | None]:
+    """The layers a file reference names, and its ``name`` property."""
+    from .gis import read_layers
+
+    check.unknown_keys(ref, [*_REF_KEYS, *extra], where)
+    opt = {k: check.value(ref[k], _Field("str"), f"{where}.{k}" if where else k)
+           for k in _REF_KEYS if k in ref}
+    if not opt["file"]:
+        raise check.fail(f"{where}.file" if where else "file", "is empty; give a file name")
+    layers = read_layers(base / opt["file"], layer=opt.get("layer"), crs=opt.get("crs"),
+                         lat_column=opt.get("lat"), lon_column=opt.get("lon"))
+    return layers, opt.get("name")
+
+
+def _name_field(layer: GisLayer, prop: str | None) -> str | None:
+    """The field a layer's names come from: ``prop`` (which must exist), else its name field."""
+    field_name = layer.field(prop or "name")
+    if prop and field_name is None:
+        raise MissionError(f"{layer.path}: layer '{layer.name}': no property '{prop}' to name "
+                           f"the features (its properties: {', '.join(layer.fields) or 'none'})")
+    return field_name
+
+
+def _feature_name(layer: GisLayer, feature: Feature, field_name: str | None,
+                  required: bool) -> str:
+    """A feature's name: its ``field_name`` value, else ``<layer>-<index>`` (unless required)."""
+    value = feature.properties.get(field_name) if field_name else None
+    if isinstance(value, float) and value.is_integer():
+        value = int(value)
+    text = "" if value is None else str(value).strip()
+    if text:
+        return text
+    if required:
+        raise MissionError(f"{layer.where(feature)}: {field_name}: is empty; every feature "
+                           "needs a name (or leave out name: to number them)")
+    return f"{re.sub(r'[^A-Za-z0-9_.-]+', '_', layer.name).strip('_') or 'feature'}-{feature.index}"
+
+
+def _feature_points(layer: GisLayer, feature: Feature, name: str,
+                    section: str) -> list[tuple[float, float]]:
+    """(lat, lon) of each point of a Point / MultiPoint feature."""
+    import shapely
+
+    g = feature.geometry
+    where = layer.where(feature, name)
+    if g is None or g.is_empty:
+        hint = (" (no latitude/longitude columns found: name them with lat: and lon:)"
+                if layer.driver == "CSV" else "")
+        raise MissionError(f"{where}: has no geometry{hint}; {section} need Point features")
+    parts = list(shapely.get_parts(g)) if g.geom_type in ("MultiPoint", "GeometryCollection") else [g]
+    if not parts or any(p.geom_type != "Point" for p in parts):
+        raise MissionError(f"{where}: is a {g.geom_type}; {section} need Point or MultiPoint "
+                           "features")
+    return [(float(p.y), float(p.x)) for p in parts]
+
+
+def _file_value(value: Any, spec: _Field) -> Any:
+    """A property value for a schema field, None where the file leaves it empty.
+
+    Files type their columns loosely: KML and CSV values are text, Shapefile and GeoPackage
+    numbers may be reals.  Text that reads as a number counts as one, and a whole real as
+    a whole number; anything else is validated as the YAML would be.
+    """
+    if value is None or (isinstance(value, str) and not value.strip()):
+        return None
+    if spec.kind in ("number", "int") and isinstance(value, str):
+        try:
+            value = float(value.strip())
+        except ValueError:
+            return value
+    if spec.kind == "int" and isinstance(value, float) and value.is_integer():
+        return int(value)
+    return value
+
+
+def _file_items(check: _Checker, ref: dict, where: str, base: Path, section: str,
+                schema: Mapping[str, _Field]) -> list[_Item]:
+    """Vehicle or task records from the Point features of a file reference.
+
+    The schema's other fields (a vehicle's speed_mps, sysid, firmware...) come from the
+    properties of the same names (any case; a Shapefile's 10-character cuts too), else from
+    the reference itself (``vehicles: {file: launch.kml, firmware: px4}``), else their
+    defaults; validated as the YAML fields are.
+    """
+    extra = {k: v for k, v in schema.items() if k not in ("name", "lat", "lon")}
+    layers, prop = _open_ref(check, ref, where, base, list(extra))
+    defaults = {k: check.value(ref[k], spec, f"{where}.{k}" if where else k)
+                for k, spec in extra.items() if k in ref}
+    items: list[_Item] = []
+    for layer in layers:
+        name_field = _name_field(layer, prop)
+        columns = {k: c for k in extra if (c := layer.field(k)) is not None}
+        _warn_near_misses(layer, extra, set(columns.values()) | {name_field})
+        for feature in layer.features:
+            name = _feature_name(layer, feature, name_field, required=prop is not None)
+            points = _feature_points(layer, feature, name, section)
+            values = dict(defaults)
+            for key, column in columns.items():
+                value = _file_value(feature.properties.get(column), extra[key])
+                if value is not None:
+                    values[key] = value
+            for j, (lat, lon) in enumerate(points):
+                part = name if len(points) == 1 else f"{name}-{j + 1}"
+                source = layer.where(feature, part)
+                fcheck = _Checker(source)
+                name_at = name_field or "name"
+                fcheck.value(part, schema["name"], name_at)
+                record = fcheck.record({**values, "name": part, "lat": lat, "lon": lon},
+                                       schema, "", sep=": ")
+                items.append(_Item(record, fcheck, name_at, source, source))
+    return items
+
+
+def _warn_near_misses(layer: GisLayer, known: Mapping[str, _Field], used: set) -> None:
+    """Warn about properties that look like a misspelt field (``speed_mph``): ignored."""
+    if not known:
+        return
+    for f in layer.fields:
+        if f in used or f.casefold() in _KML_FIELDS:
+            continue
+        close = difflib.get_close_matches(f.casefold(), list(known), n=1, cutoff=0.8)
+        if close:
+            warn(f"{layer.path}: layer '{layer.name}': property '{f}' is not a vehicle field "
+                 f"(did you mean '{close[0]}'?); it is ignored")
+
+
+def _file_zones(check: _Checker, ref: dict, where: str, base: Path) -> list[NoFlyZone]:
+    """No-fly zones from the Polygon / MultiPolygon features of a file reference (a
+    MultiPolygon gives one zone per part, ``<name>-1``, ...)."""
+    import shapely
+
+    layers, prop = _open_ref(check, ref, where, base)
+    out: list[NoFlyZone] = []
+    for layer in layers:
+        name_field = _name_field(layer, prop)
+        for feature in layer.features:
+            name = _feature_name(layer, feature, name_field, required=prop is not None)
+            at = layer.where(feature, name)
+            g = feature.geometry
+            if g is None or g.is_empty:
+                raise MissionError(f"{at}: has no geometry; a no-fly zone needs a Polygon")
+            parts = list(shapely.get_parts(g)) if g.geom_type in (
+                "MultiPolygon", "GeometryCollection") else [g]
+            if not parts or any(p.geom_type != "Polygon" for p in parts):
+                hint = " (save a closed outline as a polygon)" if "Line" in g.geom_type else ""
+                raise MissionError(f"{at}: is a {g.geom_type}, not a Polygon; a no-fly zone "
+                                   f"needs a Polygon or MultiPolygon{hint}")
+            for j, poly in enumerate(parts):
+                loc = at if len(parts) == 1 else f"{at}: part {j + 1}"
+                outer = tuple((float(y), float(x)) for x, y in poly.exterior.coords[:-1])
+                holes = tuple(tuple((float(y), float(x)) for x, y in ring.coords[:-1])
+                              for ring in poly.interiors)
+                _zone_layout(_Checker(loc), outer, holes, "", rings_checked=False)
+                out.append(NoFlyZone(name if len(parts) == 1 else f"{name}-{j + 1}", outer,
+                                     holes, source=loc))
+    return out
 
 
 # -- placing the mission on the terrain ------------------------------------------------------
@@ -633,9 +936,11 @@ def locate_points(mission: Mission, terrain: Terrain, space: ConfigSpace | None 
         Naming the field and the point: outside the DEM (saying what the DEM covers), on or
         next to nodata, in a no-fly zone, above the ceiling.
     """
-    fields = [f"vehicles[{i}]" for i in range(len(mission.vehicles))]
-    fields += [f"tasks[{i}]" for i in range(len(mission.tasks))]
     points = [*mission.vehicles, *mission.tasks]
+    fields = [v.source or f"{mission.path}: vehicles[{i}] ({v.name})"
+              for i, v in enumerate(mission.vehicles)]
+    fields += [t.source or f"{mission.path}: tasks[{i}] ({t.name})"
+               for i, t in enumerate(mission.tasks)]
     lat = np.array([p.lat_deg for p in points])
     lon = np.array([p.lon_deg for p in points])
     x, y = terrain.to_xy(lat, lon)
@@ -648,8 +953,7 @@ def locate_points(mission: Mission, terrain: Terrain, space: ConfigSpace | None 
     def fail(k: int, problem: str, count: int) -> MissionError:
         p = points[k]
         more = f" ({count - 1} more points too)" if count > 1 else ""
-        return MissionError(f"{mission.path}: {fields[k]} ({p.name}): ({p.lat_deg:.6f}, "
-                            f"{p.lon_deg:.6f}) {problem}{more}")
+        return MissionError(f"{fields[k]}: ({p.lat_deg:.6f}, {p.lon_deg:.6f}) {problem}{more}")
 
     for bad, problem in (
         (~inside, f"is outside the DEM {terrain.path}, which covers {terrain.describe_extent()}"),
@@ -669,16 +973,17 @@ def locate_points(mission: Mission, terrain: Terrain, space: ConfigSpace | None 
     return np.column_stack([x, y]), mission.names
 
 
-def no_fly_xy(mission: Mission, terrain: Terrain) -> list[tuple[str, np.ndarray]]:
-    """The no-fly polygons in the terrain's metric CRS, as ``build_space`` takes them.
+def no_fly_xy(mission: Mission, terrain: Terrain) -> list[tuple[str, PolygonXY]]:
+    """The no-fly zones in the terrain's metric CRS, holes included, as ``build_space``,
+    the stitcher and the checks take them.
 
     Returns
     -------
-    list of (name, ndarray (V, 2) of x, y metres)
+    list of (name, PolygonXY of x, y metres)
     """
-    out = []
-    for zone in mission.no_fly:
-        lat, lon = np.array(zone.polygon).T
-        x, y = terrain.to_xy(lat, lon)
-        out.append((zone.name, np.column_stack([x, y])))
-    return out
+    def xy(ring: Sequence[tuple[float, float]]) -> np.ndarray:
+        lat, lon = np.array(ring, dtype=np.float64).T
+        return np.column_stack(terrain.to_xy(lat, lon))
+
+    return [(zone.name, PolygonXY(xy(zone.polygon), tuple(xy(h) for h in zone.holes)))
+            for zone in mission.no_fly]

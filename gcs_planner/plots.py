@@ -15,6 +15,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .polygons import PolygonXY, ZoneShape
+
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
@@ -33,7 +35,7 @@ def use_file_backend() -> None:
 
 
 def draw_routes(ax: Axes, terrain: Terrain, routes: Sequence[Any], mission: Mission | None = None,
-                *, no_fly_xy: Sequence[tuple[str, np.ndarray]] | None = None,
+                *, no_fly_xy: Sequence[tuple[str, ZoneShape]] | None = None,
                 closed_mask: np.ndarray | None = None,
                 label_tasks: bool = True, legend: bool = True, title: str | None = None) -> None:
     """Draw routes over a hillshade of ``terrain`` on ``ax``.
@@ -49,8 +51,8 @@ def draw_routes(ax: Axes, terrain: Terrain, routes: Sequence[Any], mission: Miss
         a bare polyline (e.g. a baseline's grid path), whose vertices are not labelled.
     mission : Mission, optional
         Its no-fly zones are drawn (hatched red) unless ``no_fly_xy`` is given.
-    no_fly_xy : sequence of (name, ndarray (V, 2)), optional
-        No-fly polygons in metres.
+    no_fly_xy : sequence of (name, PolygonXY or ndarray (V, 2)), optional
+        No-fly polygons in metres (holes are left clear).
     closed_mask : ndarray of bool (rows, cols), optional
         Cells closed for another reason (``ConfigSpace.above_ceiling``), outlined in black.
     label_tasks : bool
@@ -60,7 +62,8 @@ def draw_routes(ax: Axes, terrain: Terrain, routes: Sequence[Any], mission: Miss
     """
     import matplotlib
     from matplotlib.colors import LightSource
-    from matplotlib.patches import Polygon
+    from matplotlib.patches import PathPatch
+    from matplotlib.path import Path as MplPath
 
     xmin, ymin, xmax, ymax = terrain.bounds
     elev = np.asarray(terrain.elevation_m, dtype=float)
@@ -90,10 +93,21 @@ def draw_routes(ax: Axes, terrain: Terrain, routes: Sequence[Any], mission: Miss
         from .mission import no_fly_xy as zones_of
 
         no_fly_xy = zones_of(mission, terrain)
-    for name, poly in no_fly_xy or ():
-        px, py = km(poly[:, 0], poly[:, 1])
-        ax.add_patch(Polygon(np.column_stack([px, py]), closed=True, facecolor="red",
-                             alpha=0.25, edgecolor="darkred", hatch="//", lw=1.2))
+    for name, shape in no_fly_xy or ():
+        zone = PolygonXY.of(shape)
+        rings = []
+        for k, ring in enumerate(zone.rings):
+            px, py = km(ring[:, 0], ring[:, 1])
+            # Exterior counter-clockwise, holes clockwise: a hole stays clear under either
+            # fill rule.
+            ccw = np.dot(px, np.roll(py, -1)) - np.dot(np.roll(px, -1), py) > 0
+            step = 1 if ccw == (k == 0) else -1
+            ring_km = np.column_stack([px, py])[::step]
+            rings.append(MplPath(np.vstack([ring_km, ring_km[:1]]), closed=True))
+        outline = MplPath.make_compound_path(*rings)
+        ax.add_patch(PathPatch(outline, facecolor="red", alpha=0.25, edgecolor="darkred",
+                               hatch="//", lw=1.2))
+        px, py = km(zone.exterior[:, 0], zone.exterior[:, 1])
         ax.annotate(name, (px.mean(), py.mean()), color="darkred", fontsize=7, ha="center",
                     va="center", weight="bold")
 

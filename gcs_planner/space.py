@@ -36,6 +36,7 @@ import numpy as np
 import scipy.sparse
 
 from .errors import MissionError
+from .polygons import PolygonXY, ZoneShape
 
 if TYPE_CHECKING:
     from .terrain import Terrain
@@ -258,16 +259,17 @@ class ConfigSpace:
 
 
 def rasterize_zones(terrain: Terrain,
-                    no_fly: Sequence[tuple[str, np.ndarray]]) -> np.ndarray:
+                    no_fly: Sequence[tuple[str, ZoneShape]]) -> np.ndarray:
     """Index of the first no-fly zone touching each cell (-1 where none does).
 
     Uses :func:`rasterio.features.rasterize` with ``all_touched=True`` so that any cell a
-    polygon reaches, however little, counts as covered.
+    polygon reaches, however little, counts as covered.  A hole is not covered, except the
+    cells its edge touches (a hole smaller than a cell frees none).
 
     Raises
     ------
     MissionError
-        A zone with fewer than 3 vertices or non-finite coordinates.
+        A ring with fewer than 3 vertices or non-finite coordinates.
     """
     import rasterio.features
 
@@ -275,12 +277,13 @@ def rasterize_zones(terrain: Terrain,
     if not no_fly:
         return index
     shapes = []
-    for k, (name, vertices) in enumerate(no_fly):
-        ring = np.asarray(vertices, dtype=float)
-        if ring.ndim != 2 or ring.shape[1] != 2 or len(ring) < 3 or not np.isfinite(ring).all():
-            raise MissionError(f"no-fly zone '{name}': needs at least 3 finite (x, y) vertices")
-        closed = np.vstack([ring, ring[:1]])
-        shapes.append(({"type": "Polygon", "coordinates": [closed.tolist()]}, k))
+    for k, (name, shape) in enumerate(no_fly):
+        zone = PolygonXY.of(shape)
+        for ring in zone.rings:
+            if ring.ndim != 2 or ring.shape[1] != 2 or len(ring) < 3 or not np.isfinite(ring).all():
+                raise MissionError(f"no-fly zone '{name}': needs at least 3 finite (x, y) "
+                                   "vertices in each ring")
+        shapes.append((zone.geojson(), k))
     # Painted last-to-first so that where zones overlap the first one named wins.
     return rasterio.features.rasterize(
         shapes[::-1], out_shape=terrain.shape, transform=terrain.transform, fill=-1,
@@ -298,8 +301,8 @@ def build_space(terrain: Terrain, *, safety_height_m: float,
         The planning grid (already at the planning resolution).
     safety_height_m : float
         Flight altitude above ground, ``H_safety``.
-    no_fly : sequence of (name, ndarray (V, 2))
-        No-fly polygons as x, y metre vertices in the terrain's CRS.
+    no_fly : sequence of (name, PolygonXY or ndarray (V, 2))
+        No-fly polygons (holes are flyable) in x, y metres of the terrain's CRS.
     ceiling_amsl_m : float, optional
         Cells whose highest ground (``terrain.peak_m``) plus ``H_safety`` exceeds it are
         blocked.

@@ -58,6 +58,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .errors import PlanningError
+from .polygons import PolygonXY, ZoneShape
 
 if TYPE_CHECKING:
     from .mission import Mission, Vehicle
@@ -164,8 +165,8 @@ class FlightEnvelope:
         Highest allowed height above ground.
     tolerance_m : float
         Allowed shortfall under ``space.safety_height_m``.
-    no_fly_xy : sequence of ndarray (V, 2)
-        No-fly polygons in metres, for the exact segment-polygon test.
+    no_fly_xy : sequence of PolygonXY or ndarray (V, 2)
+        No-fly polygons (with their holes) in metres, for the exact segment-polygon test.
     raise_agl_m : float, optional
         Highest height above ground a waypoint may be raised to; default halfway between
         ``H_safety`` and ``max_agl_m``.
@@ -180,7 +181,7 @@ class FlightEnvelope:
 
     def __init__(self, space: ConfigSpace, *, terrain: Terrain | None = None,
                  max_agl_m: float = 120.0, tolerance_m: float = CLEARANCE_TOLERANCE_M,
-                 no_fly_xy: Sequence[np.ndarray] = (), raise_agl_m: float | None = None,
+                 no_fly_xy: Sequence[ZoneShape] = (), raise_agl_m: float | None = None,
                  follow_terrain: bool = False, layer_m: float = 0.0) -> None:
         self.space = space
         self.follow_terrain = bool(follow_terrain)
@@ -198,8 +199,7 @@ class FlightEnvelope:
         if raise_agl_m is None:
             raise_agl_m = 0.5 * (self.safety_height_m + self.max_agl_m)
         self.raise_agl_m = min(float(raise_agl_m), self.max_agl_m)
-        self.no_fly_xy = [np.asarray(p, dtype=np.float64) for p in no_fly_xy]
-        self._zone_boxes = [(p.min(axis=0), p.max(axis=0)) for p in self.no_fly_xy]
+        self.no_fly_xy = [PolygonXY.of(p) for p in no_fly_xy]
         # Cutting lines: half-cell lines of the height grid, cell edges of the blocked grid.
         t = self.terrain
         self._lines = [(float(t.transform.c), float(t.transform.f), t.cell_m / 2)]
@@ -276,7 +276,8 @@ class FlightEnvelope:
         nodata = np.isnan(gb).any(axis=1) | np.isnan(gm).any(axis=1)
         forbidden = nodata | self._blocked(a, d, tm, t)
         box_lo, box_hi = np.minimum(a, b), np.maximum(a, b)
-        for poly, (pmin, pmax) in zip(self.no_fly_xy, self._zone_boxes):
+        for poly in self.no_fly_xy:
+            pmin, pmax = poly.bounds
             # The blocked cells already cover each zone; the exact test is for the legs
             # that come near one (a corner touched between cell centres).
             near = np.flatnonzero(((box_lo <= pmax) & (box_hi >= pmin)).all(axis=1)
@@ -354,15 +355,16 @@ class FlightEnvelope:
         return ok, zb
 
 
-def segments_cross_polygon(a: np.ndarray, b: np.ndarray, polygon: np.ndarray) -> np.ndarray:
+def segments_cross_polygon(a: np.ndarray, b: np.ndarray, polygon: ZoneShape) -> np.ndarray:
     """Whether each segment a->b touches a polygon (crosses an edge or lies inside).
 
     Parameters
     ----------
     a, b : ndarray (n, 2)
         Segment ends.
-    polygon : ndarray (V, 2)
-        Vertices (open or closed ring).
+    polygon : PolygonXY or ndarray (V, 2)
+        The polygon with its holes, or the vertices of one without (open or closed ring).
+        A segment wholly inside a hole does not touch it.
 
     Returns
     -------
@@ -371,12 +373,13 @@ def segments_cross_polygon(a: np.ndarray, b: np.ndarray, polygon: np.ndarray) ->
     Notes
     -----
     Edge crossing by the orientation test (O'Rourke, *Computational Geometry in C*, 1.5),
-    touching included; a segment wholly inside is found by an even-odd test of its start.
+    touching included, against the edges of every ring; a segment that meets no edge is
+    wholly inside or outside, as its start is (:meth:`PolygonXY.contains`).
     """
     a = np.atleast_2d(np.asarray(a, dtype=np.float64))
     b = np.atleast_2d(np.asarray(b, dtype=np.float64))
-    p = np.asarray(polygon, dtype=np.float64)
-    q = np.roll(p, -1, axis=0)
+    zone = PolygonXY.of(polygon)
+    p, q = zone.edges
 
     def orient(o: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
         return (u[..., 0] - o[..., 0]) * (v[..., 1] - o[..., 1]) - \
@@ -392,13 +395,7 @@ def segments_cross_polygon(a: np.ndarray, b: np.ndarray, polygon: np.ndarray) ->
     lo_e, hi_e = np.minimum(P, Q), np.maximum(P, Q)
     boxes = ((lo_s <= hi_e) & (lo_e <= hi_s)).all(axis=-1)
     crossing = (cross & boxes).any(axis=1)
-    # Even-odd ray cast of each segment's start.
-    x, y = a[:, 0:1], a[:, 1:2]
-    straddle = (P[..., 1] > y) != (Q[..., 1] > y)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        xint = P[..., 0] + (y - P[..., 1]) * (Q[..., 0] - P[..., 0]) / (Q[..., 1] - P[..., 1])
-    inside = (straddle & (x < xint)).sum(axis=1) % 2 == 1
-    return crossing | inside
+    return crossing | zone.contains(a[:, 0], a[:, 1])
 
 
 # -- stitching ---------------------------------------------------------------------------
@@ -547,7 +544,7 @@ def stitch_routes(oracle: DistanceOracle, space: ConfigSpace, solution: Solution
     """
     from .mission import no_fly_xy
 
-    zones = [poly for _, poly in no_fly_xy(mission, space.terrain)]
+    zones = [zone for _, zone in no_fly_xy(mission, space.terrain)]
     envelopes: dict[float, FlightEnvelope] = {}
 
     def envelope(layer_m: float) -> FlightEnvelope:

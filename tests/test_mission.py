@@ -437,7 +437,8 @@ def test_point_in_no_fly_zone_or_above_ceiling(tmp_path, terrain) -> None:
 def test_no_fly_xy_is_metric(demo, terrain) -> None:
     zones = no_fly_xy(demo, terrain)
     assert [name for name, _ in zones] == ["quarry", "campground"]
-    for (name, xy), zone in zip(zones, demo.no_fly):
-        assert xy.shape == (len(zone.polygon), 2)
+    for (name, shape), zone in zip(zones, demo.no_fly):
+        xy = shape.exterior
+        assert xy.shape == (len(zone.polygon), 2) and shape.holes == ()
         lat, lon = terrain.to_latlon(xy[:, 0], xy[:, 1])
         np.testing.assert_allclose(np.column_stack([lat, lon]), zone.polygon, atol=1e-9)

@@ -13,6 +13,7 @@ import pytest
 from matplotlib.path import Path as MplPath
 
 from gcs_planner.errors import PlanningError
+from gcs_planner.mission import NoFlyZone
 from gcs_planner.oracle import compute_oracle
 from gcs_planner.space import build_space
 from gcs_planner.stitch import (CLEARANCE_TOLERANCE_M, FlightEnvelope, segments_cross_polygon,
@@ -71,7 +72,7 @@ def setup(elev, points_rc, *, no_fly=(), ceiling=None, max_agl=120.0, K=1, route
     zones = []
     for name, poly in zones_xy:
         lat, lon = terrain.to_latlon(poly[:, 0], poly[:, 1])
-        zones.append(SimpleNamespace(name=name, polygon=tuple(zip(lat, lon))))
+        zones.append(NoFlyZone(name, tuple(zip(lat, lon))))
     mission = SimpleNamespace(vehicles=tuple(SimpleNamespace(name=f"uav{k}") for k in range(K)),
                               tasks=tuple(SimpleNamespace(name=n) for n in names[K:]),
                               max_agl_m=max_agl, no_fly=tuple(zones))

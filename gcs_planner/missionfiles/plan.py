@@ -49,6 +49,7 @@ from ..items import (
     check_items,
     item_problem,
 )
+from ..polygons import hole_free_pieces
 from .record import (
     FenceCircle,
     FencePolygon,
@@ -82,8 +83,10 @@ def _alt_mode(frame: int) -> int:
     return _ALT_MODE_ABSOLUTE
 
 
-def _polygon_latlon(zone: Any) -> list[list[float]]:
-    """(lat, lon) vertices of a no-fly zone (``mission.NoFlyZone`` or a vertex sequence)."""
+def _fence_polygons(zone: Any) -> list[list[list[float]]]:
+    """The exclusion polygons of a no-fly zone (``mission.NoFlyZone`` or a (lat, lon) vertex
+    sequence), as (lat, lon) vertex lists: the zone itself, or, when it has holes, the
+    hole-free pieces that cover exactly it (a fence polygon has no holes)."""
     vertices = [[float(lat), float(lon)] for lat, lon in getattr(zone, "polygon", zone)]
     if len(vertices) > 1 and vertices[0] == vertices[-1]:
         vertices.pop()  # QGC polygons are implicitly closed
@@ -91,7 +94,10 @@ def _polygon_latlon(zone: Any) -> list[list[float]]:
         name = getattr(zone, "name", "?")
         raise MissionFileError(f"no-fly zone {name!r} has {len(vertices)} vertices; a "
                                "polygon needs at least 3")
-    return vertices
+    holes = getattr(zone, "holes", ())
+    if not holes:
+        return [vertices]
+    return [piece.tolist() for piece in hole_free_pieces(vertices, holes)]
 
 
 def _item_json(it: MissionItem) -> dict[str, Any]:
@@ -139,8 +145,8 @@ def plan_dict(
         "fileType": "Plan",
         "geoFence": {
             "circles": [],
-            "polygons": [{"inclusion": False, "polygon": _polygon_latlon(z), "version": 1}
-                         for z in no_fly],
+            "polygons": [{"inclusion": False, "polygon": piece, "version": 1}
+                         for z in no_fly for piece in _fence_polygons(z)],
             "version": 2,
         },
         "groundStation": "gcs-planner",
@@ -180,7 +186,9 @@ def write_plan(
         home becomes ``plannedHomePosition``, the others the mission's SimpleItems.
     no_fly : sequence
         No-fly zones written as exclusion polygons (``inclusion: false``): objects with a
-        ``polygon`` of (lat, lon) vertices (``mission.NoFlyZone``) or such sequences.
+        ``polygon`` of (lat, lon) vertices and optional ``holes`` (``mission.NoFlyZone``),
+        or such vertex sequences.  A zone with holes becomes the hole-free polygons that
+        cover it (:func:`gcs_planner.polygons.hole_free_pieces`): the holes stay flyable.
     firmware : {"ardupilot", "px4"}
         ``firmwareType`` 3 (ArduPilot) or 12 (PX4); PX4 refuses terrain-frame items.
     vehicle_type : int
