@@ -45,6 +45,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         "ceiling, no-fly zones, tasks, vehicle limits, separation minima")
     parser.add_argument("--vehicle", help="the mission's vehicle flying a single file "
                         "(default: the file name without its suffix)")
+    parser.add_argument("--vehicle-type", choices=("copter", "plane", "vtol"),
+                        help="the flight model (ArduCopter, ArduPlane, QuadPlane semantics); "
+                             "default: the file's vehicle type (a .plan's vehicleType), else "
+                             "copter")
     parser.add_argument("--min-clearance", type=float, metavar="M",
                         help="minimum terrain clearance (default: the mission's "
                              "safety_height_m minus --tolerance)")
@@ -92,7 +96,7 @@ def run(args: argparse.Namespace) -> int:
             raise MissionError("--vehicle names the vehicle of a single mission file; "
                                f"{len(files)} were given")
         files = [(args.vehicle, files[0][1])]
-    missions = _read_missions(files, mission, delays)
+    missions = _read_missions(files, mission, delays, args.vehicle_type)
     terrain = _flown_area(dem, missions, mission)
     report = run_checks(missions, terrain, mission, min_clearance_m=args.min_clearance,
                         tolerance_m=args.tolerance, task_radius_m=args.task_radius,
@@ -172,11 +176,11 @@ def _read_plan_json(out_dir: Path) -> tuple[list[tuple[str, Path]], Path | list[
 
 
 def _read_missions(files: list[tuple[str, Path]], mission: Mission | None,
-                   delays: dict[str, float]) -> list[VehicleMission]:
+                   delays: dict[str, float], model: str | None = None) -> list[VehicleMission]:
     from dataclasses import replace
 
     from .missionfiles import read_mission_file
-    from .separation import VehicleMission
+    from .separation import VehicleMission, flight_model_of
 
     known = {v.name: v for v in mission.vehicles} if mission is not None else {}
     missions = []
@@ -190,7 +194,8 @@ def _read_missions(files: list[tuple[str, Path]], mission: Mission | None,
         # A .plan's own geofence is checked with (not instead of) the mission's zones.
         read = read_mission_file(path)
         missions.append(VehicleMission(name, read.items, vehicle=vehicle, source=path,
-                                       fence=read.fence, warnings=read.warnings))
+                                       fence=read.fence, warnings=read.warnings,
+                                       model=model or flight_model_of(read.vehicle_type)))
     return missions
 
 

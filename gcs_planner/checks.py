@@ -55,7 +55,6 @@ from .separation import (
     CLIMB,
     CRUISE,
     DESCENT,
-    FLOWN_COMMANDS,
     GOTO_COMMANDS,
     HOLD,
     FlownPath,
@@ -63,7 +62,6 @@ from .separation import (
     deconflict,
     find_conflicts,
     fly_mission,
-    has_position,
     resolve_vehicle,
 )
 
@@ -77,7 +75,11 @@ __all__ = ["CHECKS", "CheckReport", "Finding", "VehicleMission", "deconflict", "
 CHECKS: tuple[str, ...] = ("sanity", "home", "clearance", "low_agl", "ceiling", "max_agl",
                            "no_fly", "geofence", "coverage", "tasks", "endurance",
                            "separation")
+#: How each flight model is described in the report.
+_MODEL_NAMES = {"copter": "ArduCopter semantics", "plane": "ArduPlane semantics",
+                "vtol": "ArduPlane QuadPlane semantics"}
 LOW_AGL_WARN_M = 5.0          # a waypoint this close to the ground earns a warning
+GROUND_STRIKE_TOLERANCE_M = 0.5  # a sloped climb or descent this far below the DEM hits it
 HOME_ALT_TOLERANCE_M = 10.0   # item 0 altitude vs the DEM under it
 ZERO_VOID_SURROUND_M = 30.0   # a run of exact zeros whose rim has this median height is a void
 DEFAULT_MAX_AGL_M = 120.0     # the mission schema's default (and the usual legal limit)
@@ -285,7 +287,7 @@ def run_checks(missions: Sequence[VehicleMission], terrain: Terrain,
         if not _sanity(ctx, vm, vehicle):
             continue
         _require_coverage(terrain, off, vm)
-        path = fly_mission(vm, terrain, vehicle)
+        path = fly_mission(vm, terrain, vehicle, model=vm.model or "copter")
         report.paths[vm.name] = path
         flown.append((vm, vehicle, path))
         _home(ctx, vm, path)
@@ -312,7 +314,7 @@ def _sanity(ctx: _Context, vm: VehicleMission, vehicle: Vehicle) -> bool:
     for warning in vm.warnings:
         ctx.add("sanity", "warn", name, warning)
     problem = home_problem(vm.items)
-    if problem is None and not has_position(vm.items[0]):
+    if problem is None and not vm.items[0].has_position:
         problem = "home item (seq 0) has no position (lat/lon 0, 0)"
     if problem is not None:
         ctx.add("sanity", "fail", name, f"{problem}; the checker cannot fly this mission",
@@ -324,19 +326,22 @@ def _sanity(ctx: _Context, vm: VehicleMission, vehicle: Vehicle) -> bool:
             issue = f"item {i} has seq {it.seq}; items must be numbered 0..n-1 in order"
         elif (p := item_problem(it)) is not None:
             issue = f"item {i} {p[0]}: {p[1]}"
-        elif it.command not in FLOWN_COMMANDS and it.command != mi.Command.DO_JUMP:
-            issue = f"item {i}: command {it.command} is not flown by the checker"
+        elif i > 0 and mi.family(it.command) is None:
+            ctx.add("sanity", "warn", name, f"item {i}: unknown command {it.command}: passed "
+                    "through as no motion; check what the autopilot does with it", item=i)
         elif i > 0 and it.command in GOTO_COMMANDS and it.frame not in ALTITUDE_FRAMES:
             issue = (f"item {i}: {describe_command(it.command)} in frame {it.frame} has no "
                      "altitude reference; use frame 0, 3 or 10")
         elif i > 0 and it.command in GOTO_COMMANDS and not math.isfinite(it.alt_m):
             issue = f"item {i}: {describe_command(it.command)} has no altitude (NaN)"
-        elif i > 0 and it.command in GOTO_COMMANDS and not has_position(it):
-            issue = f"item {i}: {describe_command(it.command)} at lat/lon 0, 0 (no position)"
+        elif i > 0 and it.command in GOTO_COMMANDS and not it.has_position:
+            ctx.add("sanity", "warn", name, f"item {i}: {describe_command(it.command)} has no "
+                    "position (lat/lon 0, 0 or none): ArduPilot flies it where the vehicle "
+                    "is, and so does the checker", item=i)
         if issue is not None:
             bad += 1
             ctx.add("sanity", "fail", name, issue, item=i,
-                    latlon=(it.lat_deg, it.lon_deg) if has_position(it) else None)
+                    latlon=(it.lat_deg, it.lon_deg) if it.has_position else None)
     capacity = getattr(vehicle, "capacity", None)
     if capacity is not None and len(vm.items) > capacity:
         bad += 1
@@ -344,7 +349,8 @@ def _sanity(ctx: _Context, vm: VehicleMission, vehicle: Vehicle) -> bool:
                 f"of {capacity}; split the route or simplify it", value=len(vm.items),
                 limit=capacity, unit="items")
     if not bad:
-        ctx.add("sanity", "pass", name, f"{len(vm.items)} items, home at seq 0, all supported"
+        ctx.add("sanity", "pass", name, f"{len(vm.items)} items, home at seq 0, flown as a "
+                f"{vm.model or 'copter'} ({_MODEL_NAMES[vm.model or 'copter']})"
                 + (f", within capacity {capacity}" if capacity is not None else ""),
                 value=len(vm.items), limit=capacity, unit="items",
                 latlon=(vm.items[0].lat_deg, vm.items[0].lon_deg))
@@ -364,7 +370,7 @@ def _off_footprint(terrain: Terrain) -> np.ndarray:
 def _require_coverage(terrain: Terrain, off: np.ndarray, vm: VehicleMission) -> None:
     """Bad input (exit 2) when a waypoint lies off the DEM or outside its data footprint."""
     pts = [it for it in vm.items if it.command in GOTO_COMMANDS | {mi.Command.NAV_LAND}
-           and has_position(it)]
+           and it.has_position]
     lat = np.array([it.lat_deg for it in pts])
     lon = np.array([it.lon_deg for it in pts])
     x, y = terrain.to_xy(lat, lon)
@@ -435,8 +441,22 @@ def _home(ctx: _Context, vm: VehicleMission, path: FlownPath) -> None:
 
 
 def _clearance(ctx: _Context, path: FlownPath, floor_m: float) -> None:
-    """Terrain clearance along every leg (paper Sec. III: z = h + H_safety)."""
+    """Terrain clearance along every leg (paper Sec. III: z = h + H_safety).
+
+    Take-off climbs and landing descents are held to no floor, but one that moves over the
+    ground (a plane's climb-out and approach) must not meet it.
+    """
     agl = path.agl_m
+    sloped = np.isin(path.seg_kind[path.seg], (CLIMB, DESCENT)) & path.airborne
+    sloped &= np.isin(path.seg, np.flatnonzero(_horizontal_m(path) > 0))
+    low, at = _per_segment(path, agl, sloped, "min")
+    for g in np.flatnonzero(low < -GROUND_STRIKE_TOLERANCE_M):
+        k = at[g]
+        ctx.add("clearance", "fail", path.name,
+                f"{_leg(path, g)} meets the terrain ({low[g]:.1f} m above it): the climb-out or "
+                "approach flies into the ground; move the item or climb first",
+                item=int(path.seg_item[g]), xy=(path.x_m[k], path.y_m[k]), value=low[g],
+                limit=0.0)
     worst, idx = _per_segment(path, agl, _cruise_mask(path), "min")
     bad = np.flatnonzero(worst < floor_m)
     for g in bad:
@@ -453,6 +473,12 @@ def _clearance(ctx: _Context, path: FlownPath, floor_m: float) -> None:
                 f"lowest clearance {worst[g]:.1f} m on {_leg(path, g)} (minimum {floor_m:.1f} m)",
                 item=int(path.seg_item[g]), xy=(path.x_m[k], path.y_m[k]), value=worst[g],
                 limit=floor_m)
+
+
+def _horizontal_m(path: FlownPath) -> np.ndarray:
+    """Horizontal distance between the ends of each segment."""
+    a, b = _legs(path)
+    return np.hypot(*(b - a).T)
 
 
 def _low_agl(ctx: _Context, path: FlownPath) -> None:

@@ -398,8 +398,10 @@ def test_sanity_sequence_command_and_capacity():
     report = run_checks([VehicleMission("uav1", items, vehicle=v)], t, mission_of())
     msgs = [f.message for f in report.failed("sanity")]
     assert any("item 3 has seq 7" in m for m in msgs)
-    assert any("item 2" in m and "31000" in m for m in msgs)
     assert any("capacity of 4" in m for m in msgs)
+    # An unknown command is a warning naming it, flown as no motion.
+    warned = [f.message for f in report.findings if f.status == "warn" and f.check == "sanity"]
+    assert any("item 2: unknown command 31000" in m for m in warned)
 
 
 def test_missing_home_fails_sanity_without_flying():
