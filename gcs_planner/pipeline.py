@@ -14,6 +14,7 @@ Written into ``--out``::
     plan.json             what was planned from what (read by ``gcs-planner check out/``)
     checks.txt/.json      the pre-flight check report
     routes.geojson        routes and tasks for any GIS viewer
+    routes.kml            the same for Google Earth: a folder per vehicle, 3D routes, no-fly zones
     routes.png            bird's-eye map over a hillshade of the DEM
 """
 
@@ -42,7 +43,7 @@ if TYPE_CHECKING:
     from .terrain import Terrain
 
 HELP = ("plan terrain-safe missions for every vehicle of a mission file and write "
-        ".waypoints/.plan files, plan.json, routes.geojson and routes.png")
+        ".waypoints/.plan files, plan.json, routes.geojson, routes.kml and routes.png")
 
 PLAN_FORMAT = "gcs-planner-plan"
 PLAN_VERSION = 1
@@ -351,7 +352,7 @@ def _check_out_dir(out: Path, mission: Mission) -> None:
 def write_plan_dir(result: PlanResult, out: Path, summary: dict[str, Any]) -> None:
     """Write every output file into ``out`` atomically (a temporary sibling, then a rename)."""
     from .atomic import atomic_directory
-    from .missionfiles import write_plan, write_routes_geojson, write_waypoints
+    from .missionfiles import write_plan, write_routes_geojson, write_routes_kml, write_waypoints
     from .plots import save_routes_png
 
     m = result.mission
@@ -365,6 +366,7 @@ def write_plan_dir(result: PlanResult, out: Path, summary: dict[str, Any]) -> No
         (tmp / "checks.txt").write_text(result.report.to_text(), encoding="utf-8")
         (tmp / "checks.json").write_text(result.report.to_json(), encoding="utf-8")
         write_routes_geojson(tmp / "routes.geojson", result.routes)
+        write_routes_kml(tmp / "routes.kml", result.routes, m.no_fly, name=m.name)
         save_routes_png(tmp / "routes.png", result.space.terrain, result.routes, m,
                         closed_mask=result.space.above_ceiling,
                         title=f"{m.name}: J = {summary['J'] / 1000:.2f} km "

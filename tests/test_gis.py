@@ -391,3 +391,67 @@ def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, case) -> Non
     assert rc == 2 and expected in err, err
     assert err.count("\n") == 1 and "Traceback" not in err
     assert not out.exists()
+
+
+# -- end to end: a plan from files is the plan from the same mission in YAML -----------------
+
+HOLE_MISSION = {
+    "name": "hole", "dem": str(DEM), "safety_height_m": 40, "ceiling_amsl_m": 950,
+    "vehicles": [{"name": "uav1", "lat": 36.600, "lon": -84.322, "speed_mps": 15, "sysid": 3}],
+    "tasks": [{"name": "t03", "lat": 36.63011, "lon": -84.30507},
+              {"name": "t07", "lat": 36.61729, "lon": -84.31654},
+              {"name": "t17", "lat": 36.56981, "lon": -84.31118}],
+    "no_fly": [{"name": "reserve",
+                "polygon": [[36.53, -84.36], [36.66, -84.36], [36.66, -84.26], [36.53, -84.26]],
+                "holes": [[[36.55, -84.34], [36.64, -84.34], [36.64, -84.28], [36.55, -84.28]]]}],
+}
+
+
+def hole_mission_as_files(tmp_path: Path) -> Path:
+    """HOLE_MISSION with its vehicles in a KML, tasks in a GeoJSON, zone in a GeoPackage."""
+    (tmp_path / "launch.kml").write_text(kml_text("".join(
+        kml_point(v["name"], v["lat"], v["lon"], {"speed_mps": v["speed_mps"], "sysid": v["sysid"]})
+        for v in HOLE_MISSION["vehicles"]), folder="sites"))
+    geojson(tmp_path / "tasks.geojson", [({"name": t["name"]}, point(t["lat"], t["lon"]))
+                                         for t in HOLE_MISSION["tasks"]])
+    zone = HOLE_MISSION["no_fly"][0]
+    poly = shapely.Polygon([(lo, la) for la, lo in zone["polygon"]],
+                           [[(lo, la) for la, lo in h] for h in zone["holes"]])
+    ogr(tmp_path / "airspace.gpkg", [poly], {"name": ["reserve"]}, driver="GPKG",
+        layer="restricted", geometry_type="Polygon")
+    doc = dict(HOLE_MISSION, vehicles={"file": "launch.kml"}, tasks={"file": "tasks.geojson"},
+               no_fly={"file": "airspace.gpkg", "layer": "restricted"})
+    path = tmp_path / "files.yaml"
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return path
+
+
+@pytest.mark.slow
+def test_plan_from_gis_files_equals_the_yaml_plan_and_flies_inside_the_hole(tmp_path, monkeypatch):
+    monkeypatch.setenv("GCS_PLANNER_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setenv("GCS_PLANNER_PROGRESS", "0")
+    inline = tmp_path / "inline.yaml"
+    inline.write_text(yaml.safe_dump(HOLE_MISSION, sort_keys=False))
+    files = hole_mission_as_files(tmp_path)
+    a, b = load_mission(inline), load_mission(files)
+    assert (a.vehicles, a.tasks, a.no_fly) == (b.vehicles, b.tasks, b.no_fly)
+    outs = []
+    for path in (inline, files):
+        out = tmp_path / f"out-{path.stem}"
+        err = io.StringIO()
+        with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
+            assert main(["plan", str(path), "--out", str(out)]) == 0, err.getvalue()
+        outs.append(out)
+    docs = [json.loads((o / "plan.json").read_text()) for o in outs]
+    for key in ("J", "total_m", "makespan_m"):
+        assert docs[0][key] == docs[1][key]
+    assert [v["tasks"] for v in docs[0]["vehicles"]] == [v["tasks"] for v in docs[1]["vehicles"]]
+    for name in ("uav1.waypoints", "uav1.plan", "routes.geojson", "routes.kml"):
+        assert (outs[0] / name).read_text() == (outs[1] / name).read_text(), name
+    # The routes stay in the hole: the .plan's exclusion fences are the zone's hole-free
+    # pieces, and the independent check of the written directory passes.
+    plan_doc = json.loads((outs[1] / "uav1.plan").read_text())
+    assert len(plan_doc["geoFence"]["polygons"]) >= 2
+    with contextlib.redirect_stdout(io.StringIO()) as report:
+        assert main(["check", str(outs[1])]) == 0
+    assert "FAIL" not in report.getvalue()

@@ -1,5 +1,5 @@
 """Mission files, read and written: QGC WPL 110 ``.waypoints``, QGroundControl ``.plan`` and
-legacy ``.mission``, ``routes.geojson``.
+legacy ``.mission``, ``routes.geojson`` and ``routes.kml``.
 
 One reader per format, each returning a :class:`MissionFile` (items with home first, geofence,
 rally points, firmware, warnings), and :func:`read_mission_file` that picks the reader; the
@@ -15,6 +15,7 @@ from pathlib import Path
 
 from ..errors import MissionFileError
 from .geojson import routes_geojson, write_routes_geojson
+from .kml import routes_kml, write_routes_kml
 from .layout import ENDS, FRAMES, route_items
 from .plan import plan_dict, read_plan, write_plan
 from .record import (
@@ -47,8 +48,10 @@ __all__ = [
     "read_waypoints",
     "route_items",
     "routes_geojson",
+    "routes_kml",
     "write_plan",
     "write_routes_geojson",
+    "write_routes_kml",
     "write_waypoints",
 ]
 
