@@ -4,11 +4,14 @@
 
     gcs-planner check out/                       # every vehicle of a planned mission
     gcs-planner check survey.waypoints --dem dem/jacksboro.tif [--mission missions/x.yaml]
+    gcs-planner check survey.plan                 # no DEM: every check that needs no terrain
 
 Prints one line per finding and a verdict on stdout (``--json`` for machines), writes an
 altitude profile PNG per vehicle (terrain under the path, flight altitude, clearance floor)
 next to the mission files or into ``--plots DIR``, and exits 0 only when every check passes
-(1 when one fails, 2 on bad input).
+(1 when one fails, 2 on bad input).  Without ``--mission`` the clearance floor is
+:data:`~gcs_planner.checks.DEFAULT_MIN_CLEARANCE_M`; without a DEM the report's first line
+says that the terrain was not checked (and no profile is drawn).
 """
 
 from __future__ import annotations
@@ -40,7 +43,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="an output directory of `gcs-planner plan` (read through its "
                              "plan.json), or .waypoints / .plan files (one per vehicle)")
     parser.add_argument("--dem", type=Path, help="the DEM (default: the mission's, or the "
-                        "one plan.json names)")
+                        "one plan.json names; none: the terrain is not checked)")
     parser.add_argument("--mission", type=Path, help="the mission YAML: safety height, "
                         "ceiling, no-fly zones, tasks, vehicle limits, separation minima")
     parser.add_argument("--vehicle", help="the mission's vehicle flying a single file "
@@ -51,7 +54,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "copter")
     parser.add_argument("--min-clearance", type=float, metavar="M",
                         help="minimum terrain clearance (default: the mission's "
-                             "safety_height_m minus --tolerance)")
+                             "safety_height_m minus --tolerance, else 20 m)")
     parser.add_argument("--tolerance", type=float, default=1.0, metavar="M",
                         help="slack under the safety height for the default minimum (1 m)")
     parser.add_argument("--task-radius", type=float, default=5.0, metavar="M",
@@ -89,19 +92,17 @@ def run(args: argparse.Namespace) -> int:
     mission_path = args.mission or mission_path
     mission = load_mission(mission_path) if mission_path is not None else None
     dem = args.dem or dem or (mission.dem_files if mission is not None else None)
-    if dem is None:
-        raise MissionError("no DEM: give --dem DEM (or --mission, whose dem is used)")
     if args.vehicle is not None:
         if len(files) != 1:
             raise MissionError("--vehicle names the vehicle of a single mission file; "
                                f"{len(files)} were given")
         files = [(args.vehicle, files[0][1])]
     missions = _read_missions(files, mission, delays, args.vehicle_type)
-    terrain = _flown_area(dem, missions, mission)
+    terrain = _flown_area(dem, missions, mission) if dem is not None else None
     report = run_checks(missions, terrain, mission, min_clearance_m=args.min_clearance,
                         tolerance_m=args.tolerance, task_radius_m=args.task_radius,
                         time_step_s=args.time_step)
-    if not args.no_plots:
+    if not args.no_plots and terrain is not None:
         written = write_profiles(report, missions, mission, args.plots)
         for path in written:
             print(f"gcs-planner check: wrote {path}", file=sys.stderr)

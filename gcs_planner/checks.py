@@ -80,6 +80,10 @@ _MODEL_NAMES = {"copter": "ArduCopter semantics", "plane": "ArduPlane semantics"
                 "vtol": "ArduPlane QuadPlane semantics"}
 LOW_AGL_WARN_M = 5.0          # a waypoint this close to the ground earns a warning
 GROUND_STRIKE_TOLERANCE_M = 0.5  # a sloped climb or descent this far below the DEM hits it
+#: The clearance floor without a mission file or --min-clearance: above the trees, masts and
+#: buildings of most sites (give the mission's safety height, or your own, for yours).
+DEFAULT_MIN_CLEARANCE_M = 20.0
+BLANK_MARGIN_M = 2_000.0      # the blank grid reaches this far beyond the missions' points
 HOME_ALT_TOLERANCE_M = 10.0   # item 0 altitude vs the DEM under it
 ZERO_VOID_SURROUND_M = 30.0   # a run of exact zeros whose rim has this median height is a void
 DEFAULT_MAX_AGL_M = 120.0     # the mission schema's default (and the usual legal limit)
@@ -137,11 +141,14 @@ class CheckReport:
         The flown path of each vehicle whose items could be flown.
     min_clearance_m : float
         The clearance floor the paths were held to.
+    terrain_checked : bool
+        False when no DEM was given: the first line of the text report says so.
     """
 
     findings: list[Finding] = field(default_factory=list)
     paths: dict[str, FlownPath] = field(default_factory=dict)
     min_clearance_m: float = 0.0
+    terrain_checked: bool = True
 
     @property
     def passed(self) -> bool:
@@ -154,7 +161,10 @@ class CheckReport:
 
     def to_text(self) -> str:
         """The human report: one line per finding, then the verdict."""
-        lines = [f"{'STATUS':<6} {'CHECK':<10} {'VEHICLE':<12} {'ITEM':>4} {'LAT':>11} "
+        lines = [] if self.terrain_checked else [
+            "TERRAIN NOT CHECKED: no DEM given (--dem): clearance, home altitude, max AGL and "
+            "DEM coverage were not checked"]
+        lines += [f"{'STATUS':<6} {'CHECK':<10} {'VEHICLE':<12} {'ITEM':>4} {'LAT':>11} "
                  f"{'LON':>12} {'VALUE':>11}  MESSAGE"]
         order = {c: i for i, c in enumerate(CHECKS)}
         for f in sorted(self.findings, key=lambda f: (order.get(f.check, 99), f.vehicle or "")):
@@ -176,14 +186,16 @@ class CheckReport:
         return "\n".join(lines + [verdict]) + "\n"
 
     def to_json(self) -> str:
-        """The report for machines: ``{"passed", "min_clearance_m", "vehicles", "findings"}``."""
+        """The report for machines: ``{"passed", "terrain_checked", "min_clearance_m",
+        "vehicles", "findings"}``."""
         vehicles = [{"name": p.name, "length_m": round(p.length_m, 2),
                      "duration_s": round(p.duration_s, 2),
                      "min_clearance_m": _round(_cruise_min(p, p.agl_m)),
                      "notes": list(p.notes)} for p in self.paths.values()]
         findings = [{k: (_round(v) if isinstance(v, float) else v) for k, v in asdict(f).items()}
                     for f in self.findings]
-        return json.dumps({"passed": self.passed, "min_clearance_m": _round(self.min_clearance_m),
+        return json.dumps({"passed": self.passed, "terrain_checked": self.terrain_checked,
+                           "min_clearance_m": _round(self.min_clearance_m),
                            "vehicles": vehicles, "findings": findings}, indent=2) + "\n"
 
 
@@ -227,7 +239,7 @@ class _Context:
                                      **extra))  # type: ignore[arg-type]
 
 
-def run_checks(missions: Sequence[VehicleMission], terrain: Terrain,
+def run_checks(missions: Sequence[VehicleMission], terrain: Terrain | None,
                mission: Mission | None = None, *, min_clearance_m: float | None = None,
                tolerance_m: float = 1.0, task_radius_m: float = 5.0,
                time_step_s: float = 0.5) -> CheckReport:
@@ -237,14 +249,19 @@ def run_checks(missions: Sequence[VehicleMission], terrain: Terrain,
     ----------
     missions : sequence of VehicleMission
         One per vehicle; item 0 of each is home.
-    terrain : Terrain
-        The DEM the missions fly over (native resolution is the strictest test).
+    terrain : Terrain or None
+        The DEM the missions fly over (native resolution is the strictest test).  None: no
+        DEM; every check that needs no terrain still runs (sanity, ceiling, no-fly zones and
+        the file's own geofence, jump loops, tasks, endurance, separation) over a blank
+        metric grid (:func:`blank_terrain`), and the report says on its first line that the
+        terrain was not checked.
     mission : Mission, optional
         Safety height, ceiling, max AGL, no-fly zones, tasks, separation minima and the
         vehicles' speeds and limits.  Without it the mission-level checks (tasks,
         no-fly, ceiling, endurance limits, separation) are reported as not checked.
     min_clearance_m : float, optional
-        The clearance floor; default ``mission.safety_height_m - tolerance_m``.
+        The clearance floor; default ``mission.safety_height_m - tolerance_m``, or
+        :data:`DEFAULT_MIN_CLEARANCE_M` without a mission.
     tolerance_m : float
         Slack under H_safety for the default floor (straight legs between stitched
         waypoints, rounding of the files).
@@ -266,19 +283,21 @@ def run_checks(missions: Sequence[VehicleMission], terrain: Terrain,
         A waypoint lies outside the DEM: the DEM does not cover the mission.
     """
     if min_clearance_m is None:
-        if mission is None:
-            raise MissionError("no minimum terrain clearance: give the mission file (its "
-                               "safety_height_m) or a minimum clearance (--min-clearance)")
-        min_clearance_m = float(mission.safety_height_m) - tolerance_m
+        min_clearance_m = (DEFAULT_MIN_CLEARANCE_M if mission is None
+                           else float(mission.safety_height_m) - tolerance_m)
     names = [vm.name for vm in missions]
     twice = sorted({n for n in names if names.count(n) > 1})
     if twice:
         raise MissionError(f"vehicle {twice[0]} has more than one mission file; give one "
                            ".waypoints or .plan per vehicle (or name them with --vehicle)")
+    terrain_checked = terrain is not None
+    if terrain is None:
+        terrain = blank_terrain(missions, mission)
     ctx = _Context(terrain, mission)
-    report = CheckReport(min_clearance_m=float(min_clearance_m))
-    holes = _holes(terrain)
-    off = _off_footprint(terrain)
+    report = CheckReport(min_clearance_m=float(min_clearance_m), terrain_checked=terrain_checked)
+    if terrain_checked:
+        holes = _holes(terrain)
+        off = _off_footprint(terrain)
     zones = [_Zone(name, polygon=poly) for name, poly in
              (no_fly_xy(mission, terrain) if mission is not None else [])]
     flown: list[tuple[VehicleMission, Vehicle, FlownPath]] = []
@@ -286,23 +305,57 @@ def run_checks(missions: Sequence[VehicleMission], terrain: Terrain,
         vehicle = resolve_vehicle(vm, mission)
         if not _sanity(ctx, vm, vehicle):
             continue
-        _require_coverage(terrain, off, vm)
+        if terrain_checked:
+            _require_coverage(terrain, off, vm)
         path = fly_mission(vm, terrain, vehicle, model=vm.model or "copter")
         report.paths[vm.name] = path
         flown.append((vm, vehicle, path))
-        _home(ctx, vm, path)
-        _clearance(ctx, path, float(min_clearance_m))
-        _low_agl(ctx, path)
-        _ceiling_and_agl(ctx, path)
+        if terrain_checked:
+            _home(ctx, vm, path)
+            _clearance(ctx, path, float(min_clearance_m))
+            _low_agl(ctx, path)
+        _ceiling_and_agl(ctx, path, terrain_checked or not _uses_terrain_frame(vm))
         fence_out, fence_in = _fence_zones(vm.fence, terrain, mission)
         _no_fly(ctx, path, zones + fence_out, len(fence_out))
         _geofence(ctx, path, fence_in, vm.fence is not None and vm.fence.inclusion_union)
-        _coverage(ctx, path, holes)
+        if terrain_checked:
+            _coverage(ctx, path, holes)
         _endurance(ctx, path, vehicle)
     _tasks(ctx, [(vm, p) for vm, _, p in flown], task_radius_m)
     _separation(ctx, [p for *_, p in flown], [v for _, v, _ in flown], time_step_s)
     report.findings = ctx.findings
     return report
+
+
+def _uses_terrain_frame(vm: VehicleMission) -> bool:
+    return any(it.frame in mi.TERRAIN_FRAMES for it in vm.items[1:])
+
+
+def blank_terrain(missions: Sequence[VehicleMission], mission: Mission | None = None,
+                  margin_m: float = BLANK_MARGIN_M) -> Terrain:
+    """A terrain without ground heights around the missions: the metric grid (UTM zone of
+    their mean position) that the flight model flies in when no DEM is given.
+
+    Every cell is nodata, so nothing is said of the ground; positions, distances, zones and
+    the clock are as over a DEM.  Cells are at least 10 m and at most 2000 a side.
+    """
+    from rasterio.warp import transform
+
+    from .terrain import Terrain
+
+    points = [(it.lat_deg, it.lon_deg) for vm in missions for it in vm.items if it.has_position]
+    if mission is not None:
+        points += [(v.lat_deg, v.lon_deg) for v in mission.vehicles]
+    lat, lon = (np.array(points, dtype=float).T if points else (np.zeros(1), np.zeros(1)))
+    zone = int((float(np.mean(lon)) + 180.0) // 6.0) % 60 + 1
+    crs = f"EPSG:{32600 + zone if float(np.mean(lat)) >= 0 else 32700 + zone}"
+    xs, ys = transform("EPSG:4326", crs, lon.tolist(), lat.tolist())
+    x0, x1 = min(xs) - margin_m, max(xs) + margin_m
+    y0, y1 = min(ys) - margin_m, max(ys) + margin_m
+    cell = max(10.0, max(x1 - x0, y1 - y0) / 2000.0)
+    rows, cols = int(math.ceil((y1 - y0) / cell)), int(math.ceil((x1 - x0) / cell))
+    return Terrain.from_array(np.full((rows, cols), np.nan), x0_m=x0, y0_m=y1, cell_m=cell,
+                              crs=crs, path="no DEM")
 
 
 # -- sanity -----------------------------------------------------------------------------------
@@ -313,6 +366,9 @@ def _sanity(ctx: _Context, vm: VehicleMission, vehicle: Vehicle) -> bool:
     bad = 0
     for warning in vm.warnings:
         ctx.add("sanity", "warn", name, warning)
+    if len(vm.items) == 1 and not vm.items[0].has_position:
+        ctx.add("sanity", "warn", name, "an empty mission: nothing to fly", item=0)
+        return False
     problem = home_problem(vm.items)
     if problem is None and not vm.items[0].has_position:
         problem = "home item (seq 0) has no position (lat/lon 0, 0)"
@@ -496,16 +552,20 @@ def _low_agl(ctx: _Context, path: FlownPath) -> None:
                 xy=(path.x_m[k], path.y_m[k]), value=agl[g], limit=LOW_AGL_WARN_M)
 
 
-def _ceiling_and_agl(ctx: _Context, path: FlownPath) -> None:
-    """Max altitude AMSL and max height above ground along every leg."""
+def _ceiling_and_agl(ctx: _Context, path: FlownPath, amsl_known: bool = True) -> None:
+    """Max altitude AMSL and max height above ground along every leg (the ceiling only when
+    the AMSL altitudes are known: without a DEM, terrain-frame items have none)."""
     mission = ctx.mission
     # The tops of the takeoff climb and the landing descent are samples of the adjacent legs.
     cruise = _cruise_mask(path)
     limits = [("max_agl", path.agl_m, getattr(mission, "max_agl_m", DEFAULT_MAX_AGL_M),
                "above the ground")]
     ceiling = getattr(mission, "ceiling_amsl_m", None)
-    if ceiling is not None:
+    if ceiling is not None and amsl_known:
         limits.append(("ceiling", path.z_m, ceiling, "AMSL"))
+    elif ceiling is not None:
+        ctx.add("ceiling", "warn", path.name, "not checked: terrain-frame altitudes have no "
+                "AMSL value without a DEM")
     else:
         ctx.add("ceiling", "pass", path.name,
                 "no ceiling_amsl_m in the mission" if mission is not None

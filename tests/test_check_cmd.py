@@ -105,12 +105,28 @@ def test_plan_output_directory_checks_every_vehicle_and_their_separation(site, c
         assert any(line.startswith(f"PASS   clearance  {name} ") for line in out.splitlines())
 
 
-def test_without_mission_or_minimum_clearance_is_bad_input(site, capsys):
+def test_without_mission_the_default_floor_holds(site, capsys):
     path = write_waypoints(site / "uav1.waypoints", safe_items(site))
-    code, _, err = run_cli(capsys, path, "--dem", site / "site.tif")
-    assert code == 2 and "--min-clearance" in err and len(err.splitlines()) == 1
-    code, _, err = run_cli(capsys, path)
-    assert code == 2 and "--dem" in err
+    code, out, err = run_cli(capsys, path, "--dem", site / "site.tif", "--json", "--no-plots")
+    report = json.loads(out)
+    assert code in (0, 1) and report["min_clearance_m"] == 20.0 and report["terrain_checked"]
+
+
+def test_without_dem_every_terrain_free_check_runs(site, capsys):
+    items = safe_items(site)
+    path = write_plan(site / "uav1.plan", items, no_fly=[[(items[2].lat_deg - 1e-4,
+                                                           items[2].lon_deg - 1e-4),
+                                                          (items[2].lat_deg - 1e-4,
+                                                           items[2].lon_deg + 1e-4),
+                                                          (items[2].lat_deg + 1e-4,
+                                                           items[2].lon_deg)]])
+    code, out, err = run_cli(capsys, path)
+    lines = out.splitlines()
+    assert lines[0].startswith("TERRAIN NOT CHECKED"), out
+    assert code == 1 and "no_fly" in out and "geofence polygon 1" in out   # the plan's own zone
+    checks = {line.split()[1] for line in lines[2:-1]}
+    assert checks >= {"sanity", "no_fly", "endurance"} and "Traceback" not in err
+    assert not checks & {"clearance", "coverage", "home", "max_agl"}
 
 
 def test_two_files_for_one_vehicle_is_bad_input(site, capsys):
@@ -360,3 +376,10 @@ def test_qgc_plan_leaving_its_inclusion_fence_fails(site, capsys):
                              "--no-plots")
     assert code == 0, out + err
     assert any(line.startswith("PASS   geofence") for line in out.splitlines())
+
+
+def test_header_only_file_is_an_empty_mission_not_an_error(tmp_path, capsys):
+    path = tmp_path / "empty.waypoints"
+    path.write_text("QGC WPL 110\n")
+    code, out, err = run_cli(capsys, path)
+    assert code == 0 and "an empty mission" in out and "PASS" in out, out + err

@@ -468,13 +468,26 @@ def test_resumed_vehicles_are_traffic_from_the_first_instant():
     assert c and c[0].t_start_s == 0.0
 
 
-def test_no_minimum_clearance_is_an_error():
+def test_without_mission_the_default_clearance_floor_applies():
     t = terrain_of(flat())
-    items = mission_items(t, (100, 1000), [(900, 1000, 60)])
-    with pytest.raises(MissionError, match="minimum terrain clearance"):
-        run_checks([VehicleMission("uav1", items)], t, None)
-    report = run_checks([VehicleMission("uav1", items)], t, None, min_clearance_m=30)
-    assert report.passed
+    items = mission_items(t, (100, 1000), [(900, 1000, 15)])
+    report = run_checks([VehicleMission("uav1", items)], t, None)
+    assert report.min_clearance_m == 20.0 and [f.item for f in report.failed()] == [2, 3]
+    assert run_checks([VehicleMission("uav1", items)], t, None, min_clearance_m=10).passed
+
+
+def test_without_terrain_the_other_checks_run_on_a_blank_grid():
+    t = terrain_of(flat())
+    items = mission_items(t, (100, 1000), [(900, 1000, 15), (900, 1400, 15)])
+    a = run_checks([VehicleMission("uav1", items)], t, mission_of())
+    b = run_checks([VehicleMission("uav1", items)], None, mission_of())
+    assert not b.terrain_checked and b.to_text().startswith("TERRAIN NOT CHECKED")
+    assert {f.check for f in b.findings} >= {"sanity", "endurance", "no_fly"}
+    assert not {f.check for f in b.findings} & {"clearance", "home", "coverage", "low_agl"}
+    # The same flight: same length and duration over the blank grid as over the DEM.
+    pa, pb = a.paths["uav1"], b.paths["uav1"]
+    assert pb.length_m == pytest.approx(pa.length_m, rel=1e-3)
+    assert pb.duration_s == pytest.approx(pa.duration_s, rel=1e-3)
 
 
 # -- separation and deconfliction ----------------------------------------------------------------
