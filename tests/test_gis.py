@@ -235,6 +235,16 @@ def test_inline_zone_with_a_hole_equals_the_file_zone(tmp_path) -> None:
     assert from_file == inline
 
 
+def test_touching_zones_with_a_repeated_name_load_from_a_file(tmp_path) -> None:
+    west = [(36.50, -84.30), (36.52, -84.30), (36.52, -84.28), (36.50, -84.28)]
+    east = [(36.50, -84.28), (36.52, -84.28), (36.52, -84.26), (36.50, -84.26)]
+    geojson(tmp_path / "z.geojson", [({"name": "danger area"}, {"type": "Polygon",
+                                      "coordinates": [ring_lonlat(r)]}) for r in (west, east)])
+    m = load_mission(mission(tmp_path, no_fly={"file": "z.geojson"}))
+    assert [z.name for z in m.no_fly] == ["danger area", "danger area"]
+    assert [set(z.polygon) for z in m.no_fly] == [set(west), set(east)]
+
+
 def test_kml_folders_are_read_together(tmp_path) -> None:
     placemarks = kml_point("t01", *TASKS[0][1:]) + \
         f"<Folder><name>north</name>{kml_point('t02', *TASKS[1][1:])}" \

@@ -112,3 +112,23 @@ def test_plan_fence_of_a_holed_zone_leaves_the_hole_flyable(tmp_path) -> None:
     assert plan_dict(items, no_fly=[zone])["geoFence"]["polygons"] == \
         [{"inclusion": False, "polygon": p.tolist(), "version": 1}
          for p in hole_free_pieces(zone.polygon, zone.holes)]
+
+
+def test_touching_and_overlapping_zones_block_their_union() -> None:
+    """Zones that share an edge or overlap: every cell of the union is blocked, the first
+    zone named wins where they overlap, and a leg along the shared edge touches both."""
+    t = terrain_of(flat())
+    west = metric([(400, 400), (1000, 400), (1000, 1000), (400, 1000)])
+    east = metric([(1000, 400), (1600, 400), (1600, 1000), (1000, 1000)])   # shares x = 1000
+    over = metric([(800, 800), (1200, 800), (1200, 1400), (800, 1400)])    # overlaps both
+    space = build_space(t, safety_height_m=40, no_fly=[("west", west), ("east", east),
+                                                       ("over", over)])
+    row, col = t.rowcol(*metric([(700, 700), (1300, 700), (900, 900), (1000, 1300)]).T)
+    assert [space.zone_names[i] for i in space.zone_index[row, col]] == ["west", "east", "west", "over"]
+    union = shapely.union_all([shapely.Polygon(p) for p in (west, east, over)])
+    centres = np.column_stack(t.xy(*np.indices(t.shape).reshape(2, -1)))
+    inside = shapely.contains_xy(union, centres[:, 0], centres[:, 1]).reshape(t.shape)
+    assert space.nofly[inside].all()
+    a, b = metric([(1000, 300)]), metric([(1000, 1100)])
+    assert segments_cross_polygon(a, b, west).tolist() == [True]
+    assert segments_cross_polygon(a, b, east).tolist() == [True]
