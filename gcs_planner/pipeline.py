@@ -27,7 +27,7 @@ import os
 import sys
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -44,6 +44,11 @@ if TYPE_CHECKING:
 
 HELP = ("plan terrain-safe missions for every vehicle of a mission file and write "
         ".waypoints/.plan files, plan.json, routes.geojson, routes.kml and routes.png")
+
+#: How much longer than the shortest the flight home of an open route (flown for its RTL,
+#: counted in no length) may be, when a coarse oracle computes it: a weighted A* search that
+#: is hundreds of times smaller on a leg across a whole tile.
+HOME_LEG_SLACK = 0.05
 
 PLAN_FORMAT = "gcs-planner-plan"
 PLAN_VERSION = 1
@@ -70,6 +75,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="plan closed routes: the flight home is planned like any leg")
     parser.add_argument("--deconflict", choices=("layers", "delay"), default=None,
                         help="resolve separation conflicts by altitude layers or start delays")
+    parser.add_argument("--oracle", choices=("auto", "exact", "coarse"), default="auto",
+                        help="distance oracle: exact shortest paths between every pair, or "
+                             "estimates from a coarse grid with exact paths for the legs "
+                             "flown (default auto: exact while it is cheap)")
     parser.add_argument("--force", action="store_true",
                         help="write the plan even if a pre-flight check fails (exit 1)")
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -101,7 +110,7 @@ def _log(message: str) -> None:
 def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | None = None,
                  seed: int = 0, time_limit: float | None = None, frame: str = "relative",
                  end: str = "rtl", return_home: bool = False,
-                 deconflict_mode: str | None = None) -> PlanResult:
+                 deconflict_mode: str | None = None, oracle_method: str = "auto") -> PlanResult:
     """Run the planning chain on a mission file (nothing is written).
 
     Parameters
@@ -117,6 +126,9 @@ def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | N
         Closed routes (also when the mission sets ``return_home: true``).
     deconflict_mode : {"layers", "delay"}, optional
         Applied when the separation check fails; the checks are then run again.
+    oracle_method : {"auto", "exact", "coarse"}
+        As :func:`gcs_planner.oracle.compute_oracle`; with estimated distances the legs
+        flown get exact paths and J is recomputed on them.
 
     Returns
     -------
@@ -133,8 +145,9 @@ def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | N
     from .checks import VehicleMission, deconflict, run_checks
     from .missionfiles import route_items
     from .mission import locate_points, no_fly_xy
-    from .oracle import UnreachableError, compute_oracle
+    from .oracle import UnreachableError, compute_oracle, flown_pairs
     from .planners import solve
+    from .planners.objective import evaluate
     from .space import build_space
     from .stitch import stitch_routes
     from .area import AreaOfInterest
@@ -162,6 +175,11 @@ def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | N
     alpha = mission.alpha if alpha is None else float(alpha)
     labels = ([f"start of vehicle {v.name}" for v in mission.vehicles]
               + [f"task {t.name}" for t in mission.tasks])
+    closed = bool(return_home or mission.return_home)
+    # RTL flies straight home at the current altitude, over whatever lies between: a mission
+    # ending in RTL gets the terrain-safe home leg as waypoints even when the routes were
+    # optimised open (it then just does not count in J).
+    fly_home = closed or end == "rtl"
     # Only the mission's area of the DEM is read (gcs_planner.area), larger if a path needs.
     area = AreaOfInterest(open_dem(mission.dem_files), mission)
     while True:
@@ -176,7 +194,7 @@ def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | N
         _log(f"{mission.name}: {len(mission.vehicles)} vehicles, {len(mission.tasks)} tasks on "
              f"{terrain}")
         try:
-            oracle = compute_oracle(space, points_xy, labels)
+            oracle = compute_oracle(space, points_xy, labels, method=oracle_method)
         except UnreachableError:
             if not area.widen(terrain):
                 raise
@@ -185,17 +203,24 @@ def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | N
         finally:
             lap("oracle")
         if area.fits(terrain, oracle.reach_m()):
-            break
+            solution = solve(oracle.dist, len(mission.vehicles), alpha=alpha, method=method,
+                             seed=seed, time_limit=time_limit, closed=closed)
+            lap("solve")
+            # A coarse oracle's D holds estimates: the legs flown get exact paths, and J the
+            # lengths of those (the plan's J is then what is flown).
+            oracle.make_exact(flown_pairs(solution.routes, closed=closed))
+            if fly_home and not closed:  # flown home for the RTL, counted nowhere
+                oracle.make_paths([(r[-1], k) for k, r in enumerate(solution.routes) if r],
+                                  within=HOME_LEG_SLACK)
+            lap("oracle")
+            if area.fits(terrain, oracle.reach_m()):
+                break
         _log("a shortest path reaches the edge of the area read: reading a larger one")
-    closed = bool(return_home or mission.return_home)
-    solution = solve(oracle.dist, len(mission.vehicles), alpha=alpha, method=method, seed=seed,
-                     time_limit=time_limit, closed=closed)
-    lap("solve")
+    if not oracle.exact:
+        J, total, makespan, lengths = evaluate(oracle.dist, solution.routes, alpha, closed)
+        solution = replace(solution, objective=J, total=total, makespan=makespan,
+                           lengths=lengths)
     _log(f"{method}: J = {solution.objective:.0f} m in {timings['solve']:.2f} s")
-    # RTL flies straight home at the current altitude, over whatever lies between: a mission
-    # ending in RTL gets the terrain-safe home leg as waypoints even when the routes were
-    # optimised open (it then just does not count in J).
-    fly_home = closed or end == "rtl"
 
     def stitched(layers_m: dict[str, float] | None = None) -> tuple[list, list]:
         routes = stitch_routes(oracle, space, solution, mission, closed=fly_home,
@@ -382,7 +407,8 @@ def run(args: argparse.Namespace) -> int:
     _check_out_dir(out, mission)
     result = plan_mission(mission, method=args.method, alpha=args.alpha, seed=args.seed,
                           time_limit=args.time_limit, frame=args.frame, end=args.end,
-                          return_home=args.return_home, deconflict_mode=args.deconflict)
+                          return_home=args.return_home, deconflict_mode=args.deconflict,
+                          oracle_method=args.oracle)
     passed = result.report.passed
     summary = _summary(result, out.resolve(), method=args.method, seed=args.seed,
                        frame=args.frame, end=args.end, forced=args.force and not passed)

@@ -39,21 +39,39 @@ class _Throttle:
         return True
 
 
+_LOG_AFTER_S = 1.0  # Progress(log_every=...) writes no line before this much time
+
+
+def _duration(seconds: float) -> str:
+    """``42 s``, ``3 min 07 s``, ``1 h 05 min``."""
+    s = int(round(seconds))
+    if s < 60:
+        return f"{s} s"
+    if s < 3600:
+        return f"{s // 60} min {s % 60:02d} s"
+    return f"{s // 3600} h {s % 3600 // 60:02d} min"
+
+
 class Progress:
     """Minimal progress bar: ``with Progress(total, "oracle") as bar: bar.update(1)``.
 
-    Drawn on stderr, at most ~10 redraws per second.  It is drawn when stderr is a TTY or
-    when the environment sets ``GCS_PLANNER_PROGRESS=1``; ``GCS_PLANNER_PROGRESS=0`` or
-    ``enabled=False`` silences it.
+    Drawn on stderr, at most ~10 redraws per second, with the time so far and, once a step
+    is done, an estimate of the time left.  It is drawn when stderr is a TTY or when the
+    environment sets ``GCS_PLANNER_PROGRESS=1``; ``GCS_PLANNER_PROGRESS=0`` or
+    ``enabled=False`` silences it.  With ``log_every`` (a fraction), a stream the bar is not
+    drawn on (a log file) gets a line each time that fraction of the total is passed (once
+    the work has taken a second: quick work logs nothing), unless silenced the same way.
     """
 
     def __init__(self, total: int, label: str, *, enabled: bool | None = None,
-                 stream: TextIO | None = None) -> None:
+                 stream: TextIO | None = None, log_every: float | None = None) -> None:
         self.total = max(int(total), 0)
         self.label = label
         self.done = 0
         self.stream = stream if stream is not None else sys.stderr
         self.enabled = _enabled(enabled, self.stream)
+        silenced = enabled is False or os.environ.get("GCS_PLANNER_PROGRESS") == "0"
+        self._log_every = log_every if log_every and not self.enabled and not silenced else None
         self._start = time.monotonic()
         self._throttle = _Throttle()
 
@@ -69,8 +87,25 @@ class Progress:
 
     def update(self, n: int = 1) -> None:
         """Advance by ``n`` steps."""
+        before = self.done
         self.done = min(self.done + n, self.total) if self.total else self.done + n
+        if self._log_every and self.total:
+            step = self._log_every * self.total
+            # Quick work (under a second so far) logs nothing: the line would be noise.
+            if (int(self.done / step + 1e-9) > int(before / step + 1e-9)
+                    and time.monotonic() - self._start >= _LOG_AFTER_S):
+                self.stream.write(f"{self.label}: {self.done}/{self.total} "
+                                  f"({100 * self.done // self.total} %){self._times()}\n")
+                self.stream.flush()
         self._draw()
+
+    def _times(self) -> str:
+        """``, 12 s, ETA 1 min 05 s`` (no ETA before the first step or after the last)."""
+        elapsed = time.monotonic() - self._start
+        text = f", {_duration(elapsed)}"
+        if 0 < self.done < self.total:
+            text += f", ETA {_duration(elapsed * (self.total - self.done) / self.done)}"
+        return text
 
     def _draw(self, force: bool = False) -> None:
         if not self.enabled or not self._throttle.due(force):
@@ -78,8 +113,8 @@ class Progress:
         width = 30
         frac = self.done / self.total if self.total else 1.0
         bar = "#" * int(frac * width)
-        elapsed = time.monotonic() - self._start
-        self.stream.write(f"\r{self.label:<12} [{bar:<{width}}] {self.done}/{self.total} {elapsed:5.1f}s")
+        self.stream.write(f"\r{self.label:<12} [{bar:<{width}}] {self.done}/{self.total}"
+                          f"{self._times()}   ")
         self.stream.flush()
 
 

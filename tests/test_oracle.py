@@ -350,3 +350,154 @@ def test_cache_drops_the_least_recently_used_beyond_its_limit(monkeypatch, priva
     assert len(list(private_cache.glob("oracle-*.npz"))) == 2 and not first.exists()
     assert compute_oracle(space, sets[1], names(5)).from_cache
     assert compute_oracle(space, sets[2], names(5)).from_cache
+
+
+# -- the coarse oracle: estimates, exact legs on demand ----------------------------------------
+
+def big_rugged_space(connectivity: int = 8, shape=(120, 150)):
+    """A rugged 6 x 7.5 km terrain with holes, two no-fly zones and closed crests."""
+    rng = np.random.default_rng(11)
+    import scipy.ndimage
+
+    elev = 500 + 300 * scipy.ndimage.gaussian_filter(rng.normal(size=shape), 6) / 0.05
+    elev += 8 * rng.normal(size=shape)
+    elev[rng.random(shape) < 0.01] = np.nan
+    zones = [("quarry", box(30.3, 30.3, 48.6, 36.4)), ("school", box(80, 60, 84.5, 110))]
+    return build_space(terrain(elev), safety_height_m=35, no_fly=zones,
+                       ceiling_amsl_m=float(np.nanpercentile(elev, 97)) + 35,
+                       connectivity=connectivity)
+
+
+@pytest.mark.parametrize("connectivity", [8, 16])
+def test_astar_legs_are_the_exact_oracles_paths(connectivity: int) -> None:
+    space = big_rugged_space(connectivity)
+    pts = free_points(space, 14, seed=5)
+    exact = compute_oracle(space, pts, names(len(pts)), method="exact", cache=False)
+    coarse = compute_oracle(space, pts, names(len(pts)), method="coarse", factor=4, cache=False)
+    assert not coarse.exact and exact.exact and coarse.factor == 4
+    pairs = [(i, j) for i in range(len(pts)) for j in range(i + 1, len(pts))]
+    coarse.make_exact(pairs[::2], workers=2)
+    for i, j in pairs[::2]:
+        assert coarse.dist[i, j] == pytest.approx(exact.dist[i, j], rel=1e-12)
+        assert coarse.dist[j, i] == coarse.dist[i, j]
+        assert_flyable_path(coarse, i, j)
+        assert_flyable_path(coarse, j, i)
+    # A pair not made exact yet is computed when its path is asked for.
+    i, j = pairs[1]
+    assert (i, j) not in coarse.exact_pairs
+    assert_flyable_path(coarse, j, i)
+    assert coarse.dist[i, j] == pytest.approx(exact.dist[i, j], rel=1e-12)
+
+
+def test_coarse_estimates_are_close_and_paths_near_shortest_stay_within_their_bound() -> None:
+    space = big_rugged_space()
+    pts = free_points(space, 30, seed=9)
+    exact = compute_oracle(space, pts, names(len(pts)), method="exact", cache=False)
+    coarse = compute_oracle(space, pts, names(len(pts)), method="coarse", factor=5, cache=False)
+    off = ~np.eye(len(pts), dtype=bool)
+    # Block-averaged altitudes smooth the climbs away: a few % short on this rugged ground,
+    # but alike for every pair, which is what the planner's choices depend on.
+    ratio = coarse.dist[off] / exact.dist[off]
+    assert abs(np.median(ratio) - 1) < 0.05
+    assert np.percentile(np.abs(ratio / np.median(ratio) - 1), 90) < 0.05
+    coarse.make_paths([(0, 1), (2, 3)], within=0.05)
+    for i, j in ((0, 1), (3, 2)):
+        p = coarse.path(i, j)
+        length = np.linalg.norm(np.diff(p, axis=0), axis=1).sum()
+        assert exact.dist[i, j] - 1e-9 <= length <= 1.05 * exact.dist[i, j]
+    assert coarse.exact_pairs == []  # near-shortest paths leave D as it was
+
+
+def test_coarse_blocks_are_aligned_on_the_dem_lattice(repo_root) -> None:
+    from gcs_planner.oracle import coarse_space
+    from gcs_planner.terrain import open_dem
+
+    dem = open_dem(repo_root / "dem" / "jacksboro.tif")
+    whole, _ = dem.read()
+    transform, _ = dem.lattice()
+    window, _ = dem.read((transform.c + 37.2 * transform.a, transform.f - 300 * transform.a,
+                          transform.c + 301 * transform.a, transform.f - 50.5 * transform.a))
+    big = coarse_space(build_space(whole, safety_height_m=40, ceiling_amsl_m=950), 6)
+    small = coarse_space(build_space(window, safety_height_m=40, ceiling_amsl_m=950), 6)
+    # The window's inner blocks are blocks of the whole grid, with the same altitudes.
+    r0 = round((big.terrain.transform.f - small.terrain.transform.f) / big.terrain.cell_m)
+    c0 = round((small.terrain.transform.c - big.terrain.transform.c) / big.terrain.cell_m)
+    inner = (slice(1, small.shape[0] - 1), slice(1, small.shape[1] - 1))
+    np.testing.assert_array_equal(
+        small.altitude_m[inner],
+        big.altitude_m[r0 + 1:r0 + small.shape[0] - 1, c0 + 1:c0 + small.shape[1] - 1])
+
+
+def test_auto_picks_exact_on_small_grids_and_coarse_on_large_ones(monkeypatch) -> None:
+    from gcs_planner import oracle as oracle_module
+
+    space = big_rugged_space()
+    pts = free_points(space, 8, seed=1)
+    assert compute_oracle(space, pts, names(8), cache=False).exact
+    monkeypatch.setattr(oracle_module, "EXACT_WORK", 1000)
+    monkeypatch.setattr(oracle_module, "COARSE_CELLS", 500)
+    orc = compute_oracle(space, pts, names(8), cache=False)
+    free = int((~space.blocked).sum())
+    assert not orc.exact and orc.factor == math.ceil(math.sqrt(free / 500))
+
+
+def test_coarse_oracle_names_points_no_path_joins() -> None:
+    elev = np.full((40, 40), 200.0)
+    elev[:, 20] = np.nan  # a nodata wall: blocks on both sides of it are joined, cells not
+    space = build_space(terrain(elev), safety_height_m=40)
+    with pytest.raises(PlanningError, match=r"task t01 is unreachable from task t00"):
+        compute_oracle(space, points((5, 5), (5, 30)), names(2), method="coarse", factor=4)
+
+
+def test_coarse_oracle_cache_round_trip(private_cache) -> None:
+    space = big_rugged_space()
+    pts = free_points(space, 10, seed=2)
+    first = compute_oracle(space, pts, names(10), method="coarse", factor=4)
+    again = compute_oracle(space, pts, names(10), method="coarse", factor=4)
+    assert again.from_cache and not first.from_cache
+    np.testing.assert_array_equal(again.dist, first.dist)
+    other = compute_oracle(space, pts, names(10), method="coarse", factor=5)
+    assert not other.from_cache
+
+
+def test_progress_writes_a_line_every_tenth_to_a_log(monkeypatch) -> None:
+    import io
+
+    from gcs_planner import progress
+    from gcs_planner.progress import Progress
+
+    monkeypatch.setattr(progress, "_LOG_AFTER_S", 0.0)
+    monkeypatch.delenv("GCS_PLANNER_PROGRESS", raising=False)
+
+    log = io.StringIO()
+    with Progress(40, "oracle", stream=log, log_every=0.1) as bar:
+        for _ in range(40):
+            bar.update(1)
+    lines = log.getvalue().splitlines()
+    assert len(lines) == 10 and lines[0].startswith("oracle: 4/40 (10 %), ")
+    assert "ETA" in lines[0] and "ETA" not in lines[-1] and lines[-1].startswith("oracle: 40/40")
+    silent = io.StringIO()
+    with Progress(40, "oracle", stream=silent, log_every=0.1, enabled=False) as bar:
+        bar.update(40)
+    assert silent.getvalue() == ""
+    monkeypatch.setattr(progress, "_LOG_AFTER_S", 60.0)
+    with Progress(40, "oracle", stream=silent, log_every=0.1) as bar:
+        bar.update(40)
+    assert silent.getvalue() == ""  # done in under a minute: nothing to log
+
+
+def test_extended_coarse_oracle_equals_one_computed_for_all_points() -> None:
+    space = big_rugged_space()
+    pts = free_points(space, 14, seed=4)
+    old, new = pts[:10], pts[10:]
+    base = compute_oracle(space, old, names(10), method="coarse", factor=4, cache=False)
+    base.make_exact([(0, 1), (2, 5)])
+    ext = extend_oracle(base, new, [f"uav{k} position" for k in range(len(new))])
+    whole = compute_oracle(space, pts, names(14), method="coarse", factor=4, cache=False)
+    np.testing.assert_allclose(ext.coarse_grid, whole.coarse_grid, rtol=1e-12)
+    assert ext.exact_pairs == [(0, 1), (2, 5)]
+    assert ext.dist[0, 1] == base.dist[0, 1] and ext.dist[5, 2] == base.dist[2, 5]
+    ext.make_exact([(3, 12)])
+    exact = compute_oracle(space, pts, names(14), method="exact", cache=False)
+    assert ext.dist[3, 12] == pytest.approx(exact.dist[3, 12], rel=1e-12)
+    assert_flyable_path(ext, 12, 3)

@@ -577,3 +577,27 @@ def test_a_detour_beyond_the_area_read_grows_it_to_the_whole_dem_distances(tmp_p
     else:
         assert "points are not joined in the area read" in log
         assert result.oracle.dist[0, 1] > 30_000    # around the ridge's end
+
+
+def test_unknown_oracle_is_a_usage_error(tmp_path, capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["plan", str(DEMO), "--out", str(tmp_path / "o"), "--oracle", "fast"])
+    assert info.value.code == 2 and "--oracle" in capsys.readouterr().err
+
+
+def test_coarse_oracle_plan_flies_exact_legs_and_reports_their_j(demo, mission):
+    from gcs_planner.oracle import compute_oracle
+    from gcs_planner.pipeline import plan_mission
+    from gcs_planner.planners.objective import evaluate
+
+    result = plan_mission(mission, oracle_method="coarse")
+    assert not result.oracle.exact
+    sol = result.solution
+    exact = compute_oracle(result.space, result.oracle.points_xy, result.oracle.names,
+                           method="exact")
+    J, _, _, lengths = evaluate(exact.dist, sol.routes, sol.alpha)
+    assert sol.objective == pytest.approx(J, rel=1e-12)  # J of the exact paths flown
+    np.testing.assert_allclose(sol.lengths, lengths, rtol=1e-12)
+    exact_j = json.loads((demo[0] / "plan.json").read_text())["J"]
+    assert sol.objective <= exact_j * 1.01                # and as good a plan
+    assert result.report.passed, result.report.to_text()
