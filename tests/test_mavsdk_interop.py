@@ -51,3 +51,35 @@ def test_mavsdk_sees_px4_missions_without_home(make_mission):
         with MavsdkClient(v.gcs_url) as sdk:
             got = sdk.download()
     assert _same(prepare_items(items, "px4"), got, skip_home=False) == [None] * (len(items) - 1)
+
+
+# -- our uploader against MAVSDK's MissionRawServer (an independent vehicle) -----------------
+
+from gcs_planner.mavlink.mavsdk_ref import MavsdkVehicle  # noqa: E402
+from gcs_planner.mavlink.proxy import FaultyProxy  # noqa: E402
+
+
+def test_upload_to_mavsdk_mission_raw_server_sends_the_file_as_it_is(make_mission):
+    from gcs_planner.mavlink import prepare_items
+
+    items = make_mission(8)
+    with MavsdkVehicle() as v:
+        result = upload_mission(v.gcs_url, items, options=UploadOptions(heartbeat_timeout_s=5))
+        assert result.verified and result.firmware == "generic"
+        wire = prepare_items(items, "generic")
+        assert _same(wire, v.missions[-1], skip_home=False) == [None] * len(wire)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("faults", [Faults(loss=0.2, seed=3),
+                                    Faults(duplicate=0.15, reorder=0.15, seed=4)],
+                         ids=["20% loss", "15% duplication + 15% reordering"])
+def test_verification_survives_mavsdk_server_behind_a_faulty_proxy(make_mission, faults):
+    """MAVSDK's server gives a download up after its own retries: the verification starts
+    it again whole and succeeds (the issue's "stalled at item 1 of 24")."""
+    items = make_mission(21)  # 24 items with home, take-off, speed and RTL
+    with MavsdkVehicle() as v, FaultyProxy(v.port, faults) as proxy:
+        result = upload_mission(proxy.gcs_url, items,
+                                options=UploadOptions(heartbeat_timeout_s=5, attempts=3))
+        assert result.ok and result.verified
+        assert len(v.missions[-1]) == len(items) - 1

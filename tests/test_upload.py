@@ -639,3 +639,136 @@ def test_progress_line_on_a_terminal_is_one_line_for_all():
     final = text.split("\r")[-1]
     assert final.startswith(f"upload [{'#' * 20}] 130/130")
     assert "a 50/50  b 80/80  c FAILED" in final
+
+
+# -- upload is a transport; fences and rally points reach the vehicle ---------------------------
+
+def _any_items(home: MissionItem) -> list[MissionItem]:
+    """Items of the wider vocabulary as other tools write them (camera, gripper, NaN params,
+    a spline, a DO_JUMP_TAG loop)."""
+    lat, lon = home.lat_deg, home.lon_deg
+    return [home,
+            MissionItem(1, Frame.GLOBAL_RELATIVE_ALT, Command.NAV_TAKEOFF, lat, lon, 30.0,
+                        param4=math.nan),
+            MissionItem(2, Frame.MISSION, Command.DO_DIGICAM_CONTROL, 1.0, 7.0, 0.0, 0, 2, 0,
+                        0),
+            MissionItem(3, Frame.GLOBAL_RELATIVE_ALT, Command.NAV_SPLINE_WAYPOINT,
+                        lat + 1e-3, lon + 2e-3, 45.5, 3.0),
+            MissionItem(4, Frame.MISSION, Command.DO_GRIPPER, 0.0, 0.0, 0.0, 1, 0),
+            MissionItem(5, Frame.MISSION, Command.JUMP_TAG, 0.0, 0.0, 0.0, 4),
+            MissionItem(6, Frame.GLOBAL_RELATIVE_ALT, Command.NAV_WAYPOINT, lat + 2e-3, lon,
+                        math.nan, math.nan, math.nan),
+            MissionItem(7, Frame.MISSION, Command.DO_JUMP_TAG, 0.0, 0.0, 0.0, 4, 2),
+            MissionItem(8, Frame.MISSION, Command.NAV_RETURN_TO_LAUNCH)]
+
+
+@pytest.mark.parametrize("firmware", ["ardupilot", "px4"])
+def test_any_command_frame_and_nan_travels_as_the_file_has_it(make_mission, firmware):
+    items = _any_items(make_mission(1)[0])
+    with fake(firmware=firmware) as v:
+        result = upload_mission(v.gcs_url, items, options=OPT)
+        assert result.verified
+        wire = prepare_items(items, firmware)
+        assert [compare_items(a, b) for a, b in zip(wire, v.mission)] == [None] * len(wire)
+        stored = {it.command: it for it in v.mission}
+        # DO_DIGICAM_CONTROL's x/y are numbers on the wire, not degrees * 1e7.
+        assert stored[Command.DO_DIGICAM_CONTROL].lat_deg == 1.0
+        assert math.isnan(stored[Command.NAV_WAYPOINT].alt_m)
+
+
+def test_what_mission_item_int_cannot_carry_is_refused_before_sending(make_mission):
+    items = make_mission(2)
+    items[2] = MissionItem(2, Frame.MISSION, Command.DO_DIGICAM_CONTROL, lat_deg=5e9)
+    with pytest.raises(MissionFileError, match="mission item 2 cannot be sent.*int32"):
+        prepare_items(items, "ardupilot")
+
+
+def test_fence_and_rally_go_up_as_their_mission_types_and_are_verified(make_mission):
+    from gcs_planner.missionfiles import (FenceCircle, FencePolygon, GeoFence, RallyPoint,
+                                          fence_from_items, fence_items, rally_items)
+
+    items = make_mission(4)
+    lat, lon = items[0].lat_deg, items[0].lon_deg
+    zones = GeoFence((FencePolygon(True, ((lat - 0.01, lon - 0.01), (lat - 0.01, lon + 0.01),
+                                          (lat + 0.01, lon + 0.01), (lat + 0.01, lon - 0.01))),
+                      FencePolygon(False, ((lat, lon + 0.002), (lat + 0.001, lon + 0.003),
+                                           (lat - 0.001, lon + 0.003)))),
+                     (FenceCircle(False, (lat + 0.004, lon), 75.0),))
+    fence = fence_items(zones)
+    rally = rally_items([RallyPoint(lat + 0.003, lon, 40.0)])
+    for firmware in ("ardupilot", "px4"):
+        with fake(firmware=firmware) as v:
+            (r,) = upload_all([UploadJob("uav1", v.gcs_url, 1, tuple(items), fence=tuple(fence),
+                                         rally=tuple(rally))], OPT)
+            assert r.ok and r.verified, r.error
+            assert (r.fence_items, r.rally_items) == (8, 1) and "+ 8 fence items" in r.line()
+            assert [compare_items(a, b) for a, b in zip(fence, v.fence)] == [None] * 8
+            back, problems = fence_from_items(v.fence)
+            assert not problems and len(back.polygons) == 2 and back.circles[0].radius_m == 75
+            assert [compare_items(a, b) for a, b in zip(rally, v.rally)] == [None]
+            assert len(v.mission) == len(items) - (firmware == "px4")
+
+
+def test_plan_dir_no_fly_zones_go_up_as_exclusion_fences(tmp_path, make_mission, capsys):
+    items = make_mission(4)
+    lat, lon = items[2].lat_deg, items[2].lon_deg
+    zone = [(lat + 0.01, lon), (lat + 0.011, lon + 0.001), (lat + 0.009, lon + 0.001)]
+    out = tmp_path / "out"
+    out.mkdir()
+    write_waypoints(out / "uav1.waypoints", items)
+    write_plan(out / "uav1.plan", items, no_fly=[zone])
+    quick = ["--ack-timeout", "0.3", "--heartbeat-timeout", "3"]
+    with fake() as v:
+        assert main(["upload", str(out), "--link", v.gcs_url, *quick]) == 0
+        assert "+ 3 fence items" in capsys.readouterr().out
+        assert [c.command for c in v.fence] == [Command.NAV_FENCE_POLYGON_VERTEX_EXCLUSION] * 3
+    with fake() as v:
+        assert main(["upload", str(out), "--link", v.gcs_url, "--no-fence", *quick]) == 0
+        assert v.fence == [] and "fence" not in capsys.readouterr().out
+
+
+def test_files_of_other_tools_upload_and_read_back(tmp_path, make_mission):
+    """A WPL without a home row (PX4 / MAVSDK), with comments and spaces; a .plan with a
+    rally point: read, uploaded to both firmwares, read back identical."""
+    items = make_mission(3)
+    rows = [f"{i}\t0\t{it.frame}\t{it.command}\t0\t0\t0\t0\t{it.lat_deg:.8f}\t{it.lon_deg:.8f}"
+            f"\t{it.alt_m}\t1" for i, it in enumerate(items[1:])]
+    path = tmp_path / "px4.txt"
+    path.write_text("QGC WPL 110\r\n# exported by another tool\r\n" + "\r\n".join(rows))
+    read = read_mission_file(path)
+    assert not read.home_in_file and read.warnings
+    for firmware in ("ardupilot", "px4"):
+        with fake(firmware=firmware) as v:
+            assert upload_mission(v.gcs_url, read.items, options=OPT).verified
+            sent = [it for it in v.mission if it.command != Command.NAV_WAYPOINT or it.seq]
+            assert [it.command for it in sent][-len(rows):] == [it.command for it in items[1:]]
+
+
+def test_a_mission_written_by_pymavlinks_own_writer_reads_checks_and_uploads(tmp_path):
+    """MAVProxy's ``wp save`` (pymavlink ``MAVWPLoader.save``): comments, ``%f`` columns."""
+    from pymavlink import mavwp
+
+    from gcs_planner.checks import VehicleMission, run_checks
+
+    loader = mavwp.MAVWPLoader()
+    rows = [(0, 16, 0, 33.2185, -98.158, 320.0, ()), (3, 22, 0, 0, 0, 30.0, ()),
+            (3, 16, 0, 33.2195, -98.157, 40.0, (2.0,)), (2, 203, 0, 1, 0, 0, (0, 0, 0, 0)),
+            (3, 18, 0, 33.2200, -98.156, 40.0, (2, 0, 30)), (2, 177, 0, 0, 0, 0, (2, 1)),
+            (3, 21, 0, 33.2185, -98.158, 0, ())]
+    for seq, (frame, cmd, _, x, y, z, p) in enumerate(rows):
+        p = tuple(p) + (0,) * (4 - len(p))
+        w = mavlink.MAVLink_mission_item_message(1, 1, seq, frame, cmd, int(seq == 0), 1,
+                                                  *p, x, y, z)
+        if cmd == 203:
+            w.comment = "take a photo"
+        loader.add(w)
+    path = tmp_path / "mavproxy.txt"
+    loader.save(str(path))
+    read = read_mission_file(path)
+    assert [it.command for it in read.items] == [16, 22, 16, 203, 18, 177, 21]
+    assert any("comment" in w for w in read.warnings)
+    report = run_checks([VehicleMission("uav1", read.items)], None, None)
+    assert report.passed and report.paths["uav1"].length_m > 300, report.to_text()
+    with fake() as v:
+        assert upload_mission(v.gcs_url, read.items, options=OPT).verified
+        assert [it.command for it in v.mission] == [16, 22, 16, 203, 18, 177, 21]

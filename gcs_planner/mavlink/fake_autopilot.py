@@ -12,6 +12,9 @@ following ArduPilot's ``MissionItemProtocol`` rather than the idealised protocol
   (another sysid/compid) is ``DENIED`` while an upload runs; more items than ``capacity``
   gives ``MAV_MISSION_NO_SPACE``; unsupported frames or commands give
   ``MAV_MISSION_UNSUPPORTED_FRAME`` / ``MAV_MISSION_UNSUPPORTED`` and end the transfer.
+* all three mission types: MISSION, FENCE (NAV_FENCE_* items only) and RALLY (NAV_RALLY_POINT
+  only), each uploaded, downloaded and cleared on its own (MISSION_CLEAR_ALL of type ALL
+  clears the three), as ArduPilot and PX4 keep them.
 * download: MISSION_REQUEST_LIST -> MISSION_COUNT, then any MISSION_REQUEST_INT / legacy
   MISSION_REQUEST in any order; seq 0 is the vehicle's own home, not the uploaded item 0.
   A download while an upload runs is ``DENIED``.
@@ -77,6 +80,10 @@ _CAPABILITIES = (mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
                  | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
                  | mavlink.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET)
 _MISSION = mavlink.MAV_MISSION_TYPE_MISSION
+_FENCE = mavlink.MAV_MISSION_TYPE_FENCE
+_RALLY = mavlink.MAV_MISSION_TYPE_RALLY
+# The commands each of the other two mission types holds.
+_TYPE_COMMANDS = {_FENCE: FAMILIES[Family.FENCE], _RALLY: FAMILIES[Family.RALLY]}
 _ALL_TYPES = mavlink.MAV_MISSION_TYPE_ALL
 
 
@@ -139,20 +146,22 @@ class Faults:
         return bool(self.loss or self.duplicate or self.reorder or self.delay_s)
 
 
-class FaultyLink(Link):
-    """A :class:`Link` whose datagrams, in and out, go through :class:`Faults`."""
+class DatagramScheduler:
+    """:class:`Faults` applied to datagrams: which copies go now, which are held back.
 
-    def __init__(self, device: str, faults: Faults, **kwargs: Any) -> None:
-        if faults.touches_datagrams and not device.startswith(("udp:", "udpin:", "udpout:")):
-            raise GcsPlannerError(f"fault injection needs a UDP link, not {device!r}")
-        super().__init__(device, **kwargs)
+    Shared by :class:`FaultyLink` (the fake autopilot's own link) and
+    :class:`~gcs_planner.mavlink.proxy.FaultyProxy` (a lossy hop in front of any vehicle).
+    ``outbound`` tells the two directions apart when held datagrams fall due.
+    """
+
+    def __init__(self, faults: Faults) -> None:
         self.faults = faults
         self._rng = random.Random(faults.seed)
         self._queue: list[tuple[float, int, bool, bytes]] = []  # due, tie, outbound, data
         self._tie = 0
         self._qlock = threading.Lock()
 
-    def _schedule(self, data: bytes, outbound: bool) -> list[bytes]:
+    def schedule(self, data: bytes, outbound: bool) -> list[bytes]:
         """Apply the faults to one datagram; return the copies due now, queue the rest."""
         f, rng, now = self.faults, self._rng, time.monotonic()
         if rng.random() < f.loss:
@@ -169,11 +178,8 @@ class FaultyLink(Link):
                 heapq.heappush(self._queue, (now + delay, self._tie, outbound, data))
         return due_now
 
-    def _write(self, buf: bytes) -> None:
-        for data in self._schedule(buf, outbound=True):
-            self.conn.write(data)
-
-    def _due(self) -> list[tuple[bool, bytes]]:
+    def due(self) -> list[tuple[bool, bytes]]:
+        """The held datagrams whose time has come, as (outbound, data)."""
         now, out = time.monotonic(), []
         with self._qlock:
             while self._queue and self._queue[0][0] <= now:
@@ -186,12 +192,31 @@ class FaultyLink(Link):
         with self._qlock:
             return self._queue[0][0] - time.monotonic() if self._queue else math.inf
 
+
+class FaultyLink(Link):
+    """A :class:`Link` whose datagrams, in and out, go through :class:`Faults`."""
+
+    def __init__(self, device: str, faults: Faults, **kwargs: Any) -> None:
+        if faults.touches_datagrams and not device.startswith(("udp:", "udpin:", "udpout:")):
+            raise GcsPlannerError(f"fault injection needs a UDP link, not {device!r}")
+        super().__init__(device, **kwargs)
+        self.faults = faults
+        self._sched = DatagramScheduler(faults)
+
+    def _write(self, buf: bytes) -> None:
+        for data in self._sched.schedule(buf, outbound=True):
+            self.conn.write(data)
+
+    def next_due_s(self) -> float:
+        """Seconds until the next held datagram is due (inf when none)."""
+        return self._sched.next_due_s()
+
     def _receive(self, timeout_s: float) -> list[bytes]:
         raw = super()._receive(min(timeout_s, max(self.next_due_s(), 0.0)))
         inbound: list[bytes] = []
         for data in raw:
-            inbound.extend(self._schedule(data, outbound=False))
-        for is_out, data in self._due():
+            inbound.extend(self._sched.schedule(data, outbound=False))
+        for is_out, data in self._sched.due():
             if is_out:
                 with self._send_lock:
                     if not self._closed:
@@ -209,6 +234,7 @@ class _Upload:
     count: int
     items: list[MissionItem] = field(default_factory=list)
     use_int: bool = True
+    mission_type: int = _MISSION
     last_request_t: float = 0.0
     last_receive_t: float = 0.0
 
@@ -284,6 +310,8 @@ class FakeAutopilot:
                                  now=time.monotonic())
         self.heard_while_lost = 0  # messages addressed to it after its radio went silent
         self._upload: _Upload | None = None
+        # The FENCE and RALLY mission types, stored as uploaded (seq 0..n-1, no home).
+        self._others: dict[int, list[MissionItem]] = {_FENCE: [], _RALLY: []}
         self._last_gcs: tuple[int, int] | None = None  # who completed the last upload
         self.uploads_completed = 0
         # The last MISSION_ACKs sent, (gcs, result name), for tests and the CLI log.
@@ -310,6 +338,18 @@ class FakeAutopilot:
         """The stored mission as uploaded (ArduPilot: item 0 is the uploaded home)."""
         with self._lock:
             return list(self._mission)
+
+    @property
+    def fence(self) -> list[MissionItem]:
+        """The stored FENCE items."""
+        with self._lock:
+            return list(self._others[_FENCE])
+
+    @property
+    def rally(self) -> list[MissionItem]:
+        """The stored RALLY items."""
+        with self._lock:
+            return list(self._others[_RALLY])
 
     def downloadable(self) -> list[MissionItem]:
         """The mission as a download returns it (ArduPilot: item 0 = the vehicle's home)."""
@@ -485,7 +525,7 @@ class FakeAutopilot:
     def _request(self, up: _Upload, now: float) -> None:
         cls = (mavlink.MAVLink_mission_request_int_message if up.use_int
                else mavlink.MAVLink_mission_request_message)
-        self._send(cls(up.gcs[0], up.gcs[1], up.next_seq, _MISSION))
+        self._send(cls(up.gcs[0], up.gcs[1], up.next_seq, up.mission_type))
         up.last_request_t = now
 
     def _upload_timers(self, now: float) -> None:
@@ -494,7 +534,7 @@ class FakeAutopilot:
             return
         if now - up.last_receive_t > self.timing.cancel_s:
             self._upload = None
-            self._ack(up.gcs, mavlink.MAV_MISSION_OPERATION_CANCELLED)
+            self._ack(up.gcs, mavlink.MAV_MISSION_OPERATION_CANCELLED, up.mission_type)
         elif now - up.last_request_t > self.timing.rerequest_s:
             self._request(up, now)
 
@@ -511,31 +551,32 @@ class FakeAutopilot:
             handler(self, msg, src, time.monotonic())
 
     def _on_count(self, msg: Any, gcs: tuple[int, int], now: float) -> None:
-        if msg.mission_type != _MISSION:
-            self._ack(gcs, mavlink.MAV_MISSION_UNSUPPORTED, msg.mission_type)
+        kind = msg.mission_type
+        if kind not in (_MISSION, _FENCE, _RALLY):
+            self._ack(gcs, mavlink.MAV_MISSION_UNSUPPORTED, kind)
             return
         up = self._upload
         if up is not None and up.gcs != gcs:
-            self._ack(gcs, mavlink.MAV_MISSION_DENIED)
+            self._ack(gcs, mavlink.MAV_MISSION_DENIED, kind)
             return
         if msg.count > self.capacity:
             self._upload = None
-            self._ack(gcs, mavlink.MAV_MISSION_NO_SPACE)
+            self._ack(gcs, mavlink.MAV_MISSION_NO_SPACE, kind)
             return
         if msg.count == 0:
             self._upload = None
-            self._commit([], gcs)
+            self._commit([], gcs, kind)
             return
         # A new MISSION_COUNT from the same GCS restarts its transfer (ArduPilot does too).
-        self._upload = _Upload(gcs, msg.count, last_receive_t=now)
+        self._upload = _Upload(gcs, msg.count, last_receive_t=now, mission_type=kind)
         self._request(self._upload, now)
 
-    def _item_problem(self, item: MissionItem) -> int | None:
+    def _item_problem(self, item: MissionItem, kind: int = _MISSION) -> int | None:
         if item.frame not in SUPPORTED_FRAMES:
             return mavlink.MAV_MISSION_UNSUPPORTED_FRAME
-        if item.command not in SUPPORTED_COMMANDS:
+        if item.command not in _TYPE_COMMANDS.get(kind, SUPPORTED_COMMANDS):
             return mavlink.MAV_MISSION_UNSUPPORTED
-        if not all(math.isfinite(v) for v in (item.lat_deg, item.lon_deg, item.alt_m)):
+        if any(math.isinf(v) for v in (item.lat_deg, item.lon_deg, item.alt_m)):
             return mavlink.MAV_MISSION_INVALID
         if item.frame != Frame.MISSION and item.command in POSITIONAL_COMMANDS:
             if not -90.0 <= item.lat_deg <= 90.0:
@@ -545,26 +586,29 @@ class FakeAutopilot:
         return None
 
     def _on_item(self, msg: Any, gcs: tuple[int, int], now: float) -> None:
-        if msg.mission_type != _MISSION:
-            return
         up = self._upload
+        if up is not None and msg.mission_type != up.mission_type:
+            return
         if up is None:
+            if msg.mission_type != _MISSION:
+                return
             # The final ACK is not repeated by ArduPilot; PX4 re-acks the last item.
             if (self.firmware == "px4" and gcs == self._last_gcs
                     and msg.seq == len(self._mission) - 1):
                 self._ack(gcs, mavlink.MAV_MISSION_ACCEPTED)
             return
+        kind = up.mission_type
         if gcs != up.gcs:
-            self._ack(gcs, mavlink.MAV_MISSION_DENIED)
+            self._ack(gcs, mavlink.MAV_MISSION_DENIED, kind)
             return
         if msg.seq != up.next_seq:
-            self._ack(gcs, mavlink.MAV_MISSION_INVALID_SEQUENCE)
+            self._ack(gcs, mavlink.MAV_MISSION_INVALID_SEQUENCE, kind)
             return
         item = item_from_msg(msg)
-        problem = self._item_problem(item)
+        problem = self._item_problem(item, kind)
         if problem is not None:
             self._upload = None
-            self._ack(gcs, problem)
+            self._ack(gcs, problem, kind)
             return
         if msg.get_type() == "MISSION_ITEM":
             up.use_int = False
@@ -572,11 +616,16 @@ class FakeAutopilot:
         up.last_receive_t = now
         if up.next_seq == up.count:
             self._upload = None
-            self._commit(up.items, gcs)
+            self._commit(up.items, gcs, kind)
         else:
             self._request(up, now)
 
-    def _commit(self, items: Sequence[MissionItem], gcs: tuple[int, int]) -> None:
+    def _commit(self, items: Sequence[MissionItem], gcs: tuple[int, int],
+                kind: int = _MISSION) -> None:
+        if kind != _MISSION:
+            self._others[kind] = list(items)
+            self._ack(gcs, mavlink.MAV_MISSION_ACCEPTED, kind)
+            return
         self._mission = list(items)
         self.flight.set_mission(self._flight_items())  # keeps a current that fits
         self._last_gcs = gcs
@@ -584,42 +633,55 @@ class FakeAutopilot:
         self._ack(gcs, mavlink.MAV_MISSION_ACCEPTED)
 
     def _on_request_list(self, msg: Any, gcs: tuple[int, int], now: float) -> None:
-        if msg.mission_type != _MISSION:  # no fence or rally points stored
-            self._send(mavlink.MAVLink_mission_count_message(gcs[0], gcs[1], 0, msg.mission_type))
+        kind = msg.mission_type
+        if kind not in (_MISSION, _FENCE, _RALLY):
+            self._ack(gcs, mavlink.MAV_MISSION_UNSUPPORTED, kind)
             return
         if self._upload is not None:
-            self._ack(gcs, mavlink.MAV_MISSION_DENIED)
+            self._ack(gcs, mavlink.MAV_MISSION_DENIED, kind)
             return
         self._send(mavlink.MAVLink_mission_count_message(
-            gcs[0], gcs[1], self._download_count(), _MISSION))
+            gcs[0], gcs[1], len(self._stored(kind)), kind))
+
+    def _stored(self, kind: int) -> list[MissionItem]:
+        """What a download of ``kind`` returns."""
+        return self._download_items() if kind == _MISSION else self._others[kind]
 
     def _on_request(self, msg: Any, gcs: tuple[int, int], now: float) -> None:
-        if msg.mission_type != _MISSION:
+        kind = msg.mission_type
+        if kind not in (_MISSION, _FENCE, _RALLY):
             return
-        items = self._download_items()
+        items = self._stored(kind)
         if not 0 <= msg.seq < len(items):
-            self._ack(gcs, mavlink.MAV_MISSION_INVALID_SEQUENCE)
+            self._ack(gcs, mavlink.MAV_MISSION_INVALID_SEQUENCE, kind)
             return
-        it = replace(items[msg.seq], current=int(msg.seq == self._current))
+        it = items[msg.seq]
+        if kind == _MISSION:
+            it = replace(it, current=int(msg.seq == self._current))
         if msg.get_type() == "MISSION_REQUEST_INT":
-            self._send(item_to_msg(it, gcs[0], gcs[1]))
+            self._send(item_to_msg(it, gcs[0], gcs[1], kind))
         else:
             self._send(mavlink.MAVLink_mission_item_message(
                 gcs[0], gcs[1], it.seq, it.frame, it.command, it.current, it.autocontinue,
                 it.param1, it.param2, it.param3, it.param4, it.lat_deg, it.lon_deg, it.alt_m,
-                _MISSION))
+                kind))
 
     def _on_clear(self, msg: Any, gcs: tuple[int, int], now: float) -> None:
-        if msg.mission_type not in (_MISSION, _ALL_TYPES):
-            self._ack(gcs, mavlink.MAV_MISSION_ACCEPTED, msg.mission_type)
+        kind = msg.mission_type
+        if kind not in (_MISSION, _FENCE, _RALLY, _ALL_TYPES):
+            self._ack(gcs, mavlink.MAV_MISSION_UNSUPPORTED, kind)
             return
         if self._upload is not None and self._upload.gcs != gcs:
-            self._ack(gcs, mavlink.MAV_MISSION_DENIED, msg.mission_type)
+            self._ack(gcs, mavlink.MAV_MISSION_DENIED, kind)
             return
         self._upload = None
-        self._mission = []
-        self.flight.set_mission(self._flight_items())
-        self._ack(gcs, mavlink.MAV_MISSION_ACCEPTED, msg.mission_type)
+        for other in self._others:
+            if kind in (other, _ALL_TYPES):
+                self._others[other] = []
+        if kind in (_MISSION, _ALL_TYPES):
+            self._mission = []
+            self.flight.set_mission(self._flight_items())
+        self._ack(gcs, mavlink.MAV_MISSION_ACCEPTED, kind)
 
     def _on_set_current(self, msg: Any, gcs: tuple[int, int], now: float) -> None:
         ok = self.flight.set_current(msg.seq)

@@ -35,7 +35,13 @@ from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
 from ..errors import GcsPlannerError, LinkError  # noqa: E402
-from ..items import Frame, MissionItem, altitude_reference  # noqa: E402
+from ..items import (  # noqa: E402
+    POSITIONAL_COMMANDS,
+    RAW_XY_COMMANDS,
+    Frame,
+    MissionItem,
+    altitude_reference,
+)
 
 mavutil.set_dialect("ardupilotmega")
 
@@ -281,19 +287,38 @@ def _f32(value: float) -> float:
     return struct.unpack("<f", struct.pack("<f", value))[0]
 
 
+#: MISSION_ITEM_INT's "no value" for its int32 x / y (NaN in the file).
+INT32_UNSET = 2**31 - 1
+
+
+def wire_xy(item: MissionItem) -> tuple[int, int]:
+    """x and y of MISSION_ITEM_INT for ``item``: degrees * 1e7, the plain number for
+    :data:`~gcs_planner.items.RAW_XY_COMMANDS`, INT32_MAX for NaN."""
+    raw = item.command in RAW_XY_COMMANDS
+
+    def one(v: float) -> int:
+        if math.isnan(v):
+            return INT32_UNSET
+        return int(round(v)) if raw else deg_to_e7(v)
+
+    return one(item.lat_deg), one(item.lon_deg)
+
+
 def item_to_msg(item: MissionItem, target_system: int, target_component: int,
                 mission_type: int = 0) -> Any:
     """MISSION_ITEM_INT for ``item`` addressed to ``target_system``/``target_component``."""
+    x, y = wire_xy(item)
     return mavlink.MAVLink_mission_item_int_message(
         target_system, target_component, item.seq, item.frame, item.command, item.current,
-        item.autocontinue, item.param1, item.param2, item.param3, item.param4,
-        deg_to_e7(item.lat_deg), deg_to_e7(item.lon_deg), item.alt_m, mission_type)
+        item.autocontinue, item.param1, item.param2, item.param3, item.param4, x, y,
+        item.alt_m, mission_type)
 
 
 def item_from_msg(msg: Any) -> MissionItem:
     """MissionItem from a MISSION_ITEM_INT or a legacy (float degrees) MISSION_ITEM."""
     if msg.get_type() == "MISSION_ITEM_INT":
-        lat, lon = msg.x / 1e7, msg.y / 1e7
+        div = 1.0 if msg.command in RAW_XY_COMMANDS else 1e7  # x / 1e7 rounds as files do
+        lat, lon = (math.nan if v == INT32_UNSET else v / div for v in (msg.x, msg.y))
     else:
         lat, lon = float(msg.x), float(msg.y)
     return MissionItem(
@@ -327,23 +352,30 @@ def compare_items(sent: MissionItem, got: MissionItem, *, skip_position: bool = 
                   tol: Tolerance = Tolerance()) -> str | None:
     """The first difference between an uploaded and a downloaded item, or ``None``.
 
-    Frames are compared by family (ArduPilot reports ``GLOBAL_RELATIVE_ALT`` for an item
-    sent as ``GLOBAL_RELATIVE_ALT_INT``).  ``skip_position`` is for ArduPilot's item 0,
-    which the vehicle replaces by its own current home.
+    The comparison is of what the vehicle stores: frames by family (ArduPilot reports
+    ``GLOBAL_RELATIVE_ALT`` for an item sent as ``GLOBAL_RELATIVE_ALT_INT``) and only for
+    commands with a position; x and y as the wire carries them, and only where they mean
+    something (a position, or the numbers of :data:`~gcs_planner.items.RAW_XY_COMMANDS`);
+    NaN as MAVLink's "unset" (NaN, or 0 from a vehicle that stores none).  ``skip_position``
+    is for ArduPilot's item 0, which the vehicle replaces by its own current home.
     """
     if sent.command != got.command:
         return f"command {sent.command} sent, vehicle has {got.command}"
     if skip_position:
         return None
-    if _frame_family(sent.frame) != _frame_family(got.frame):
+    positional = sent.command in POSITIONAL_COMMANDS
+    if positional and _frame_family(sent.frame) != _frame_family(got.frame):
         return f"frame {sent.frame} sent, vehicle has {got.frame}"
     if got.autocontinue != sent.autocontinue:
         return f"autocontinue {sent.autocontinue} sent, vehicle has {got.autocontinue}"
-    if deg_to_e7(sent.lat_deg) != deg_to_e7(got.lat_deg):
-        return f"latitude {sent.lat_deg:.7f} sent, vehicle has {got.lat_deg:.7f}"
-    if deg_to_e7(sent.lon_deg) != deg_to_e7(got.lon_deg):
-        return f"longitude {sent.lon_deg:.7f} sent, vehicle has {got.lon_deg:.7f}"
-    if abs(_f32(sent.alt_m) - got.alt_m) > tol.alt_m:
+    if positional or sent.command in RAW_XY_COMMANDS:
+        for name, a, b in zip(("latitude", "longitude"), wire_xy(sent), wire_xy(got)):
+            if a != b:
+                return f"{name} (x/y {a}) sent, vehicle has {b}"
+    if math.isnan(sent.alt_m):
+        if not (math.isnan(got.alt_m) or got.alt_m == 0.0):
+            return f"altitude NaN sent, vehicle has {got.alt_m:.3f} m"
+    elif abs(_f32(sent.alt_m) - got.alt_m) > tol.alt_m:
         return f"altitude {sent.alt_m:.3f} m sent, vehicle has {got.alt_m:.3f} m"
     for k in (1, 2, 3, 4):
         a, b = _f32(getattr(sent, f"param{k}")), getattr(got, f"param{k}")

@@ -1,8 +1,9 @@
-"""MAVSDK's ``mission_raw`` as a reference ground station (interop tests and the benchmark).
+"""MAVSDK as a reference ground station (``mission_raw``) and vehicle (``mission_raw_server``).
 
 MAVSDK (the native ``mavsdk`` >= 4 package, a ctypes binding of the C++ library) implements
 the mission protocol independently of pymavlink; uploading with it to the fake autopilot,
-and reading back with it what our uploader sent, checks both ends against a third party.
+reading back with it what our uploader sent, and uploading with our uploader to its
+MissionRawServer (an independent vehicle) check both ends against a third party.
 """
 
 from __future__ import annotations
@@ -39,15 +40,10 @@ class MavsdkClient:
     """
 
     def __init__(self, device: str, timeout_s: float = 5.0, quiet: bool = True) -> None:
-        from mavsdk import ComponentType, Configuration, Mavsdk, log_subscribe
+        from mavsdk import ComponentType, Configuration, Mavsdk
         from mavsdk.plugins.mission_raw import MissionRaw
 
-        global _QUIET
-        if quiet and not _QUIET:
-            # Once per process: MAVSDK keeps one log callback, and replacing it while
-            # another instance logs from its thread frees a callback still in use.
-            log_subscribe(lambda *_: True)
-            _QUIET = True
+        _silence(quiet)
         self._mavsdk = Mavsdk(Configuration.create_with_component_type(
             ComponentType.GROUND_STATION))
         self._mavsdk.add_any_connection(mavsdk_url(device))
@@ -74,6 +70,58 @@ class MavsdkClient:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+class MavsdkVehicle:
+    """A MAVSDK autopilot with a MissionRawServer listening on ``udpin://127.0.0.1:port``.
+
+    Its HEARTBEAT names MAV_AUTOPILOT_GENERIC, so our uploader sends it the items without the
+    home item, as to any autopilot but ArduPilot.  :attr:`missions` collects every mission it
+    received (MAVSDK's own ``MissionItem`` converted back to ours).
+    """
+
+    def __init__(self, quiet: bool = True) -> None:
+        import socket
+
+        from mavsdk import ComponentType, Configuration, Mavsdk
+        from mavsdk.plugins.mission_raw_server import MissionRawServer
+
+        _silence(quiet)
+        probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        probe.bind(("127.0.0.1", 0))
+        self.port: int = probe.getsockname()[1]
+        probe.close()
+        self._mavsdk = Mavsdk(Configuration.create_with_component_type(ComponentType.AUTOPILOT))
+        self._mavsdk.add_any_connection(f"udpin://127.0.0.1:{self.port}")
+        self._server = MissionRawServer(self._mavsdk.server_component())
+        self.missions: list[list[MissionItem]] = []
+        self._server.subscribe_incoming_mission(
+            lambda _result, plan, _ud: self.missions.append(
+                [from_mavsdk(m) for m in plan.mission_items]))
+
+    @property
+    def gcs_url(self) -> str:
+        return f"udpout:127.0.0.1:{self.port}"
+
+    def close(self) -> None:
+        self._mavsdk.destroy()
+
+    def __enter__(self) -> MavsdkVehicle:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _silence(quiet: bool) -> None:
+    """Once per process: MAVSDK keeps one log callback, and replacing it while another
+    instance logs from its thread frees a callback still in use."""
+    from mavsdk import log_subscribe
+
+    global _QUIET
+    if quiet and not _QUIET:
+        log_subscribe(lambda *_: True)
+        _QUIET = True
 
 
 def to_mavsdk(it: MissionItem) -> Any:

@@ -42,11 +42,11 @@ import queue
 import threading
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from ..errors import GcsPlannerError, LinkError, MissionFileError
-from ..items import Command, Firmware, MissionItem
+from ..items import Command, Firmware, MissionItem, wire_problem
 from ..progress import ProgressGroup
 from .link import (
     GCS_COMPID,
@@ -62,6 +62,11 @@ from .link import (
 )
 
 _MISSION = mavlink.MAV_MISSION_TYPE_MISSION
+_FENCE = mavlink.MAV_MISSION_TYPE_FENCE
+_RALLY = mavlink.MAV_MISSION_TYPE_RALLY
+_TYPE_NAMES = {_MISSION: "mission", _FENCE: "fence", _RALLY: "rally points"}
+#: Seconds before an item of a download is asked for again (at most ``ack_timeout_s``).
+DOWNLOAD_REREQUEST_S = 0.4
 # Uploads with a mission at least this long show progress.
 PROGRESS_MIN_ITEMS = 50
 
@@ -126,7 +131,9 @@ class UploadJob:
     """One vehicle to upload: its name, link, system id and mission (item 0 = home).
 
     ``planned_firmware`` is the firmware the mission was planned for ("ardupilot" or
-    "px4"), None when unknown (no cross-check against the vehicle's HEARTBEAT).
+    "px4"), None when unknown (no cross-check against the vehicle's HEARTBEAT).  ``fence``
+    and ``rally`` are FENCE and RALLY items (``missionfiles.fence_items`` / ``rally_items``,
+    seq 0..n-1), uploaded after the mission with those mission types and verified alike.
     """
 
     vehicle: str
@@ -134,6 +141,8 @@ class UploadJob:
     sysid: int
     items: tuple[MissionItem, ...]
     planned_firmware: str | None = None
+    fence: tuple[MissionItem, ...] = ()
+    rally: tuple[MissionItem, ...] = ()
 
     def __post_init__(self) -> None:
         if self.planned_firmware is not None and self.planned_firmware not in Firmware.names():
@@ -167,6 +176,8 @@ class UploadResult:
     attempts: int = 0
     acked: bool = False
     error: str = ""
+    fence_items: int = 0
+    rally_items: int = 0
 
     def line(self) -> str:
         """The one line the CLI prints for this vehicle."""
@@ -177,20 +188,26 @@ class UploadResult:
         note = "" if self.acked else " (final ACK lost, mission confirmed by download)"
         if self.planned_firmware and self.planned_firmware != self.firmware:
             note += f" (mission planned for {self.planned_firmware})"
-        return (f"{head} {self.items} items uploaded to {self.firmware} in "
+        extra = "".join(f" + {n} {what} items" for n, what in
+                        ((self.fence_items, "fence"), (self.rally_items, "rally")) if n)
+        return (f"{head} {self.items} items{extra} uploaded to {self.firmware} in "
                 f"{self.elapsed_s:.2f} s (transfer {self.transfer_s:.2f} s), {check}{note}")
 
 
 def prepare_items(items: Sequence[MissionItem], firmware: str) -> list[MissionItem]:
-    """The items to send to ``firmware``: ArduPilot keeps home, others drop it.
+    """The items to send to ``firmware``, as the file has them: ArduPilot keeps home, others
+    drop it.
 
-    Without the home item every seq and every DO_JUMP target (param1) moves down by one,
-    as QGroundControl does for PX4.
+    Upload is a transport: every command, frame, param and NaN goes as it is, and only what
+    MISSION_ITEM_INT cannot carry is refused (:func:`~gcs_planner.items.wire_problem`).
+    Without the home item every seq and every DO_JUMP target (param1) moves down by one, as
+    QGroundControl does for PX4; a jump to home cannot move and is refused.
 
     Raises
     ------
     MissionFileError
-        No items, sequence numbers that are not 0..n-1, or a DO_JUMP to home / past the end.
+        No items, sequence numbers that are not 0..n-1, an item MISSION_ITEM_INT cannot
+        carry, or (without home) a DO_JUMP to home.
     """
     items = list(items)
     if not items:
@@ -199,20 +216,21 @@ def prepare_items(items: Sequence[MissionItem], firmware: str) -> list[MissionIt
         if it.seq != i:
             raise MissionFileError(f"mission item {i} has seq {it.seq}; items must be "
                                    "numbered 0..n-1 with home at 0")
-    for it in items:
-        if it.command == Command.DO_JUMP and not 1 <= int(it.param1) < len(items):
-            raise MissionFileError(f"mission item {it.seq}: DO_JUMP to item {int(it.param1)}, "
-                                   f"which is home or past the last item {len(items) - 1}")
+        problem = wire_problem(it)
+        if problem is not None:
+            raise MissionFileError(f"mission item {i} cannot be sent: {problem}")
     if firmware == "ardupilot":
         return items
     out = []
     for it in items[1:]:
-        param1 = it.param1 - 1 if it.command == Command.DO_JUMP else it.param1
-        out.append(MissionItem(
-            seq=it.seq - 1, frame=it.frame, command=it.command, lat_deg=it.lat_deg,
-            lon_deg=it.lon_deg, alt_m=it.alt_m, param1=param1, param2=it.param2,
-            param3=it.param3, param4=it.param4, current=int(it.seq == 1),
-            autocontinue=it.autocontinue))
+        param1 = it.param1
+        if it.command == Command.DO_JUMP:
+            if int(it.param1) < 1:
+                raise MissionFileError(f"mission item {it.seq}: DO_JUMP to item "
+                                       f"{it.param1:g}, the home item, which only ArduPilot "
+                                       "keeps; jump to item 1 instead")
+            param1 = it.param1 - 1
+        out.append(replace(it, seq=it.seq - 1, param1=param1, current=int(it.seq == 1)))
     return out
 
 
@@ -283,6 +301,10 @@ class _Cancelled(Exception):
     """The vehicle cancelled or the transfer stalled: worth another whole attempt."""
 
 
+class _Stalled(Exception):
+    """A download made no progress or the vehicle ended it: worth a whole new download."""
+
+
 class _FinalAckLost(Exception):
     """Every item was served but no ACCEPTED came: the download has to decide."""
 
@@ -314,6 +336,7 @@ class VehicleSession:
         self.autopilot = mavlink.MAV_AUTOPILOT_INVALID
         self.firmware = ""
         self._progress = progress
+        self._type = _MISSION  # the mission type of the transfer under way
 
     # -- plumbing -------------------------------------------------------------------------
 
@@ -326,7 +349,7 @@ class VehicleSession:
     def _for_us(self, msg: Any) -> bool:
         return (getattr(msg, "target_system", 0) in (0, self.opt.gcs_sysid)
                 and getattr(msg, "target_component", 0) in (0, self.opt.gcs_compid)
-                and getattr(msg, "mission_type", _MISSION) == _MISSION)
+                and getattr(msg, "mission_type", self._type) == self._type)
 
     def _recv(self, deadline: float, types: frozenset[str]) -> Any | None:
         """The next message of one of ``types`` addressed to us, or None at ``deadline``."""
@@ -432,8 +455,9 @@ class VehicleSession:
         raise LinkError(f"no MISSION_ACK to MISSION_CLEAR_ALL from {self._where()} after "
                         f"{self.opt.retries + 1} tries")
 
-    def _upload_once(self, items: Sequence[MissionItem]) -> bool:
-        """One MISSION_COUNT..MISSION_ACK transaction; True when the final ACK came.
+    def _upload_once(self, items: Sequence[MissionItem], mission_type: int = _MISSION) -> bool:
+        """One MISSION_COUNT..MISSION_ACK transaction of ``mission_type``; True when the final
+        ACK came.
 
         Raises
         ------
@@ -445,9 +469,11 @@ class VehicleSession:
             The vehicle refused the mission (error ACK other than INVALID_SEQUENCE).
         """
         n, opt = len(items), self.opt
+        self._type = mission_type
         wanted = frozenset({"MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK",
                             "MISSION_COUNT"})
-        count_msg = mavlink.MAVLink_mission_count_message(self.sysid, self.compid, n, _MISSION)
+        count_msg = mavlink.MAVLink_mission_count_message(self.sysid, self.compid, n,
+                                                          mission_type)
         self._send(count_msg)
         served: set[int] = set()
         last_sent: int | None = None
@@ -468,18 +494,19 @@ class VehicleSession:
                 if len(served) == n:
                     confirming = True
                     self._send(mavlink.MAVLink_mission_request_list_message(
-                        self.sysid, self.compid, _MISSION))
+                        self.sysid, self.compid, mission_type))
                 elif last_sent is None:
                     self._send(count_msg)
                 else:
-                    self._send(item_to_msg(items[last_sent], self.sysid, self.compid))
+                    self._send(item_to_msg(items[last_sent], self.sysid, self.compid,
+                                           mission_type))
                 deadline = now + opt.ack_timeout_s
                 continue
             kind = msg.get_type()
             if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
                 if not 0 <= msg.seq < n:
                     continue  # a request for an item we do not have: not ours to answer
-                self._send(item_to_msg(items[msg.seq], self.sysid, self.compid))
+                self._send(item_to_msg(items[msg.seq], self.sysid, self.compid, mission_type))
                 if msg.seq not in served:
                     served.add(msg.seq)
                     self._tick()
@@ -503,20 +530,26 @@ class VehicleSession:
             else:
                 raise self._refused("the mission", msg.type, n)
 
-    def download(self) -> list[MissionItem]:
-        """MISSION_REQUEST_LIST then every item; returns them in seq order.
+    def download(self, mission_type: int = _MISSION) -> list[MissionItem]:
+        """MISSION_REQUEST_LIST then every item of ``mission_type``; returns them in seq order.
 
         ArduPilot gets up to ``download_window`` requests in flight (it answers in any
         order); others one at a time.  Missing items are re-requested after
-        ``ack_timeout_s``.
+        :data:`DOWNLOAD_REREQUEST_S` (or ``ack_timeout_s`` if shorter).
 
         Raises
         ------
         LinkError
-            No MISSION_COUNT, DENIED, or no progress after the retries.
+            No MISSION_COUNT, DENIED.
+        _Stalled
+            No item for ``retries + 1`` timeouts, or the vehicle ended the transfer with an
+            error ACK (MAVSDK's MissionRawServer gives a download up after its own retries):
+            worth a whole new download.
         """
         opt = self.opt
-        list_msg = mavlink.MAVLink_mission_request_list_message(self.sysid, self.compid, _MISSION)
+        self._type = mission_type
+        list_msg = mavlink.MAVLink_mission_request_list_message(self.sysid, self.compid,
+                                                                mission_type)
         count = None
         for _ in range(opt.retries + 1):
             self._send(list_msg)
@@ -539,28 +572,37 @@ class VehicleSession:
         got: dict[int, MissionItem] = {}
         pending: dict[int, float] = {}  # seq -> when requested
         next_seq = 0
-        # Give up when no item at all has come for retries + 1 timeouts: a lossy link that
-        # still delivers goes on (a per-item limit would fail most long downloads at 20 %).
-        stall_s = (opt.retries + 1) * opt.ack_timeout_s
+        # Items are asked again sooner than an upload waits: MAVSDK's MissionRawServer gives
+        # a download up after 5 of its 0.5 s timeouts without a request, which 1.5 s
+        # re-requests miss about once in 25 items at 20 % loss each way.  Stalled (no item
+        # at all for retries + 1 of these), the download is restarted whole by the caller.
+        rerequest_s = min(opt.ack_timeout_s, DOWNLOAD_REREQUEST_S)
+        stall_s = (opt.retries + 1) * rerequest_s
         last_progress = time.monotonic()
-        wanted = frozenset({"MISSION_ITEM_INT", "MISSION_ITEM"})
+        wanted = frozenset({"MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_ACK"})
         while len(got) < count:
             now = time.monotonic()
             while len(pending) < window and next_seq < count:
                 self._request_item(next_seq)
                 pending[next_seq] = now
                 next_seq += 1
-            msg = self._recv(min(pending.values()) + opt.ack_timeout_s, wanted)
+            msg = self._recv(min(pending.values()) + rerequest_s, wanted)
             if msg is None:
                 now = time.monotonic()
                 if now - last_progress > stall_s:
-                    raise LinkError(f"download from {self._where()} stalled at item "
-                                    f"{min(pending)} of {count}: nothing for {stall_s:g} s "
-                                    f"({opt.retries + 1} timeouts)")
+                    raise _Stalled(f"download from {self._where()} stalled at item "
+                                   f"{min(pending)} of {count}: nothing for {stall_s:g} s "
+                                   f"({opt.retries + 1} timeouts)")
                 for seq, t in list(pending.items()):
-                    if now - t >= opt.ack_timeout_s:
+                    if now - t >= rerequest_s:
                         self._request_item(seq)
                         pending[seq] = now
+                continue
+            if msg.get_type() == "MISSION_ACK":
+                if msg.type not in (mavlink.MAV_MISSION_ACCEPTED,
+                                    mavlink.MAV_MISSION_INVALID_SEQUENCE):
+                    raise _Stalled(f"{self._where()} ended the download at item {len(got)} of "
+                                   f"{count}: {mission_result_name(msg.type)}")
                 continue
             if msg.seq in pending:
                 got[msg.seq] = item_from_msg(msg)
@@ -568,19 +610,21 @@ class VehicleSession:
                 last_progress = time.monotonic()
                 self._tick()
         self._send(mavlink.MAVLink_mission_ack_message(
-            self.sysid, self.compid, mavlink.MAV_MISSION_ACCEPTED, _MISSION))
+            self.sysid, self.compid, mavlink.MAV_MISSION_ACCEPTED, mission_type))
         return [got[i] for i in range(count)]
 
     def _request_item(self, seq: int) -> None:
         self._send(mavlink.MAVLink_mission_request_int_message(
-            self.sysid, self.compid, seq, _MISSION))
+            self.sysid, self.compid, seq, self._type))
 
-    def verify(self, sent: Sequence[MissionItem], got: Sequence[MissionItem]) -> str | None:
-        """The first difference between the sent and downloaded missions, or None."""
+    def verify(self, sent: Sequence[MissionItem], got: Sequence[MissionItem],
+               skip_home: bool = True) -> str | None:
+        """The first difference between the sent and downloaded items, or None (ArduPilot's
+        mission item 0 is its own home: its position is not compared)."""
         if len(got) != len(sent):
             return f"the vehicle holds {len(got)} items, {len(sent)} were sent"
         for a, b in zip(sent, got):
-            diff = compare_items(a, b, skip_position=(self.firmware == "ardupilot"
+            diff = compare_items(a, b, skip_position=(skip_home and self.firmware == "ardupilot"
                                                       and a.seq == 0),
                                  tol=self.opt.tolerance)
             if diff is not None:
@@ -604,45 +648,86 @@ class VehicleSession:
     # -- the whole job --------------------------------------------------------------------
 
     def _restart_progress(self, steps: int) -> None:
+        # A transfer (and its verification, or the download a lost final ACK needs, as many
+        # steps again) counts from the start on each attempt.
         if self._progress is not None:
             self._progress.set_total(self.name, steps)
 
+    def _send_whole(self, wire: Sequence[MissionItem], mission_type: int,
+                    log: Callable[[str], None]) -> tuple[bool, int]:
+        """Upload ``wire`` of ``mission_type``, whole again when the vehicle cancels, up to
+        ``attempts`` times; returns (final ACK received, attempts made)."""
+        what, attempt = _TYPE_NAMES[mission_type], 0
+        while True:
+            attempt += 1
+            self._restart_progress(len(wire) * (2 if self.opt.verify else 1))
+            try:
+                return self._upload_once(wire, mission_type), attempt
+            except _FinalAckLost:
+                return False, attempt
+            except _Cancelled as exc:
+                if attempt >= self.opt.attempts:
+                    raise LinkError(f"{what} upload to {self._where()} failed: {exc} "
+                                    f"({attempt} attempts)") from None
+                log(f"{self.name}: {exc}; uploading the {what} again "
+                    f"(attempt {attempt + 1}/{self.opt.attempts})")
+
+    def _verify_whole(self, wire: Sequence[MissionItem], mission_type: int, acked: bool,
+                      log: Callable[[str], None]) -> None:
+        """Download ``mission_type`` and compare it with ``wire``; a stalled download (the
+        vehicle gave it up, items lost) is started again whole with a new
+        MISSION_REQUEST_LIST, up to ``attempts`` downloads.
+
+        Raises
+        ------
+        LinkError
+            Every download stalled, or the vehicle holds something else.
+        """
+        what = _TYPE_NAMES[mission_type]
+        for attempt in range(1, self.opt.attempts + 1):
+            try:
+                got = self.download(mission_type)
+                break
+            except _Stalled as exc:
+                if attempt == self.opt.attempts:
+                    raise LinkError(f"{exc} ({attempt} downloads of the {what}; the upload "
+                                    "itself may have succeeded: check the vehicle)") from None
+                log(f"{self.name}: {exc}; downloading the {what} again "
+                    f"(attempt {attempt + 1}/{self.opt.attempts})")
+        diff = self.verify(wire, got, skip_home=mission_type == _MISSION)
+        if diff is not None:
+            why = "" if acked else " (its final ACK was lost)"
+            raise LinkError(f"{self._where()} holds a different {what} after the "
+                            f"upload{why}: {diff}")
+
     def run(self, items: Sequence[MissionItem], log: Callable[[str], None],
-            planned_firmware: str | None = None) -> UploadResult:
-        """Heartbeat, firmware check, clear, upload (with whole retries), verify, set current."""
+            planned_firmware: str | None = None, fence: Sequence[MissionItem] = (),
+            rally: Sequence[MissionItem] = ()) -> UploadResult:
+        """Heartbeat, firmware check, clear, upload (with whole retries), verify (with whole
+        re-downloads), then the fence and the rally points likewise, set current."""
         t0 = time.monotonic()
         self.wait_heartbeat()
         self.check_firmware(planned_firmware, log)
         wire = prepare_items(items, self.firmware)
+        for kind, extra in (("fence", fence), ("rally", rally)):
+            for it in extra:
+                problem = wire_problem(it)
+                if problem is not None:
+                    raise MissionFileError(f"{kind} item {it.seq} cannot be sent: {problem}")
         if self.opt.clear_first:
             self.clear()
-        # Verification (or the download a lost final ACK needs) counts as many steps again.
-        steps = len(wire) * (2 if self.opt.verify else 1)
-        acked, attempt = False, 0
         t_transfer = time.monotonic()
-        for attempt in range(1, self.opt.attempts + 1):
-            self._restart_progress(steps)
-            try:
-                acked = self._upload_once(wire)
-                break
-            except _FinalAckLost:
-                break
-            except _Cancelled as exc:
-                if attempt == self.opt.attempts:
-                    raise LinkError(f"upload to {self._where()} failed: {exc} "
-                                    f"({attempt} attempts)") from None
-                log(f"{self.name}: {exc}; uploading again "
-                    f"(attempt {attempt + 1}/{self.opt.attempts})")
+        acked, attempt = self._send_whole(wire, _MISSION, log)
         verified = False
         t_verify = time.monotonic()
         if self.opt.verify or not acked:
-            got = self.download()
-            diff = self.verify(wire, got)
-            if diff is not None:
-                why = "" if acked else " (its final ACK was lost)"
-                raise LinkError(f"{self._where()} holds a different mission after the "
-                                f"upload{why}: {diff}")
+            self._verify_whole(wire, _MISSION, acked, log)
             verified = True
+        for mission_type, extra in ((_FENCE, fence), (_RALLY, rally)):
+            if extra:
+                extra_acked, _ = self._send_whole(list(extra), mission_type, log)
+                if self.opt.verify or not extra_acked:
+                    self._verify_whole(list(extra), mission_type, extra_acked, log)
         t_end = time.monotonic()
         if self.opt.set_current:
             self.set_current(0)
@@ -650,7 +735,8 @@ class VehicleSession:
             vehicle=self.name, link=self.shared.device, sysid=self.sysid, ok=True,
             items=len(wire), elapsed_s=time.monotonic() - t0, transfer_s=t_verify - t_transfer,
             verify_s=t_end - t_verify, verified=verified, firmware=self.firmware,
-            planned_firmware=planned_firmware or "", attempts=attempt, acked=acked)
+            planned_firmware=planned_firmware or "", attempts=attempt, acked=acked,
+            fence_items=len(fence), rally_items=len(rally))
 
 
 # -- public entry points ----------------------------------------------------------------------
@@ -717,7 +803,8 @@ def upload_all(jobs: Sequence[UploadJob], options: UploadOptions = UploadOptions
                 if isinstance(shared, LinkError):
                     raise shared
                 session = VehicleSession(shared, job.sysid, job.vehicle, options, group)
-                results[i] = session.run(job.items, say, job.planned_firmware)
+                results[i] = session.run(job.items, say, job.planned_firmware, job.fence,
+                                         job.rally)
             except GcsPlannerError as exc:
                 group.fail(job.vehicle)
                 results[i] = UploadResult(

@@ -47,6 +47,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "2, ... in vehicle order)")
     parser.add_argument("--clear", action="store_true",
                         help="clear the vehicle's mission (MISSION_CLEAR_ALL) first")
+    parser.add_argument("--no-fence", dest="fence", action="store_false",
+                        help="do not upload the geofence (a .plan's, or a plan directory's "
+                             "no-fly zones as exclusion fences; default: uploaded with "
+                             "mission_type FENCE and verified)")
     parser.add_argument("--no-verify", dest="verify", action="store_false",
                         help="skip downloading the mission back to compare it")
     parser.add_argument("--set-current", action="store_true",
@@ -152,9 +156,15 @@ def _vehicle_file(directory: Path, name: str, entry: dict[str, Any]) -> Path:
                            f"{name}.waypoints or {name}.plan beside it")
 
 
-def resolve_jobs(source: Path, links: list[str],
-                 sysids: list[str]) -> tuple[list[Any], list[str]]:
+def resolve_jobs(source: Path, links: list[str], sysids: list[str],
+                 fence: bool = True) -> tuple[list[Any], list[str]]:
     """The upload jobs for ``source`` and the ``--link`` / ``--sysid`` options.
+
+    Each job carries its file's geofence (a ``.plan``'s, or a ``.waypoints`` file's fence
+    items) as FENCE items and its rally points as RALLY items; a plan directory's
+    ``<vehicle>.waypoints`` takes the fence of the ``<vehicle>.plan`` beside it (the mission's
+    no-fly zones as exclusion polygons), so the autopilot itself refuses to fly into them.
+    ``fence=False`` (``--no-fence``) leaves the fence out.
 
     Returns
     -------
@@ -169,7 +179,7 @@ def resolve_jobs(source: Path, links: list[str],
     MissionFileError
         A mission file that cannot be read.
     """
-    from ..missionfiles import read_mission_file
+    from ..missionfiles import fence_items, rally_items, read_mission_file
     from .upload import UploadJob
 
     if not source.exists():
@@ -209,7 +219,13 @@ def resolve_jobs(source: Path, links: list[str],
             print(f"gcs-planner upload: warning: {warning}", file=sys.stderr)
         if firmware is None and read.firmware is not None:
             firmware = read.firmware.value
-        jobs.append(UploadJob(name, link, sysid, tuple(read.items), firmware))
+        zones = read.fence
+        sibling = path.with_suffix(".plan")
+        if source.is_dir() and zones.empty and path.suffix != ".plan" and sibling.is_file():
+            zones = read_mission_file(sibling).fence
+        jobs.append(UploadJob(name, link, sysid, tuple(read.items), firmware,
+                              fence=tuple(fence_items(zones)) if fence else (),
+                              rally=tuple(rally_items(read.rally))))
     return jobs, skipped
 
 
@@ -224,7 +240,7 @@ def run(args: argparse.Namespace) -> int:
         heartbeat_timeout_s=args.heartbeat_timeout, clear_first=args.clear,
         verify=args.verify, set_current=args.set_current, gcs_sysid=args.gcs_sysid,
         signing_key=key, allow_firmware_mismatch=args.allow_firmware_mismatch)
-    jobs, skipped = resolve_jobs(args.source, args.link, args.sysid)
+    jobs, skipped = resolve_jobs(args.source, args.link, args.sysid, fence=args.fence)
     if skipped:
         print(f"gcs-planner upload: not uploading {', '.join(skipped)} (no --link for them)",
               file=sys.stderr)
