@@ -20,7 +20,7 @@ from .errors import GcsPlannerError
 
 # (subcommand, module) in the order shown by --help.
 COMMANDS: tuple[tuple[str, str], ...] = (
-    ("plan", "gcs_planner.pipeline"),
+    ("plan", "gcs_planner.plan_cmd"),
     ("check", "gcs_planner.check_cmd"),
     ("upload", "gcs_planner.mavlink.upload_cmd"),
     ("fake-autopilot", "gcs_planner.mavlink.fake_cmd"),

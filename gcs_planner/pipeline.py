@@ -1,12 +1,13 @@
-"""``gcs-planner plan``: mission file + DEM -> checked, terrain-safe missions for every vehicle.
+"""The planning chain of ``gcs-planner plan``, as a library (the command is :mod:`.plan_cmd`).
 
 The whole chain of docs/architecture.md, in one direction: load the mission, the terrain and
 the configuration space, place the points, compute the distance oracle, solve the allocation
 and ordering (the paper's Iterative Exchange by default), stitch each route into safe
-waypoints, turn them into mission items, run the pre-flight checks, and only then write the
-output directory -- atomically, so that a failed run leaves a previous output untouched.
+waypoints, turn them into mission items and run the pre-flight checks
+(:func:`plan_mission`); then write the output directory -- atomically, so that a failed run
+leaves a previous output untouched (:func:`write_plan_dir`).
 
-Written into ``--out``::
+Written into the output directory::
 
     <vehicle>.waypoints   QGC WPL 110 mission (home, takeoff, waypoints, RTL/LAND)
     <vehicle>.plan        QGroundControl plan with the no-fly zones as exclusion fences
@@ -20,7 +21,6 @@ Written into ``--out``::
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import os
@@ -31,7 +31,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from .errors import CheckFailed, MissionError
+from .errors import MissionError
 
 if TYPE_CHECKING:
     from .checks import CheckReport, VehicleMission
@@ -42,9 +42,6 @@ if TYPE_CHECKING:
     from .stitch import StitchedRoute
     from .terrain import Terrain
 
-HELP = ("plan terrain-safe missions for every vehicle of a mission file and write "
-        ".waypoints/.plan files, plan.json, routes.geojson, routes.kml and routes.png")
-
 #: How much longer than the shortest the flight home of an open route (flown for its RTL,
 #: counted in no length) may be, when a coarse oracle computes it: a weighted A* search that
 #: is hundreds of times smaller on a leg across a whole tile.
@@ -52,36 +49,6 @@ HOME_LEG_SLACK = 0.05
 
 PLAN_FORMAT = "gcs-planner-plan"
 PLAN_VERSION = 1
-
-
-def configure(parser: argparse.ArgumentParser) -> None:
-    """Arguments of ``gcs-planner plan``."""
-    parser.add_argument("mission", type=Path, help="mission file (YAML)")
-    parser.add_argument("--out", type=Path, required=True,
-                        help="output directory (created, or replaced if it holds an earlier plan)")
-    parser.add_argument("--method", default="exchange",
-                        help="planner (default: exchange, the paper's Iterative Exchange)")
-    parser.add_argument("--alpha", type=float, default=None,
-                        help="weight of total length vs makespan, 0..1 (default: the mission's)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of randomised planners")
-    parser.add_argument("--time-limit", type=float, default=None, metavar="S",
-                        help="seconds the planner may keep improving after its local optimum")
-    parser.add_argument("--frame", choices=("relative", "amsl", "terrain"), default="relative",
-                        help="altitude frame of the mission items (default: relative to home)")
-    parser.add_argument("--end", choices=("rtl", "land", "none"), default="rtl",
-                        help="last mission item: return to launch (the flight home is then "
-                             "stitched as safe waypoints too), land, or nothing")
-    parser.add_argument("--return-home", action="store_true",
-                        help="plan closed routes: the flight home is planned like any leg")
-    parser.add_argument("--deconflict", choices=("layers", "delay"), default=None,
-                        help="resolve separation conflicts by altitude layers or start delays")
-    parser.add_argument("--oracle", choices=("auto", "exact", "coarse"), default="auto",
-                        help="distance oracle: exact shortest paths between every pair, or "
-                             "estimates from a coarse grid with exact paths for the legs "
-                             "flown (default auto: exact while it is cheap)")
-    parser.add_argument("--force", action="store_true",
-                        help="write the plan even if a pre-flight check fails (exit 1)")
-    parser.add_argument("--json", action="store_true", help="print the summary as JSON")
 
 
 @dataclass
@@ -103,7 +70,8 @@ class PlanResult:
     timings_s: dict[str, float]
 
 
-def _log(message: str) -> None:
+def log(message: str) -> None:
+    """A progress line of ``gcs-planner plan`` on stderr."""
     print(f"gcs-planner plan: {message}", file=sys.stderr, flush=True)
 
 
@@ -191,14 +159,14 @@ def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | N
                             ceiling_amsl_m=mission.ceiling_amsl_m)
         points_xy, _ = locate_points(mission, terrain, space)
         lap("load")
-        _log(f"{mission.name}: {len(mission.vehicles)} vehicles, {len(mission.tasks)} tasks on "
+        log(f"{mission.name}: {len(mission.vehicles)} vehicles, {len(mission.tasks)} tasks on "
              f"{terrain}")
         try:
             oracle = compute_oracle(space, points_xy, labels, method=oracle_method)
         except UnreachableError:
             if not area.widen(terrain):
                 raise
-            _log("points are not joined in the area read: reading a larger one")
+            log("points are not joined in the area read: reading a larger one")
             continue
         finally:
             lap("oracle")
@@ -215,12 +183,12 @@ def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | N
             lap("oracle")
             if area.fits(terrain, oracle.reach_m()):
                 break
-        _log("a shortest path reaches the edge of the area read: reading a larger one")
+        log("a shortest path reaches the edge of the area read: reading a larger one")
     if not oracle.exact:
         J, total, makespan, lengths = evaluate(oracle.dist, solution.routes, alpha, closed)
         solution = replace(solution, objective=J, total=total, makespan=makespan,
                            lengths=lengths)
-    _log(f"{method}: J = {solution.objective:.0f} m in {timings['solve']:.2f} s")
+    log(f"{method}: J = {solution.objective:.0f} m in {timings['solve']:.2f} s")
 
     def stitched(layers_m: dict[str, float] | None = None) -> tuple[list, list]:
         routes = stitch_routes(oracle, space, solution, mission, closed=fly_home,
@@ -239,7 +207,7 @@ def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | N
     delays = {v.name: float(v.start_delay_s) for v in mission.vehicles}
     layers: dict[str, float] = {}
     if deconflict_mode is not None and report.failed("separation"):
-        _log(f"separation conflicts: deconflicting by {deconflict_mode}")
+        log(f"separation conflicts: deconflicting by {deconflict_mode}")
         resolved, delays = deconflict(missions, native, mission, deconflict_mode)
         if deconflict_mode == "layers":
             # A layer shifts every altitude, which may break max_agl_m where the route was
@@ -279,7 +247,7 @@ def layer_offsets(before: Sequence[VehicleMission],
     return out
 
 
-def _summary(result: PlanResult, out: Path, *, method: str, seed: int, frame: str, end: str,
+def plan_summary(result: PlanResult, out: Path, *, method: str, seed: int, frame: str, end: str,
              forced: bool) -> dict[str, Any]:
     """The plan.json document (paths relative to the output directory).
 
@@ -332,48 +300,6 @@ def _num(v: float) -> float | None:
     return None if not math.isfinite(v) else round(float(v), 2)
 
 
-#: plan.json's ``home_leg`` -> the legend line under the table.
-_LENGTHS_LEGEND = {
-    "planned": "planned km: what J counts, the flight home included; flown km: the waypoints "
-               "flown after take-off",
-    "appended for RTL": "planned km: what J counts (open routes); flown km: the waypoints "
-                        "flown after take-off, RTL home leg included",
-    "none": "planned km: what J counts (open routes); flown km: the waypoints flown after "
-            "take-off",
-}
-
-
-def _table(summary: dict[str, Any]) -> str:
-    """The human summary printed on stdout (from the plan.json document)."""
-    header = (f"{'vehicle':<12} {'autopilot':<10} {'tasks':>5} {'planned km':>10} "
-              f"{'flown km':>8} {'flight min':>10} {'waypoints':>9} {'min clearance m':>15}")
-    lines = [header]
-    for v in summary["vehicles"]:
-        clear = "-" if v["min_clearance_m"] is None else f"{v['min_clearance_m']:.1f}"
-        minutes = "-" if v["flight_time_s"] is None else f"{v['flight_time_s'] / 60:.1f}"
-        lines.append(f"{v['name']:<12} {v['firmware']:<10} {len(v['tasks']):>5} "
-                     f"{v['planned_length_m'] / 1000:>10.2f} {v['length_m'] / 1000:>8.2f} "
-                     f"{minutes:>10} {v['waypoint_count']:>9} {clear:>15}")
-    lines.append(f"J = {summary['J']:.0f} m  total = {summary['total_m'] / 1000:.2f} km  "
-                 f"makespan = {summary['makespan_m'] / 1000:.2f} km  (of planned km; "
-                 f"{summary['method']}, alpha {summary['alpha']:g})")
-    lines.append(_LENGTHS_LEGEND[summary["home_leg"]])
-    return "\n".join(lines) + "\n"
-
-
-def _check_out_dir(out: Path, mission: Mission) -> None:
-    """Refuse an output directory whose replacement would destroy something else."""
-    if out.exists() and not out.is_dir():
-        raise MissionError(f"--out {out}: exists and is not a directory; choose a directory")
-    if out.is_dir() and any(out.iterdir()) and not (out / "plan.json").is_file():
-        raise MissionError(f"--out {out}: exists, is not empty and holds no plan.json from an "
-                           "earlier plan; choose a new or empty directory (it is replaced whole)")
-    for p in (mission.path, *mission.dem_files):
-        if Path(p).resolve().is_relative_to(out.resolve()):
-            raise MissionError(f"--out {out}: contains the input {p}, which replacing it would "
-                               "delete; choose another directory")
-
-
 def write_plan_dir(result: PlanResult, out: Path, summary: dict[str, Any]) -> None:
     """Write every output file into ``out`` atomically (a temporary sibling, then a rename)."""
     from .atomic import atomic_directory
@@ -398,38 +324,4 @@ def write_plan_dir(result: PlanResult, out: Path, summary: dict[str, Any]) -> No
                               f"({summary['method']}, alpha {summary['alpha']:g})")
 
 
-def run(args: argparse.Namespace) -> int:
-    """Plan, check, write; returns the exit code (0, or 1 when a check failed)."""
-    from .mission import load_mission
-
-    out = Path(args.out)
-    mission = load_mission(args.mission)
-    _check_out_dir(out, mission)
-    result = plan_mission(mission, method=args.method, alpha=args.alpha, seed=args.seed,
-                          time_limit=args.time_limit, frame=args.frame, end=args.end,
-                          return_home=args.return_home, deconflict_mode=args.deconflict,
-                          oracle_method=args.oracle)
-    passed = result.report.passed
-    summary = _summary(result, out.resolve(), method=args.method, seed=args.seed,
-                       frame=args.frame, end=args.end, forced=args.force and not passed)
-    if not passed and not args.force:
-        sys.stdout.write(result.report.to_json() if args.json else result.report.to_text())
-        n = len(result.report.failed())
-        raise CheckFailed(f"{n} pre-flight check failure(s) (report above); nothing written "
-                          f"to {out}; fix the mission, try --deconflict, or --force to write "
-                          "it anyway")
-    write_plan_dir(result, out, summary)
-    if args.json:
-        sys.stdout.write(json.dumps(summary, indent=2) + "\n")
-    else:
-        sys.stdout.write(_table(summary))
-        if not passed:
-            sys.stdout.write(result.report.to_text())
-    _log(f"wrote {out}/ ({', '.join(f'{k} {v:.2f} s' for k, v in result.timings_s.items())})")
-    if not passed:
-        _log("pre-flight checks FAILED; written anyway because of --force")
-        return 1
-    return 0
-
-
-__all__ = ["HELP", "PlanResult", "configure", "plan_mission", "run", "write_plan_dir"]
+__all__ = ["PlanResult", "log", "plan_mission", "plan_summary", "write_plan_dir"]

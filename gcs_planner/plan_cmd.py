@@ -1,0 +1,138 @@
+"""``gcs-planner plan``: mission file + DEM -> checked, terrain-safe missions for every vehicle.
+
+::
+
+    gcs-planner plan missions/jacksboro_demo.yaml --out out/ [--method exchange] [--seed 0]
+
+Plans with :func:`gcs_planner.pipeline.plan_mission`, refuses to write when a pre-flight
+check fails (unless ``--force``), writes the output directory atomically
+(:func:`gcs_planner.pipeline.write_plan_dir`: the files listed there) and prints a table of
+the vehicles (``--json``: the plan.json document) on stdout.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from .errors import CheckFailed, MissionError
+from .pipeline import log
+
+if TYPE_CHECKING:
+    from .mission import Mission
+
+HELP = ("plan terrain-safe missions for every vehicle of a mission file and write "
+        ".waypoints/.plan files, plan.json, routes.geojson, routes.kml and routes.png")
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``gcs-planner plan``."""
+    parser.add_argument("mission", type=Path, help="mission file (YAML)")
+    parser.add_argument("--out", type=Path, required=True,
+                        help="output directory (created, or replaced if it holds an earlier plan)")
+    parser.add_argument("--method", default="exchange",
+                        help="planner (default: exchange, the paper's Iterative Exchange)")
+    parser.add_argument("--alpha", type=float, default=None,
+                        help="weight of total length vs makespan, 0..1 (default: the mission's)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of randomised planners")
+    parser.add_argument("--time-limit", type=float, default=None, metavar="S",
+                        help="seconds the planner may keep improving after its local optimum")
+    parser.add_argument("--frame", choices=("relative", "amsl", "terrain"), default="relative",
+                        help="altitude frame of the mission items (default: relative to home)")
+    parser.add_argument("--end", choices=("rtl", "land", "none"), default="rtl",
+                        help="last mission item: return to launch (the flight home is then "
+                             "stitched as safe waypoints too), land, or nothing")
+    parser.add_argument("--return-home", action="store_true",
+                        help="plan closed routes: the flight home is planned like any leg")
+    parser.add_argument("--deconflict", choices=("layers", "delay"), default=None,
+                        help="resolve separation conflicts by altitude layers or start delays")
+    parser.add_argument("--oracle", choices=("auto", "exact", "coarse"), default="auto",
+                        help="distance oracle: exact shortest paths between every pair, or "
+                             "estimates from a coarse grid with exact paths for the legs "
+                             "flown (default auto: exact while it is cheap)")
+    parser.add_argument("--force", action="store_true",
+                        help="write the plan even if a pre-flight check fails (exit 1)")
+    parser.add_argument("--json", action="store_true", help="print the summary as JSON")
+
+
+#: plan.json's ``home_leg`` -> the legend line under the table.
+_LENGTHS_LEGEND = {
+    "planned": "planned km: what J counts, the flight home included; flown km: the waypoints "
+               "flown after take-off",
+    "appended for RTL": "planned km: what J counts (open routes); flown km: the waypoints "
+                        "flown after take-off, RTL home leg included",
+    "none": "planned km: what J counts (open routes); flown km: the waypoints flown after "
+            "take-off",
+}
+
+
+def _table(summary: dict[str, Any]) -> str:
+    """The human summary printed on stdout (from the plan.json document)."""
+    header = (f"{'vehicle':<12} {'autopilot':<10} {'tasks':>5} {'planned km':>10} "
+              f"{'flown km':>8} {'flight min':>10} {'waypoints':>9} {'min clearance m':>15}")
+    lines = [header]
+    for v in summary["vehicles"]:
+        clear = "-" if v["min_clearance_m"] is None else f"{v['min_clearance_m']:.1f}"
+        minutes = "-" if v["flight_time_s"] is None else f"{v['flight_time_s'] / 60:.1f}"
+        lines.append(f"{v['name']:<12} {v['firmware']:<10} {len(v['tasks']):>5} "
+                     f"{v['planned_length_m'] / 1000:>10.2f} {v['length_m'] / 1000:>8.2f} "
+                     f"{minutes:>10} {v['waypoint_count']:>9} {clear:>15}")
+    lines.append(f"J = {summary['J']:.0f} m  total = {summary['total_m'] / 1000:.2f} km  "
+                 f"makespan = {summary['makespan_m'] / 1000:.2f} km  (of planned km; "
+                 f"{summary['method']}, alpha {summary['alpha']:g})")
+    lines.append(_LENGTHS_LEGEND[summary["home_leg"]])
+    return "\n".join(lines) + "\n"
+
+
+def _check_out_dir(out: Path, mission: Mission) -> None:
+    """Refuse an output directory whose replacement would destroy something else."""
+    if out.exists() and not out.is_dir():
+        raise MissionError(f"--out {out}: exists and is not a directory; choose a directory")
+    if out.is_dir() and any(out.iterdir()) and not (out / "plan.json").is_file():
+        raise MissionError(f"--out {out}: exists, is not empty and holds no plan.json from an "
+                           "earlier plan; choose a new or empty directory (it is replaced whole)")
+    for p in (mission.path, *mission.dem_files):
+        if Path(p).resolve().is_relative_to(out.resolve()):
+            raise MissionError(f"--out {out}: contains the input {p}, which replacing it would "
+                               "delete; choose another directory")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Plan, check, write; returns the exit code (0, or 1 when a check failed)."""
+    from .mission import load_mission
+    from .pipeline import plan_mission, plan_summary, write_plan_dir
+
+    out = Path(args.out)
+    mission = load_mission(args.mission)
+    _check_out_dir(out, mission)
+    result = plan_mission(mission, method=args.method, alpha=args.alpha, seed=args.seed,
+                          time_limit=args.time_limit, frame=args.frame, end=args.end,
+                          return_home=args.return_home, deconflict_mode=args.deconflict,
+                          oracle_method=args.oracle)
+    passed = result.report.passed
+    summary = plan_summary(result, out.resolve(), method=args.method, seed=args.seed,
+                       frame=args.frame, end=args.end, forced=args.force and not passed)
+    if not passed and not args.force:
+        sys.stdout.write(result.report.to_json() if args.json else result.report.to_text())
+        n = len(result.report.failed())
+        raise CheckFailed(f"{n} pre-flight check failure(s) (report above); nothing written "
+                          f"to {out}; fix the mission, try --deconflict, or --force to write "
+                          "it anyway")
+    write_plan_dir(result, out, summary)
+    if args.json:
+        sys.stdout.write(json.dumps(summary, indent=2) + "\n")
+    else:
+        sys.stdout.write(_table(summary))
+        if not passed:
+            sys.stdout.write(result.report.to_text())
+    log(f"wrote {out}/ ({', '.join(f'{k} {v:.2f} s' for k, v in result.timings_s.items())})")
+    if not passed:
+        log("pre-flight checks FAILED; written anyway because of --force")
+        return 1
+    return 0
+
+
+__all__ = ["HELP", "configure", "run"]
