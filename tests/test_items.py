@@ -59,3 +59,14 @@ def test_what_mission_item_int_carries():
     assert wire_problem(MissionItem(seq=1, frame=2, command=203, lat_deg=1.0,
                                     param1=math.nan, alt_m=math.nan)) is None
     assert wire_problem(MissionItem(seq=1, frame=3, command=31000, lat_deg=math.nan)) is None
+
+
+def test_readme_lists_every_command_of_each_named_family():
+    from pathlib import Path
+
+    from gcs_planner.items import FAMILIES, Family
+
+    readme = (Path(__file__).parent.parent / "README.md").read_text()
+    for fam in (Family.MOVES, Family.HOLDS, Family.JUMPS, Family.FENCE, Family.RALLY):
+        for cmd in FAMILIES[fam]:
+            assert f"{cmd.name} {int(cmd)}" in readme, cmd

@@ -720,3 +720,95 @@ def test_fuzzed_plan_items_raise_only_mission_file_errors(tmp_path_factory, valu
     path = tmp_path_factory.mktemp("pl") / "m.plan"
     path.write_text(json.dumps(doc))
     _read_any(path)
+
+
+# --------------------------------------------- fuzzing: a report or a one-line error, end to end
+
+from gcs_planner.checks import VehicleMission, run_checks  # noqa: E402
+from gcs_planner.errors import GcsPlannerError  # noqa: E402
+
+_SPECIAL = st.sampled_from(["nan", "NaN", "inf", "-inf", "1e308", "-1e400", "99999999999",
+                            "1" + "0" * 30, "-0", "0x10", "", "  ", "#", "\t", "é", "null"])
+
+
+def _read_and_check(path: Path) -> None:
+    """What ``gcs-planner check FILE`` does without a DEM: a report, or one error line."""
+    try:
+        read = read_mission_file(path)
+    except MissionFileError as exc:
+        assert "\n" not in str(exc) and str(path) in str(exc)
+        return
+    try:
+        report = run_checks([VehicleMission("v", read.items, fence=read.fence,
+                                            warnings=read.warnings)], None, None)
+    except GcsPlannerError as exc:
+        assert "\n" not in str(exc)
+        return
+    assert report.to_text().splitlines()[-1].startswith(("PASS", "FAIL"))
+
+
+_ROWS = [HOME, TAKEOFF, WP, RTL,
+         "4\t0\t3\t18\t2\t0\t25\t0\t33.2210\t-98.1510\t45\t1",
+         "5\t0\t2\t177\t2\t3\t0\t0\t0\t0\t0\t1",
+         "6\t0\t3\t82\t0\t0\t0\t0\t33.2220\t-98.1500\t50\t1"]
+
+
+@settings(max_examples=120, deadline=None)
+@given(st.data())
+def test_fuzzed_waypoints_files_give_a_report_or_one_line(tmp_path_factory, data):
+    rows = [r.split("\t") for r in data.draw(st.lists(st.sampled_from(_ROWS), min_size=0,
+                                                      max_size=8))]
+    rare = st.integers(0, 3).map(lambda k: k == 0)  # each mutation on a quarter of rows
+    for cols in rows:
+        if data.draw(rare):
+            i, j = data.draw(st.integers(0, 11)), data.draw(st.integers(0, 11))
+            cols[i], cols[j] = cols[j], cols[i]          # swapped columns
+        if data.draw(rare):
+            cols[data.draw(st.integers(0, 11))] = data.draw(_SPECIAL)  # NaN, huge, garbage
+    text = "\n".join(["QGC WPL 110"] + ["\t".join(c) for c in rows])
+    cut = len(text) if not data.draw(rare) else data.draw(st.integers(0, len(text)))
+    tail = data.draw(st.binary(max_size=6)) if data.draw(rare) else b""
+    raw = text[:cut].encode() + tail                     # truncation, garbage bytes
+    path = tmp_path_factory.mktemp("fz") / "f.waypoints"
+    path.write_bytes(raw)
+    _read_and_check(path)
+
+
+_JSON_VALUES = st.recursive(
+    st.none() | st.booleans() | st.integers(-2**70, 2**70)
+    | st.floats(allow_nan=False, allow_infinity=False) | st.text(max_size=4),
+    lambda kids: st.lists(kids, max_size=3) | st.dictionaries(st.text(max_size=3), kids,
+                                                              max_size=3),
+    max_leaves=6)
+_PLAN_PATHS = [("fileType",), ("version",), ("mission",), ("mission", "version"),
+               ("mission", "firmwareType"), ("mission", "vehicleType"),
+               ("mission", "plannedHomePosition"), ("mission", "plannedHomePosition", 2),
+               ("mission", "items"), ("mission", "items", 0), ("mission", "items", 1, "params"),
+               ("mission", "items", 1, "params", 4), ("mission", "items", 1, "frame"),
+               ("mission", "items", 1, "command"), ("mission", "items", 1, "AltitudeMode"),
+               ("mission", "items", 2, "doJumpId"), ("geoFence",), ("geoFence", "polygons"),
+               ("rallyPoints",), ("rallyPoints", "points")]
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.lists(st.tuples(st.sampled_from(_PLAN_PATHS), _JSON_VALUES), max_size=3),
+       st.booleans())
+def test_fuzzed_plans_with_wrong_types_give_a_report_or_one_line(tmp_path_factory, edits,
+                                                                 truncate):
+    doc = _plan()
+    doc["rallyPoints"]["points"] = [[33.22, -98.15, 30]]
+    doc["geoFence"]["polygons"] = [{"inclusion": False, "version": 1,
+                                    "polygon": [[33.219, -98.157], [33.219, -98.152],
+                                                [33.221, -98.152]]}]
+    for keys, value in edits:
+        obj = doc
+        try:
+            for k in keys[:-1]:
+                obj = obj[k]
+            obj[keys[-1]] = value
+        except (KeyError, IndexError, TypeError):
+            continue
+    text = json.dumps(doc)
+    path = tmp_path_factory.mktemp("fp") / "f.plan"
+    path.write_text(text[: len(text) * 2 // 3] if truncate else text)
+    _read_and_check(path)
