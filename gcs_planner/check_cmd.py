@@ -18,11 +18,10 @@ from __future__ import annotations
 
 import argparse
 import io
-import json
 import math
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from .errors import MissionError, MissionFileError
 
@@ -33,8 +32,6 @@ if TYPE_CHECKING:
     from .terrain import Terrain
 
 HELP = "pre-flight checks of planned or foreign missions (.waypoints / .plan) over a DEM"
-PLAN_JSON = "plan.json"
-MISSION_SUFFIXES = (".waypoints", ".plan")
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -132,48 +129,17 @@ def _read_plan_json(out_dir: Path) -> tuple[list[tuple[str, Path]], Path | list[
                                              Path | None, dict[str, float]]:
     """(vehicle, file) pairs, DEM (a list: its tiles), mission and start delays named by
     ``out_dir/plan.json``."""
-    index = out_dir / PLAN_JSON
-    if not index.is_file():
+    from .plan_record import PLAN_JSON, PlanRecord
+
+    if not (out_dir / PLAN_JSON).is_file():
         raise MissionFileError(f"{out_dir}: no {PLAN_JSON}; give a directory written by "
                                "`gcs-planner plan`, or mission files with --dem")
-    try:
-        doc = json.loads(index.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise MissionFileError(f"{index}: not valid JSON ({exc}); re-run gcs-planner plan") from None
-    if not isinstance(doc, dict) or not isinstance(doc.get("vehicles"), list):
-        raise MissionFileError(f"{index}: no 'vehicles' list; re-run gcs-planner plan")
-
-    def path_of(value: Any, key: str) -> Path | None:
-        if value is None:
-            return None
-        if not isinstance(value, str):
-            raise MissionFileError(f"{index}: '{key}' is {value!r}, expected a path")
-        p = Path(value)
-        return p if p.is_absolute() or not (out_dir / p).exists() else out_dir / p
-
-    files, delays = [], {}
-    for i, v in enumerate(doc["vehicles"]):
-        entry = {"name": v} if isinstance(v, str) else v
-        if not isinstance(entry, dict) or not isinstance(entry.get("name"), str):
-            raise MissionFileError(f"{index}: vehicles[{i}] has no name")
-        name = entry["name"]
-        candidates = [path_of(entry.get(k), f"vehicles[{i}].{k}") for k in ("waypoints", "plan")]
-        candidates += [out_dir / f"{name}{s}" for s in MISSION_SUFFIXES]
-        found = next((c for c in candidates if c is not None and c.is_file()), None)
-        if found is None:
-            raise MissionFileError(f"{index}: vehicle {name} has no {name}.waypoints or "
-                                   f"{name}.plan in {out_dir}; re-run gcs-planner plan")
-        files.append((name, found))
-        delay = entry.get("start_delay_s")
-        if delay is not None:
-            if not isinstance(delay, (int, float)) or not math.isfinite(delay) or delay < 0:
-                raise MissionFileError(f"{index}: vehicles[{i}].start_delay_s is {delay!r}, "
-                                       "expected seconds >= 0")
-            delays[name] = float(delay)
-    dem = doc.get("dem")
-    dems = ([path_of(d, f"dem[{i}]") for i, d in enumerate(dem)] if isinstance(dem, list)
-            else path_of(dem, "dem"))  # a list: the tiles of a mosaic
-    return files, dems, path_of(doc.get("mission"), "mission"), delays
+    record = PlanRecord.read(out_dir)
+    files = [(v.name, record.mission_file(v)) for v in record.vehicles]
+    delays = {v.name: float(v.start_delay_s) for v in record.vehicles
+              if v.start_delay_s is not None}
+    dem = record.dem_paths
+    return files, dem[0] if len(dem) == 1 else dem or None, record.mission_path, delays
 
 
 def _read_missions(files: list[tuple[str, Path]], mission: Mission | None,

@@ -21,7 +21,6 @@ Written into the output directory::
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import sys
@@ -29,7 +28,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from .errors import MissionError
 
@@ -37,6 +36,7 @@ if TYPE_CHECKING:
     from .checks import CheckReport, VehicleMission
     from .mission import Mission
     from .oracle import DistanceOracle
+    from .plan_record import PlanRecord
     from .planners import Solution
     from .space import ConfigSpace
     from .stitch import StitchedRoute
@@ -46,10 +46,6 @@ if TYPE_CHECKING:
 #: counted in no length) may be, when a coarse oracle computes it: a weighted A* search that
 #: is hundreds of times smaller on a leg across a whole tile.
 HOME_LEG_SLACK = 0.05
-
-PLAN_FORMAT = "gcs-planner-plan"
-PLAN_VERSION = 1
-
 
 @dataclass
 class PlanResult:
@@ -68,6 +64,53 @@ class PlanResult:
     closed: bool
     fly_home: bool
     timings_s: dict[str, float]
+    seed: int                       # what was asked for (the method is the solution's)
+    frame: str
+    end: str
+
+    def record(self, out: Path, *, forced: bool = False) -> PlanRecord:
+        """The plan.json record of this plan written into ``out`` (paths relative to it).
+
+        Two lengths per vehicle: ``planned_length_m`` is the route in the distance oracle
+        D, what ``J``, ``total_m`` and ``makespan_m`` add up (open routes unless
+        ``closed``); ``length_m`` is the 3D length of the written waypoints, i.e. what the
+        vehicle flies after its take-off climb, the home leg stitched for RTL included.
+        ``flight_time_s`` is the checker's flight model
+        (:func:`gcs_planner.separation.fly_mission`): take-off to the end of the last
+        item, without the start delay.  ``forced``: written by ``--force`` although a check
+        failed.
+        """
+        from .plan_record import ChecksRecord, PlanRecord, VehicleRecord
+
+        m, sol, out = self.mission, self.solution, Path(out).resolve()
+
+        def rel(p: Path) -> str:
+            return os.path.relpath(Path(p).resolve(), out)
+
+        vehicles = []
+        for route, vm, planned in zip(self.routes, self.missions, sol.lengths):
+            v = route.vehicle
+            flown = self.report.paths.get(v.name)
+            vehicles.append(VehicleRecord(
+                name=v.name, sysid=v.sysid, firmware=v.firmware,
+                waypoints=f"{v.name}.waypoints", plan=f"{v.name}.plan", tasks=tuple(route.tasks),
+                length_m=round(route.length_m, 2), planned_length_m=round(float(planned), 2),
+                waypoint_count=len(route.waypoints), item_count=len(vm.items),
+                min_clearance_m=_num(route.min_clearance_m), max_agl_m=_num(route.max_agl_m),
+                flight_time_s=None if flown is None else _num(flown.duration_s),
+                start_delay_s=self.delays_s.get(v.name, 0.0),
+                layer_m=self.layers_m.get(v.name, 0.0)))
+        return PlanRecord(
+            name=m.name, mission=rel(m.path),
+            dem=(rel(m.dem_path),) if len(m.dem_files) == 1 else tuple(rel(p) for p in m.dem_files),
+            method=sol.method, alpha=sol.alpha, seed=self.seed, closed=self.closed,
+            home_leg=("planned" if self.closed else "appended for RTL" if self.fly_home
+                      else "none"),
+            frame=self.frame, end=self.end, J=round(sol.objective, 3),
+            total_m=round(sol.total, 3), makespan_m=round(sol.makespan, 3),
+            checks=ChecksRecord(passed=self.report.passed, forced=forced),
+            timings_s={k: round(t, 3) for k, t in self.timings_s.items()},
+            vehicles=tuple(vehicles))
 
 
 def log(message: str) -> None:
@@ -160,7 +203,7 @@ def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | N
         points_xy, _ = locate_points(mission, terrain, space)
         lap("load")
         log(f"{mission.name}: {len(mission.vehicles)} vehicles, {len(mission.tasks)} tasks on "
-             f"{terrain}")
+            f"{terrain}")
         try:
             oracle = compute_oracle(space, points_xy, labels, method=oracle_method)
         except UnreachableError:
@@ -221,7 +264,8 @@ def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | N
     return PlanResult(mission=mission, terrain=native, space=space, oracle=oracle,
                       solution=solution, routes=routes,
                       missions=missions, delays_s=delays, layers_m=layers, report=report,
-                      closed=closed, fly_home=fly_home, timings_s=timings)
+                      closed=closed, fly_home=fly_home, timings_s=timings, seed=seed,
+                      frame=frame, end=end)
 
 
 def layer_offsets(before: Sequence[VehicleMission],
@@ -247,63 +291,16 @@ def layer_offsets(before: Sequence[VehicleMission],
     return out
 
 
-def plan_summary(result: PlanResult, out: Path, *, method: str, seed: int, frame: str, end: str,
-             forced: bool) -> dict[str, Any]:
-    """The plan.json document (paths relative to the output directory).
-
-    Two lengths per vehicle: ``planned_length_m`` is the route in the distance oracle D,
-    what ``J``, ``total_m`` and ``makespan_m`` add up (open routes unless ``closed``);
-    ``length_m`` is the 3D length of the written waypoints, i.e. what the vehicle flies
-    after its take-off climb, the home leg stitched for RTL included.  ``flight_time_s`` is
-    the checker's flight model (:func:`gcs_planner.separation.fly_mission`): take-off to the
-    end of the last item, without the start delay.
-    """
-    m = result.mission
-    sol = result.solution
-
-    def rel(p: Path) -> str:
-        return os.path.relpath(Path(p).resolve(), out)
-
-    vehicles = []
-    for route, vm, planned in zip(result.routes, result.missions, sol.lengths):
-        v = route.vehicle
-        flown = result.report.paths.get(v.name)
-        vehicles.append({
-            "name": v.name, "sysid": v.sysid, "firmware": v.firmware,
-            "waypoints": f"{v.name}.waypoints",
-            "plan": f"{v.name}.plan", "tasks": list(route.tasks),
-            "length_m": round(route.length_m, 2), "planned_length_m": round(float(planned), 2),
-            "waypoint_count": len(route.waypoints), "item_count": len(vm.items),
-            "min_clearance_m": _num(route.min_clearance_m), "max_agl_m": _num(route.max_agl_m),
-            "flight_time_s": None if flown is None else _num(flown.duration_s),
-            "start_delay_s": result.delays_s.get(v.name, 0.0),
-            "layer_m": result.layers_m.get(v.name, 0.0),
-        })
-    return {
-        "format": PLAN_FORMAT, "version": PLAN_VERSION, "name": m.name,
-        "mission": rel(m.path),
-        "dem": rel(m.dem_path) if len(m.dem_files) == 1 else [rel(p) for p in m.dem_files],
-        "method": method, "alpha": sol.alpha, "seed": seed, "closed": result.closed,
-        "home_leg": ("planned" if result.closed else "appended for RTL" if result.fly_home
-                     else "none"),
-        "frame": frame, "end": end,
-        "J": round(sol.objective, 3), "total_m": round(sol.total, 3),
-        "makespan_m": round(sol.makespan, 3),
-        "checks": {"passed": result.report.passed, "forced": forced,
-                   "report": "checks.txt", "json": "checks.json"},
-        "timings_s": {k: round(v, 3) for k, v in result.timings_s.items()},
-        "vehicles": vehicles,
-    }
-
-
 def _num(v: float) -> float | None:
     return None if not math.isfinite(v) else round(float(v), 2)
 
 
-def write_plan_dir(result: PlanResult, out: Path, summary: dict[str, Any]) -> None:
-    """Write every output file into ``out`` atomically (a temporary sibling, then a rename)."""
+def write_plan_dir(result: PlanResult, out: Path, record: PlanRecord) -> None:
+    """Write every output file into ``out`` atomically (a temporary sibling, then a rename);
+    ``record`` is its plan.json (:meth:`PlanResult.record`)."""
     from .atomic import atomic_directory
     from .missionfiles import write_plan, write_routes_geojson, write_routes_kml, write_waypoints
+    from .plan_record import PLAN_JSON
     from .plots import save_routes_png
 
     m = result.mission
@@ -313,15 +310,15 @@ def write_plan_dir(result: PlanResult, out: Path, summary: dict[str, Any]) -> No
             write_waypoints(tmp / f"{v.name}.waypoints", vm.items)
             write_plan(tmp / f"{v.name}.plan", vm.items, no_fly=m.no_fly,
                        firmware=v.firmware, cruise_speed_mps=v.speed_mps)
-        (tmp / "plan.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+        (tmp / PLAN_JSON).write_text(record.to_json(), encoding="utf-8")
         (tmp / "checks.txt").write_text(result.report.to_text(), encoding="utf-8")
         (tmp / "checks.json").write_text(result.report.to_json(), encoding="utf-8")
         write_routes_geojson(tmp / "routes.geojson", result.routes)
         write_routes_kml(tmp / "routes.kml", result.routes, m.no_fly, name=m.name)
         save_routes_png(tmp / "routes.png", result.space.terrain, result.routes, m,
                         closed_mask=result.space.above_ceiling,
-                        title=f"{m.name}: J = {summary['J'] / 1000:.2f} km "
-                              f"({summary['method']}, alpha {summary['alpha']:g})")
+                        title=f"{m.name}: J = {record.J / 1000:.2f} km "
+                              f"({record.method}, alpha {record.alpha:g})")
 
 
-__all__ = ["PlanResult", "log", "plan_mission", "plan_summary", "write_plan_dir"]
+__all__ = ["PlanResult", "log", "plan_mission", "write_plan_dir"]

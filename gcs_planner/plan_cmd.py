@@ -13,16 +13,17 @@ the vehicles (``--json``: the plan.json document) on stdout.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from .errors import CheckFailed, MissionError
 from .pipeline import log
+from .plan_record import PLAN_JSON
 
 if TYPE_CHECKING:
     from .mission import Mission
+    from .plan_record import PlanRecord
 
 HELP = ("plan terrain-safe missions for every vehicle of a mission file and write "
         ".waypoints/.plan files, plan.json, routes.geojson, routes.kml and routes.png")
@@ -69,21 +70,21 @@ _LENGTHS_LEGEND = {
 }
 
 
-def _table(summary: dict[str, Any]) -> str:
-    """The human summary printed on stdout (from the plan.json document)."""
+def _table(record: PlanRecord) -> str:
+    """The human summary printed on stdout (from the plan.json record)."""
     header = (f"{'vehicle':<12} {'autopilot':<10} {'tasks':>5} {'planned km':>10} "
               f"{'flown km':>8} {'flight min':>10} {'waypoints':>9} {'min clearance m':>15}")
     lines = [header]
-    for v in summary["vehicles"]:
-        clear = "-" if v["min_clearance_m"] is None else f"{v['min_clearance_m']:.1f}"
-        minutes = "-" if v["flight_time_s"] is None else f"{v['flight_time_s'] / 60:.1f}"
-        lines.append(f"{v['name']:<12} {v['firmware']:<10} {len(v['tasks']):>5} "
-                     f"{v['planned_length_m'] / 1000:>10.2f} {v['length_m'] / 1000:>8.2f} "
-                     f"{minutes:>10} {v['waypoint_count']:>9} {clear:>15}")
-    lines.append(f"J = {summary['J']:.0f} m  total = {summary['total_m'] / 1000:.2f} km  "
-                 f"makespan = {summary['makespan_m'] / 1000:.2f} km  (of planned km; "
-                 f"{summary['method']}, alpha {summary['alpha']:g})")
-    lines.append(_LENGTHS_LEGEND[summary["home_leg"]])
+    for v in record.vehicles:
+        clear = "-" if v.min_clearance_m is None else f"{v.min_clearance_m:.1f}"
+        minutes = "-" if v.flight_time_s is None else f"{v.flight_time_s / 60:.1f}"
+        lines.append(f"{v.name:<12} {v.firmware:<10} {len(v.tasks):>5} "
+                     f"{v.planned_length_m / 1000:>10.2f} {v.length_m / 1000:>8.2f} "
+                     f"{minutes:>10} {v.waypoint_count:>9} {clear:>15}")
+    lines.append(f"J = {record.J:.0f} m  total = {record.total_m / 1000:.2f} km  "
+                 f"makespan = {record.makespan_m / 1000:.2f} km  (of planned km; "
+                 f"{record.method}, alpha {record.alpha:g})")
+    lines.append(_LENGTHS_LEGEND[record.home_leg])
     return "\n".join(lines) + "\n"
 
 
@@ -91,7 +92,7 @@ def _check_out_dir(out: Path, mission: Mission) -> None:
     """Refuse an output directory whose replacement would destroy something else."""
     if out.exists() and not out.is_dir():
         raise MissionError(f"--out {out}: exists and is not a directory; choose a directory")
-    if out.is_dir() and any(out.iterdir()) and not (out / "plan.json").is_file():
+    if out.is_dir() and any(out.iterdir()) and not (out / PLAN_JSON).is_file():
         raise MissionError(f"--out {out}: exists, is not empty and holds no plan.json from an "
                            "earlier plan; choose a new or empty directory (it is replaced whole)")
     for p in (mission.path, *mission.dem_files):
@@ -103,7 +104,7 @@ def _check_out_dir(out: Path, mission: Mission) -> None:
 def run(args: argparse.Namespace) -> int:
     """Plan, check, write; returns the exit code (0, or 1 when a check failed)."""
     from .mission import load_mission
-    from .pipeline import plan_mission, plan_summary, write_plan_dir
+    from .pipeline import plan_mission, write_plan_dir
 
     out = Path(args.out)
     mission = load_mission(args.mission)
@@ -113,19 +114,18 @@ def run(args: argparse.Namespace) -> int:
                           return_home=args.return_home, deconflict_mode=args.deconflict,
                           oracle_method=args.oracle)
     passed = result.report.passed
-    summary = plan_summary(result, out.resolve(), method=args.method, seed=args.seed,
-                       frame=args.frame, end=args.end, forced=args.force and not passed)
+    record = result.record(out, forced=args.force and not passed)
     if not passed and not args.force:
         sys.stdout.write(result.report.to_json() if args.json else result.report.to_text())
         n = len(result.report.failed())
         raise CheckFailed(f"{n} pre-flight check failure(s) (report above); nothing written "
                           f"to {out}; fix the mission, try --deconflict, or --force to write "
                           "it anyway")
-    write_plan_dir(result, out, summary)
+    write_plan_dir(result, out, record)
     if args.json:
-        sys.stdout.write(json.dumps(summary, indent=2) + "\n")
+        sys.stdout.write(record.to_json())
     else:
-        sys.stdout.write(_table(summary))
+        sys.stdout.write(_table(record))
         if not passed:
             sys.stdout.write(result.report.to_text())
     log(f"wrote {out}/ ({', '.join(f'{k} {v:.2f} s' for k, v in result.timings_s.items())})")

@@ -14,6 +14,7 @@ from test_checks import CELL, X0, Y0, flat, latlon, mission_items
 from gcs_planner import items as mi
 from gcs_planner.cli import main
 from gcs_planner.missionfiles import write_plan, write_waypoints
+from gcs_planner.plan_record import PlanRecord, VehicleRecord
 from gcs_planner.terrain import load_terrain
 
 
@@ -90,10 +91,10 @@ def test_plan_output_directory_checks_every_vehicle_and_their_separation(site, c
     write_waypoints(out_dir / "a.waypoints", a)
     write_plan(out_dir / "b.plan", b)
     mission = write_mission_yaml(site, {"a": (200, 1000), "b": (1000, 1800)}, (1800, 1000))
-    (out_dir / "plan.json").write_text(json.dumps({
-        "mission": str(mission), "dem": str(site / "site.tif"),
-        "vehicles": [{"name": "a", "waypoints": "a.waypoints"}, {"name": "b", "plan": "b.plan"}],
-    }))
+    (out_dir / "plan.json").write_text(PlanRecord(
+        mission=str(mission), dem=(str(site / "site.tif"),),
+        vehicles=(VehicleRecord("a", waypoints="a.waypoints"), VehicleRecord("b", plan="b.plan")),
+    ).to_json())
     code, out, err = run_cli(capsys, out_dir, "--plots", site / "plots")
     assert code == 1, err
     sep = [line for line in out.splitlines() if line.startswith("FAIL   separation")]

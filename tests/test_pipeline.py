@@ -21,6 +21,7 @@ from gcs_planner import items as mi
 from gcs_planner.cli import main
 from gcs_planner.missionfiles import read_plan, read_waypoints
 from gcs_planner.mission import load_mission
+from gcs_planner.plan_record import PlanRecord
 from gcs_planner.terrain import load_terrain
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -127,6 +128,12 @@ def test_demo_writes_every_output(demo):
     assert geo["type"] == "FeatureCollection"
     assert "J =" in stdout and "makespan" in stdout
     doc = json.loads((out / "plan.json").read_text())
+    # What plan wrote is the record check and upload read, to the byte.
+    record = PlanRecord.read(out)
+    assert record.to_json() == (out / "plan.json").read_text()
+    assert record.mission_path.resolve() == DEMO.resolve()
+    assert [record.mission_file(v) for v in record.vehicles] == [out / f"{v}.waypoints"
+                                                                 for v in VEHICLES]
     assert (out / doc["mission"]).resolve() == DEMO.resolve()
     assert (out / doc["dem"]).resolve().is_file()
     assert doc["method"] == "exchange" and doc["checks"]["passed"] is True

@@ -37,6 +37,7 @@ from gcs_planner.mavlink import (
 )
 from gcs_planner.mavlink.fake_autopilot import FaultyLink
 from gcs_planner.mavlink.link import Link, compare_items, mavlink
+from gcs_planner.plan_record import PlanRecord, VehicleRecord
 from gcs_planner.progress import ProgressGroup
 
 FAST = Timing(rerequest_s=0.2, cancel_s=1.6, telemetry_s=0.2)
@@ -336,8 +337,8 @@ def test_cli_uploads_a_plan_directory_and_names_failures(tmp_path, make_mission,
     m1, m2 = make_mission(6, vehicle=0), make_mission(40, vehicle=1)
     write_waypoints(out / "uav1.waypoints", m1)
     write_waypoints(out / "uav2.waypoints", m2)
-    (out / "plan.json").write_text(json.dumps(
-        {"vehicles": [{"name": "uav1", "sysid": 4}, {"name": "uav2"}]}))
+    (out / "plan.json").write_text(PlanRecord(
+        vehicles=(VehicleRecord("uav1", sysid=4), VehicleRecord("uav2"))).to_json())
     quick = ["--ack-timeout", "0.3", "--heartbeat-timeout", "3"]
     with fake(sysid=4) as v1, fake(sysid=2, capacity=20) as v2:
         code = main(["upload", str(out), "--link", f"uav1={v1.gcs_url}",
@@ -492,8 +493,8 @@ def _plan_dir(tmp_path, missions, firmwares):
     entries = []
     for i, (m, fw) in enumerate(zip(missions, firmwares)):
         write_waypoints(out / f"uav{i + 1}.waypoints", m)
-        entries.append({"name": f"uav{i + 1}", "sysid": i + 1, "firmware": fw})
-    (out / "plan.json").write_text(json.dumps({"vehicles": entries}))
+        entries.append(VehicleRecord(f"uav{i + 1}", sysid=i + 1, firmware=fw))
+    (out / "plan.json").write_text(PlanRecord(vehicles=tuple(entries)).to_json())
     return out
 
 

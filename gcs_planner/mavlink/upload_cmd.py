@@ -29,8 +29,6 @@ from ..errors import GcsPlannerError, LinkError, MissionFileError
 
 HELP = "upload missions to vehicles over MAVLink 2 and verify them (one line per vehicle)"
 
-_MISSION_SUFFIXES = (".waypoints", ".plan")
-
 
 def configure(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``gcs-planner upload``."""
@@ -105,55 +103,18 @@ def _plan_vehicles(directory: Path) -> list[tuple[str, Path, int, str | None]]:
 
     The firmware is plan.json's; None without one (older plan.json files, no plan.json).
     """
-    from ..items import Firmware
+    from ..plan_record import MISSION_SUFFIXES, PLAN_JSON, PlanRecord
 
-    index = directory / "plan.json"
-    if index.is_file():
-        try:
-            data = json.loads(index.read_text(encoding="utf-8"))
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise MissionFileError(f"{index}: cannot read it as JSON ({exc})") from None
-        entries = data.get("vehicles") if isinstance(data, dict) else None
-        if isinstance(entries, list) and entries:
-            out = []
-            for i, v in enumerate(entries):
-                if not isinstance(v, dict) or not isinstance(v.get("name"), str):
-                    raise MissionFileError(f"{index}: vehicles[{i}] has no name")
-                name = v["name"]
-                sysid = v.get("sysid")
-                if sysid is not None:
-                    sysid = _parse_sysid(str(sysid), f"{index}: vehicles[{i}].sysid")
-                else:
-                    sysid = i + 1  # the plan command's rule: index + 1 in mission order
-                path = _vehicle_file(directory, name, v)
-                firmware = v.get("firmware")
-                if firmware is not None and firmware not in Firmware.names():
-                    raise MissionFileError(f"{index}: vehicles[{i}].firmware {firmware!r} "
-                                           f"is not one of {', '.join(Firmware.names())}; "
-                                           "re-run 'gcs-planner plan'")
-                out.append((name, path, sysid, firmware))
-            return out
-    files = sorted(p for p in directory.iterdir() if p.suffix == ".waypoints")
-    if not files:
-        files = sorted(p for p in directory.iterdir() if p.suffix == ".plan")
-    if not files:
-        raise MissionFileError(f"{directory}: no plan.json, .waypoints or .plan files; run "
-                               "'gcs-planner plan MISSION --out DIR' first")
-    return [(p.stem, p, i + 1, None) for i, p in enumerate(files)]
-
-
-def _vehicle_file(directory: Path, name: str, entry: dict[str, Any]) -> Path:
-    """The mission file of one plan.json vehicle: named in the entry, else <name>.waypoints."""
-    candidates: list[Any] = [entry.get("waypoints"), entry.get("plan")]
-    files = entry.get("files")
-    if isinstance(files, dict):
-        candidates += [files.get("waypoints"), files.get("plan")]
-    candidates += [f"{name}{s}" for s in _MISSION_SUFFIXES]
-    for c in candidates:
-        if isinstance(c, str) and (directory / c).is_file():
-            return directory / c
-    raise MissionFileError(f"{directory}: vehicle {name} in plan.json has no "
-                           f"{name}.waypoints or {name}.plan beside it")
+    if (directory / PLAN_JSON).is_file():
+        record = PlanRecord.read(directory)
+        return [(v.name, record.mission_file(v), record.sysid(i), v.firmware)
+                for i, v in enumerate(record.vehicles)]
+    for suffix in MISSION_SUFFIXES:
+        files = sorted(p for p in directory.iterdir() if p.suffix == suffix)
+        if files:
+            return [(p.stem, p, i + 1, None) for i, p in enumerate(files)]
+    raise MissionFileError(f"{directory}: no plan.json, .waypoints or .plan files; run "
+                           "'gcs-planner plan MISSION --out DIR' first")
 
 
 def resolve_jobs(source: Path, links: list[str], sysids: list[str],

@@ -1,0 +1,324 @@
+"""``plan.json``: what a plan directory holds and what it was planned from, as one record.
+
+``gcs-planner plan`` builds it (:meth:`gcs_planner.pipeline.PlanResult.record`) and writes it
+beside the mission files; ``check DIR`` and ``upload DIR`` read it back
+(:meth:`PlanRecord.read`).  This module is the one place that knows its keys: writers fill a
+:class:`PlanRecord`, readers get one, nobody indexes the JSON by string.
+
+The document (``version`` 1)::
+
+    {"format": "gcs-planner-plan", "version": 1, "name": ..., "mission": path, "dem": path
+     or [tile paths], "method", "alpha", "seed", "closed", "home_leg", "frame", "end",
+     "J", "total_m", "makespan_m", "checks": {"passed", "forced", "report", "json"},
+     "timings_s": {stage: s}, "vehicles": [{"name", "sysid", "firmware", "waypoints",
+     "plan", "tasks", "length_m", "planned_length_m", "waypoint_count", "item_count",
+     "min_clearance_m", "max_agl_m", "flight_time_s", "start_delay_s", "layer_m"}, ...]}
+
+Paths are relative to the directory holding ``plan.json`` (absolute ones are kept).  A
+reader needs ``format``, ``version`` and each vehicle's ``name``; every other key may be
+missing (a plan.json from before it was recorded, e.g. ``firmware``) and is then None.
+Keys this version does not know are ignored, so that a newer minor addition still loads.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+from .errors import MissionFileError
+
+__all__ = ["PLAN_FORMAT", "PLAN_JSON", "PLAN_VERSION", "ChecksRecord", "PlanRecord",
+           "VehicleRecord"]
+
+PLAN_JSON = "plan.json"
+PLAN_FORMAT = "gcs-planner-plan"
+#: The version written; a reader takes it and every older one.
+PLAN_VERSION = 1
+#: Mission file suffixes a vehicle's file is looked for with, in order of preference.
+MISSION_SUFFIXES = (".waypoints", ".plan")
+_RERUN = "re-run gcs-planner plan"
+
+
+@dataclass(frozen=True)
+class ChecksRecord:
+    """The pre-flight checks of a plan: verdict, whether ``--force`` wrote it anyway, files."""
+
+    passed: bool
+    forced: bool = False
+    report: str = "checks.txt"
+    json: str = "checks.json"
+
+
+@dataclass(frozen=True)
+class VehicleRecord:
+    """One vehicle of a plan (every field but ``name``: None when the file does not say)."""
+
+    name: str
+    sysid: int | None = None             # MAVLink system id; None: index + 1 in the plan
+    firmware: str | None = None          # planned for (gcs_planner.items.Firmware name)
+    waypoints: str | None = None         # its mission files: <name>.waypoints ...
+    plan: str | None = None              # ... and <name>.plan
+    tasks: tuple[str, ...] = ()          # the tasks it visits, in order
+    length_m: float | None = None        # 3D, written waypoints after take-off (+ RTL leg)
+    planned_length_m: float | None = None  # the route in the oracle D: what J counts
+    waypoint_count: int | None = None
+    item_count: int | None = None
+    min_clearance_m: float | None = None  # over the stitched legs (None: no leg)
+    max_agl_m: float | None = None
+    flight_time_s: float | None = None   # the checker's flight model, without start delay
+    start_delay_s: float | None = None   # --deconflict delay; None: the mission's
+    layer_m: float | None = None         # the altitude layer of --deconflict layers
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON object: every field, in the order declared."""
+        return {f.name: list(self.tasks) if f.name == "tasks" else getattr(self, f.name)
+                for f in fields(self)}
+
+
+@dataclass(frozen=True)
+class PlanRecord:
+    """The whole of ``plan.json`` (see the module docstring for the keys).
+
+    ``source`` is the file it was read from (None for a record built in memory): relative
+    paths resolve against its directory, and messages name it.
+    """
+
+    vehicles: tuple[VehicleRecord, ...]
+    name: str | None = None              # the mission's
+    mission: str | None = None           # the mission file planned from
+    dem: tuple[str, ...] = ()            # its DEM: one file, or the tiles of a mosaic
+    method: str | None = None            # planner, alpha and seed of planners.solve
+    alpha: float | None = None
+    seed: int | None = None
+    closed: bool | None = None           # routes optimised back home
+    home_leg: str | None = None          # "planned", "appended for RTL" or "none"
+    frame: str | None = None             # --frame and --end of the mission items
+    end: str | None = None
+    J: float | None = None               # objective, total and makespan over the oracle
+    total_m: float | None = None
+    makespan_m: float | None = None
+    checks: ChecksRecord | None = None
+    timings_s: Mapping[str, float] = field(default_factory=dict)
+    version: int = PLAN_VERSION
+    source: Path | None = field(default=None, compare=False, repr=False)
+
+    # -- writing ---------------------------------------------------------------------------
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON document: one DEM file as a string, the tiles of a mosaic as a list."""
+        return {
+            "format": PLAN_FORMAT, "version": self.version, "name": self.name,
+            "mission": self.mission,
+            "dem": (None if not self.dem else self.dem[0] if len(self.dem) == 1
+                    else list(self.dem)),
+            "method": self.method, "alpha": self.alpha, "seed": self.seed,
+            "closed": self.closed, "home_leg": self.home_leg, "frame": self.frame,
+            "end": self.end, "J": self.J, "total_m": self.total_m,
+            "makespan_m": self.makespan_m,
+            "checks": None if self.checks is None else asdict(self.checks),
+            "timings_s": dict(self.timings_s),
+            "vehicles": [v.to_dict() for v in self.vehicles],
+        }
+
+    def to_json(self) -> str:
+        """``plan.json``'s text (indented, one trailing newline)."""
+        return json.dumps(self.to_dict(), indent=2) + "\n"
+
+    # -- reading ---------------------------------------------------------------------------
+
+    @classmethod
+    def from_json(cls, text: str, source: Path | str = PLAN_JSON) -> PlanRecord:
+        """Parse and validate ``plan.json`` text.
+
+        Raises
+        ------
+        MissionFileError
+            Not JSON, another format, a version newer than :data:`PLAN_VERSION`, or a key of
+            the wrong type: one line naming ``source`` and the key, and what to do.
+        """
+        source = Path(source)
+        try:
+            doc = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise MissionFileError(f"{source}: not valid JSON ({exc}); {_RERUN}") from None
+        if not isinstance(doc, dict):
+            raise MissionFileError(f"{source}: not a plan.json (a JSON object); {_RERUN}")
+        fmt = doc.get("format")
+        if fmt != PLAN_FORMAT:
+            what = "has no 'format'" if fmt is None else f"has format {fmt!r}"
+            raise MissionFileError(f"{source}: {what}, not {PLAN_FORMAT!r}: not a plan "
+                                   f"written by gcs-planner; {_RERUN}")
+        version = doc.get("version")
+        if isinstance(version, bool) or not isinstance(version, int) or version < 1:
+            raise MissionFileError(f"{source}: 'version' is {version!r}, expected a whole "
+                                   f"number 1..{PLAN_VERSION}; {_RERUN}")
+        if version > PLAN_VERSION:
+            raise MissionFileError(f"{source}: version {version} was written by a newer "
+                                   f"gcs-planner (this one reads up to {PLAN_VERSION}); "
+                                   f"upgrade gcs-planner or {_RERUN}")
+        get = _Fields(doc, f"{source}: ")
+        entries = doc.get("vehicles")
+        if not isinstance(entries, list) or not entries:
+            raise MissionFileError(f"{source}: no 'vehicles' list; {_RERUN}")
+        vehicles = tuple(_vehicle(e, f"{source}: vehicles[{i}]") for i, e in enumerate(entries))
+        checks = doc.get("checks")
+        if checks is not None:
+            c = _Fields(checks, f"{source}: checks.")
+            checks = ChecksRecord(passed=bool(c.bool("passed")), forced=bool(c.bool("forced")),
+                                  report=c.str("report") or "checks.txt",
+                                  json=c.str("json") or "checks.json")
+        dem = doc.get("dem")
+        if isinstance(dem, list) and all(isinstance(d, str) for d in dem):
+            dems = tuple(dem)  # the tiles of a mosaic
+        elif isinstance(dem, str) or dem is None:
+            dems = () if dem is None else (dem,)
+        else:
+            raise get._fail("dem", dem, "a path or a list of paths")
+        timings = doc.get("timings_s") or {}
+        if not isinstance(timings, dict) or not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) for v in timings.values()):
+            raise MissionFileError(f"{source}: 'timings_s' is {timings!r}, expected seconds "
+                                   f"by stage; {_RERUN}")
+        return cls(vehicles=vehicles, name=get.str("name"), mission=get.str("mission"),
+                   dem=dems, method=get.str("method"), alpha=get.num("alpha"),
+                   seed=get.int("seed"), closed=get.bool("closed"),
+                   home_leg=get.str("home_leg"), frame=get.str("frame"), end=get.str("end"),
+                   J=get.num("J"), total_m=get.num("total_m"),
+                   makespan_m=get.num("makespan_m"), checks=checks, timings_s=timings,
+                   version=version, source=source)
+
+    @classmethod
+    def read(cls, directory: Path | str) -> PlanRecord:
+        """The ``plan.json`` of a plan directory.
+
+        Raises
+        ------
+        MissionFileError
+            No plan.json there, or one :meth:`from_json` refuses.
+        """
+        index = Path(directory) / PLAN_JSON
+        try:
+            text = index.read_text(encoding="utf-8")
+        except FileNotFoundError:
+            raise MissionFileError(f"{directory}: no {PLAN_JSON}; give a directory written "
+                                   "by gcs-planner plan") from None
+        except (OSError, UnicodeDecodeError) as exc:
+            raise MissionFileError(f"{index}: cannot read it ({exc}); {_RERUN}") from None
+        return cls.from_json(text, index)
+
+    # -- paths ------------------------------------------------------------------------------
+
+    @property
+    def directory(self) -> Path:
+        """The directory relative paths resolve against (the current one without a source)."""
+        return self.source.parent if self.source is not None else Path(".")
+
+    def path(self, value: str) -> Path:
+        """A path of the document: absolute as written, else relative to :attr:`directory`."""
+        p = Path(value)
+        return p if p.is_absolute() else self.directory / p
+
+    @property
+    def mission_path(self) -> Path | None:
+        """The mission file it was planned from."""
+        return None if self.mission is None else self.path(self.mission)
+
+    @property
+    def dem_paths(self) -> list[Path]:
+        """The DEM file, or the tiles of a mosaic (empty: none named)."""
+        return [self.path(d) for d in self.dem]
+
+    def mission_file(self, vehicle: VehicleRecord) -> Path:
+        """The mission file of one vehicle: its ``waypoints`` or ``plan`` entry, else
+        ``<name>.waypoints`` or ``<name>.plan`` in the directory (the first that exists).
+
+        Raises
+        ------
+        MissionFileError
+            None of them exists.
+        """
+        named = [vehicle.waypoints, vehicle.plan,
+                 *(f"{vehicle.name}{suffix}" for suffix in MISSION_SUFFIXES)]
+        for candidate in named:
+            if candidate is not None and self.path(candidate).is_file():
+                return self.path(candidate)
+        raise MissionFileError(f"{self.source or PLAN_JSON}: vehicle {vehicle.name} has no "
+                               f"{vehicle.name}.waypoints or {vehicle.name}.plan in "
+                               f"{self.directory}; {_RERUN}")
+
+    def sysid(self, index: int) -> int:
+        """The system id of vehicle ``index``: its own, else ``index + 1`` (the plan's rule)."""
+        own = self.vehicles[index].sysid
+        return own if own is not None else index + 1
+
+
+class _Fields:
+    """Typed access to the keys of one JSON object, each wrong type a one-line error."""
+
+    def __init__(self, doc: Any, where: str) -> None:
+        if not isinstance(doc, dict):
+            raise MissionFileError(f"{where.rstrip('. ')} is {doc!r}, expected an object; "
+                                   f"{_RERUN}")
+        self.doc, self.where = doc, where
+
+    def _fail(self, key: str, value: Any, expected: str) -> MissionFileError:
+        return MissionFileError(f"{self.where}{key} is {value!r}, expected {expected}; {_RERUN}")
+
+    def str(self, key: str) -> str | None:
+        value = self.doc.get(key)
+        if value is not None and not isinstance(value, str):
+            raise self._fail(key, value, "text")
+        return value
+
+    def num(self, key: str, *, minimum: float | None = None) -> float | None:
+        value = self.doc.get(key)
+        if value is None:
+            return None
+        if (isinstance(value, bool) or not isinstance(value, (int, float))
+                or not math.isfinite(value) or (minimum is not None and value < minimum)):
+            raise self._fail(key, value, "a number" if minimum is None else f"a number >= {minimum:g}")
+        return value
+
+    def int(self, key: str, lo: int | None = None, hi: int | None = None) -> int | None:
+        value = self.doc.get(key)
+        if value is None:
+            return None
+        if (isinstance(value, bool) or not isinstance(value, int)
+                or (lo is not None and value < lo) or (hi is not None and value > hi)):
+            raise self._fail(key, value, "a whole number" if lo is None else
+                             f"a whole number in {lo}..{hi}")
+        return value
+
+    def bool(self, key: str) -> bool | None:
+        value = self.doc.get(key)
+        if value is not None and not isinstance(value, bool):
+            raise self._fail(key, value, "true or false")
+        return value
+
+
+def _vehicle(entry: Any, where: str) -> VehicleRecord:
+    """One ``vehicles[i]`` object."""
+    from .items import Firmware
+
+    if not isinstance(entry, dict) or not isinstance(entry.get("name"), str) or not entry["name"]:
+        raise MissionFileError(f"{where} has no name; {_RERUN}")
+    get = _Fields(entry, f"{where}.")
+    firmware = get.str("firmware")
+    if firmware is not None and firmware not in Firmware.names():
+        raise MissionFileError(f"{where}.firmware {firmware!r} is not one of "
+                               f"{', '.join(Firmware.names())}; {_RERUN}")
+    tasks = entry.get("tasks") or []
+    if not isinstance(tasks, list) or not all(isinstance(t, str) for t in tasks):
+        raise get._fail("tasks", tasks, "a list of task names")
+    return VehicleRecord(
+        name=entry["name"], sysid=get.int("sysid", 1, 255), firmware=firmware,
+        waypoints=get.str("waypoints"), plan=get.str("plan"), tasks=tuple(tasks),
+        length_m=get.num("length_m"), planned_length_m=get.num("planned_length_m"),
+        waypoint_count=get.int("waypoint_count"), item_count=get.int("item_count"),
+        min_clearance_m=get.num("min_clearance_m"), max_agl_m=get.num("max_agl_m"),
+        flight_time_s=get.num("flight_time_s"),
+        start_delay_s=get.num("start_delay_s", minimum=0.0), layer_m=get.num("layer_m"))
