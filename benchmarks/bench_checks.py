@@ -29,7 +29,8 @@ import numpy as np
 from gcs_planner.checks import run_checks
 from gcs_planner.mission import load_mission
 from gcs_planner.pipeline import plan_mission
-from gcs_planner.separation import CLIMB, DESCENT, find_conflicts, fly_mission
+from gcs_planner.flight import CLIMB, DESCENT, fly_mission
+from gcs_planner.separation import find_conflicts
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -28,7 +28,7 @@ from .errors import MissionError, MissionFileError
 if TYPE_CHECKING:
     from .checks import CheckReport
     from .mission import Mission
-    from .separation import FlownPath, VehicleMission
+    from .flight import FlownPath, VehicleMission
     from .terrain import Terrain
 
 HELP = "pre-flight checks of planned or foreign missions (.waypoints / .plan) over a DEM"
@@ -147,7 +147,7 @@ def _read_missions(files: list[tuple[str, Path]], mission: Mission | None,
     from dataclasses import replace
 
     from .missionfiles import read_mission_file
-    from .separation import VehicleMission, flight_model_of
+    from .flight import VehicleMission, flight_model_of
 
     known = {v.name: v for v in mission.vehicles} if mission is not None else {}
     missions = []
@@ -204,7 +204,7 @@ def _plot_profile(path: FlownPath, report: CheckReport, mission: Mission | None,
     import numpy as np
 
     from .atomic import write_bytes_atomic
-    from .separation import CRUISE
+    from .flight import CRUISE
 
     step = np.hypot(np.diff(path.x_m), np.diff(path.y_m))
     dist_km = np.concatenate(([0.0], np.cumsum(step))) / 1000.0

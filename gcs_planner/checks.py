@@ -1,7 +1,7 @@
 """Pre-flight checks of what is about to be flown: ours, or any ``.waypoints`` / ``.plan``.
 
 Every check flies the mission items through the flight model of
-:mod:`gcs_planner.separation` (straight legs, altitude interpolated in the file's frame,
+:mod:`gcs_planner.flight` (straight legs, altitude interpolated in the file's frame,
 vertical takeoff and landing, the vehicle's speeds) over the DEM, sampled at <= half the DEM
 cell and at every terrain extreme under a leg (so leg extremes are exact), and reports each
 failure with the vehicle, the item (a leg is named by the item it flies to), the position and
@@ -50,8 +50,7 @@ from .errors import DemError, MissionError
 from .mission import no_fly_xy
 from .items import describe_command, home_problem, item_problem
 from .polygons import PolygonXY, ZoneShape, hole_free_pieces
-from .separation import (
-    ALTITUDE_FRAMES,
+from .flight import (
     CLIMB,
     CRUISE,
     DESCENT,
@@ -59,11 +58,11 @@ from .separation import (
     HOLD,
     FlownPath,
     VehicleMission,
-    deconflict,
-    find_conflicts,
     fly_mission,
     resolve_vehicle,
 )
+from .items import ALTITUDE_FRAMES
+from .separation import deconflict, find_conflicts
 
 if TYPE_CHECKING:
     from .missionfiles import GeoFence

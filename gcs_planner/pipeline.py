@@ -76,7 +76,7 @@ class PlanResult:
         ``closed``); ``length_m`` is the 3D length of the written waypoints, i.e. what the
         vehicle flies after its take-off climb, the home leg stitched for RTL included.
         ``flight_time_s`` is the checker's flight model
-        (:func:`gcs_planner.separation.fly_mission`): take-off to the end of the last
+        (:func:`gcs_planner.flight.fly_mission`): take-off to the end of the last
         item, without the start delay.  ``forced``: written by ``--force`` although a check
         failed.
         """

@@ -15,7 +15,8 @@ from gcs_planner.checks import VehicleMission, deconflict, run_checks
 from gcs_planner.errors import DemError, MissionError, PlanningError
 from gcs_planner.missionfiles import FenceCircle, FencePolygon, GeoFence
 from gcs_planner.mission import Mission, NoFlyZone, Task, Vehicle
-from gcs_planner.separation import CRUISE, Resume, find_conflicts, fly_mission
+from gcs_planner.flight import CRUISE, Resume, fly_mission
+from gcs_planner.separation import find_conflicts
 from gcs_planner.terrain import Terrain
 
 CELL = 20.0

@@ -23,7 +23,7 @@ from gcs_planner.mavlink.link import Link, mavlink
 from gcs_planner.mavlink.modes import mode_named
 from gcs_planner.mission import Vehicle
 from gcs_planner.missionfiles import route_items
-from gcs_planner.separation import VehicleMission, fly_mission
+from gcs_planner.flight import VehicleMission, fly_mission
 
 HOME = (33.2185, -98.1580, 320.0)
 SPEED, CLIMB = 10.0, 2.0

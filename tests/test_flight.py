@@ -10,7 +10,7 @@ import pytest
 from gcs_planner import items as mi
 from gcs_planner.checks import VehicleMission, run_checks
 from gcs_planner.mission import Vehicle
-from gcs_planner.separation import CLIMB, CRUISE, DESCENT, HOLD, fly_mission
+from gcs_planner.flight import CLIMB, CRUISE, DESCENT, HOLD, fly_mission
 
 from test_checks import GROUND, X0, Y0, flat, latlon, mission_of, terrain_of
 

@@ -15,9 +15,9 @@ between mission transfers.  It follows ArduPilot Copter (PX4 where the fake runs
   armed in MISSION.  In the air: AUTO flies the mission on from the current item, RTL flies
   home and lands, LAND descends where it is, every other mode holds position.
 * **Flying**: every path is the checker's flight model,
-  :func:`gcs_planner.separation.fly_mission` (take-off climb, straight legs at the cruise
+  :func:`gcs_planner.flight.fly_mission` (take-off climb, straight legs at the cruise
   speed with DO_CHANGE_SPEED applied, holds, RTL/LAND), resumed mid-air
-  (:class:`~gcs_planner.separation.Resume`) after a set-current, a mode change or an upload.
+  (:class:`~gcs_planner.flight.Resume`) after a set-current, a mode change or an upload.
   MISSION_ITEM_REACHED is sent when an item completes (after its hold; DO_ items as the
   vehicle passes them), MISSION_CURRENT when the current item changes.
 * **A mission uploaded while flying** replaces the stored items but not the navigation
@@ -52,7 +52,7 @@ import numpy as np
 from .. import items as mi
 from ..errors import GcsPlannerError
 from ..mission import Vehicle  # imported up front: the first take-off must not wait for it
-from ..separation import FlownPath, Resume, VehicleMission, fly_mission
+from ..flight import FlownPath, Resume, VehicleMission, fly_mission
 from .link import mavlink
 from .modes import FlightMode, mode_named, mode_of
 

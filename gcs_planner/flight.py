@@ -1,0 +1,780 @@
+"""How a vehicle flies its mission items: the flight model, on a clock.
+
+The flight model shared by every pre-flight check (:mod:`gcs_planner.checks`), the
+separation check (:mod:`gcs_planner.separation`) and the fake autopilot's flight
+(:mod:`gcs_planner.mavlink.fake_flight`): a mission item list is turned into the path the autopilot flies, sampled in space (<= half a
+DEM cell apart, and at every terrain extreme under a leg) and parameterised in time.  The
+commands are those of :mod:`gcs_planner.items`, by family: those that move the vehicle are
+flown with the geometry ArduPilot gives them, holds add time where the vehicle is, jumps are
+unrolled, every other command passes through without motion.  Three flight models
+(:data:`FLIGHT_MODELS`; ArduPilot's defaults where an item leaves a value to it):
+
+========================= ============================== ===================================
+command                   copter (ArduCopter)            plane (ArduPlane); vtol (QuadPlane)
+========================= ============================== ===================================
+NAV_TAKEOFF               vertical climb where it stands climb-out along the bearing to the
+                                                         next waypoint (climb rate, speed);
+                                                         vtol: the same
+NAV_VTOL_TAKEOFF          vertical climb                 vertical climb
+(first move, no take-off) vertical climb                 climb-out toward it
+NAV_WAYPOINT              straight leg; param1 hold      straight leg (no hold)
+NAV_SPLINE_WAYPOINT       Catmull-Rom curve through the  straight leg (ArduPlane flies none)
+                          neighbouring waypoints
+NAV_LOITER_TIME           hold param1 s at the point     circle (param3, else 60 m) + hold
+NAV_LOITER_TURNS          param1 circles of param3       the same (radius default 60 m)
+NAV_LOITER_UNLIM          hover: the mission ends there  one circle: the mission ends there
+NAV_LOITER_TO_ALT         fly there, climb/descend       fly there, circle (param2, else
+                          in place                       60 m) changing altitude
+NAV_CONTINUE_AND_CHANGE_  climb/descend in place         the same (noted)
+ALT
+NAV_PAYLOAD_PLACE         fly there, descend to the      as copter
+                          ground, climb back
+NAV_LAND                  fly there at the current       approach: straight descent to the
+                          altitude, descend vertically   ground at the point; vtol: the same
+NAV_VTOL_LAND             as NAV_LAND                    fly there, descend vertically
+NAV_RETURN_TO_LAUNCH      climb to >= 15 m above home    fly home to 100 m above it and
+                          (RTL_ALT), fly home, descend   loiter (ALT_HOLD_RTL; no landing;
+                                                         a DO_LAND_START sequence is noted)
+NAV_DELAY, CONDITION_     hold param1 s                  hold param1 s
+DELAY
+DO_JUMP, DO_JUMP_TAG      repeat param2 times; -1: flown once round, noted
+DO_CHANGE_SPEED           param1 0/1: speed, 2/3: climb rate, from the next leg on
+========================= ============================== ===================================
+
+Between positional items the vehicle flies a straight line (in the terrain's metric CRS) with
+the altitude interpolated linearly *in the frame of the item it flies to*: AMSL and
+relative-to-home altitudes are linear in AMSL, terrain-frame altitudes are linear above the
+ground, so the vehicle follows the DEM.  An item without a position (lat/lon 0, 0) is flown
+where the vehicle is, as ArduPilot does.  Time on a leg is ``max(3D length / speed, |climb| /
+climb rate)``.  A mission picked up in the air (:class:`Resume`: a set-current while flying, a
+mission uploaded to a vehicle on its way, a re-plan) starts where the vehicle is, already
+airborne, and flies straight to the item it resumes at, then on through the items after it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from . import items as mi
+from .errors import PlanningError
+
+if TYPE_CHECKING:
+    from .missionfiles import GeoFence
+    from .mission import Mission, Vehicle
+    from .terrain import Terrain
+
+__all__ = [
+    "FLIGHT_MODELS",
+    "FlownPath",
+    "GOTO_COMMANDS",
+    "Resume",
+    "VehicleMission",
+    "flight_model_of",
+    "fly_mission",
+    "resolve_vehicle",
+    "CRUISE", "CLIMB", "DESCENT", "HOLD",
+]
+
+# Segment kinds.  Takeoff climbs and landing descents are vertical moves at a point where
+# being near the ground is the point; the clearance checks exempt them.
+CRUISE, CLIMB, DESCENT, HOLD = 0, 1, 2, 3
+
+# Moves flown to their own position at their own altitude (those the sanity check insists
+# have an altitude reference); take-offs, landings and RTL take what the vehicle has.
+GOTO_COMMANDS = mi.FAMILIES[mi.Family.MOVES] - {
+    mi.Command.NAV_TAKEOFF, mi.Command.NAV_VTOL_TAKEOFF, mi.Command.NAV_LAND,
+    mi.Command.NAV_VTOL_LAND, mi.Command.NAV_RETURN_TO_LAUNCH,
+}
+
+
+@dataclass(frozen=True)
+class Resume:
+    """Where a vehicle already in the air picks its mission up.
+
+    ArduPilot, given MISSION_SET_CURRENT ``seq`` while flying in AUTO, flies straight from
+    where it is to item ``seq`` and carries on from there (DO_ commands from ``seq`` up to the
+    next navigation item run first).
+
+    Attributes
+    ----------
+    seq : int
+        The item it flies to next (0 restarts the mission at item 1, as ArduPilot does).
+    lat_deg, lon_deg, alt_amsl_m : float
+        Where it is now.
+    speed_mps : float, optional
+        Its speed setting now (a DO_CHANGE_SPEED run before ``seq``); default the vehicle's.
+    """
+
+    seq: int
+    lat_deg: float
+    lon_deg: float
+    alt_amsl_m: float
+    speed_mps: float | None = None
+
+
+@dataclass(frozen=True)
+class VehicleMission:
+    """One vehicle's mission items, as read from a file or built by the planner.
+
+    Attributes
+    ----------
+    name : str
+        The vehicle name (matched against the mission's vehicles when ``vehicle`` is None).
+    items : sequence of MissionItem
+        Item 0 is home (its altitude AMSL), as in ``.waypoints`` files and ``read_plan``.
+    vehicle : Vehicle, optional
+        Speeds, limits and start delay; None: looked up by name in the mission, else defaults.
+    source : Path, optional
+        The file the items came from, for messages and plots.
+    fence : GeoFence, optional
+        The geofence that goes with the items (a ``.plan``'s own): its exclusion zones are
+        checked as no-fly zones, its inclusion zones as zones to stay inside.
+    resume : Resume, optional
+        The vehicle is already in the air and picks the mission up there (a re-plan
+        uploaded while flying): it is flown from that point, not from the take-off at home.
+    warnings : tuple of str
+        What the file's reader interpreted (reported as sanity warnings).
+    model : {"copter", "plane", "vtol"}, optional
+        The flight model (:data:`FLIGHT_MODELS`); None: copter.
+    """
+
+    name: str
+    items: Sequence[mi.MissionItem]
+    vehicle: Vehicle | None = None
+    source: Path | None = None
+    fence: GeoFence | None = None
+    warnings: tuple[str, ...] = ()
+    model: str | None = None
+    resume: Resume | None = None
+
+
+@dataclass(frozen=True)
+class FlownPath:
+    """The path one vehicle flies, densely sampled (spacing <= the requested step).
+
+    Samples are grouped by segment (a leg, a climb, a descent or a hold); consecutive
+    segments share their joining point as a duplicated sample, so every sample belongs to
+    exactly one segment.
+
+    Attributes
+    ----------
+    name : str
+    x_m, y_m, z_m : ndarray (S,)
+        Metric position and altitude AMSL of each sample.
+    ground_m : ndarray (S,)
+        Terrain height under each sample (NaN outside the DEM or over nodata).
+    t_s : ndarray (S,)
+        Time since the vehicle's takeoff began (start delay not included), non-decreasing;
+        for a resumed mission, since the resume.
+    seg : ndarray (S,) int
+        Segment index of each sample.
+    seg_kind, seg_from, seg_item : ndarray (G,) int
+        Kind (CRUISE, CLIMB, DESCENT, HOLD), the seq flown from (-1: the resume position) and
+        the seq flown to.
+    airborne : ndarray (S,) bool
+        False on the ground before takeoff and after landing.
+    length_m : float
+        3D length flown, loiter circles included.
+    duration_s : float
+        From the start of the takeoff to the end of the last item.
+    home_amsl_m : float
+        The altitude that relative-frame items refer to.
+    notes : tuple of str
+        What the model assumed (e.g. an unlimited loiter ends the flight model).
+    """
+
+    name: str
+    x_m: np.ndarray
+    y_m: np.ndarray
+    z_m: np.ndarray
+    ground_m: np.ndarray
+    t_s: np.ndarray
+    seg: np.ndarray
+    seg_kind: np.ndarray
+    seg_from: np.ndarray
+    seg_item: np.ndarray
+    airborne: np.ndarray
+    length_m: float
+    duration_s: float
+    home_amsl_m: float
+    notes: tuple[str, ...] = field(default=())
+
+    @property
+    def agl_m(self) -> np.ndarray:
+        """Height above the ground of each sample (NaN where the ground is unknown)."""
+        return self.z_m - self.ground_m
+
+    @property
+    def ends_airborne(self) -> bool:
+        """True when the mission ends in the air (no LAND / RTL)."""
+        return bool(self.airborne[-1])
+
+    def seg_starts(self) -> np.ndarray:
+        """Index of the first sample of each segment (samples are ordered by segment)."""
+        return np.searchsorted(self.seg, np.arange(self.seg_kind.size))
+
+    def seg_ends(self) -> np.ndarray:
+        """Index of the last sample of each segment."""
+        return np.searchsorted(self.seg, np.arange(self.seg_kind.size), side="right") - 1
+
+
+def resolve_vehicle(vm: VehicleMission, mission: Mission | None) -> Vehicle:
+    """The vehicle flying ``vm``: its own, the mission's of the same name, or the defaults.
+
+    The defaults are those of :class:`gcs_planner.mission.Vehicle` at the home position.
+    """
+    from .mission import Vehicle
+
+    if vm.vehicle is not None:
+        return vm.vehicle
+    if mission is not None:
+        for vehicle in mission.vehicles:
+            if vehicle.name == vm.name:
+                return vehicle
+    home = vm.items[0] if vm.items else None
+    return Vehicle(name=vm.name, lat_deg=home.lat_deg if home else 0.0,
+                   lon_deg=home.lon_deg if home else 0.0)
+
+
+#: The flight models: how the autopilot flies each command (ArduCopter, ArduPlane, QuadPlane).
+FLIGHT_MODELS: tuple[str, ...] = ("copter", "plane", "vtol")
+# ArduPilot defaults the model assumes where an item leaves a value to the autopilot.
+COPTER_RTL_ALT_M = 15.0          # RTL_ALT 1500 cm: RTL climbs to at least this above home
+PLANE_RTL_ALT_M = 100.0          # ALT_HOLD_RTL 10000 cm: plane RTL altitude above home
+PLANE_LOITER_RADIUS_M = 60.0     # WP_LOITER_RAD
+SPLINE_PIECES = 16               # straight pieces a spline leg is flown as
+CIRCLE_PIECES = 36               # pieces of a loiter circle (vertices on the circle)
+
+
+def flight_model_of(mav_type: int | None) -> str | None:
+    """The flight model of a MAV_TYPE (a ``.plan``'s ``vehicleType``); None when unknown.
+
+    1 FIXED_WING -> plane; 19-25 VTOL_* -> vtol; the rotorcraft (2 quad, 3 coaxial, 4
+    helicopter, 13 hexa, 14 octa, 15 tricopter, 29 dodeca) -> copter.
+    """
+    if mav_type == 1:
+        return "plane"
+    if mav_type is not None and 19 <= mav_type <= 25:
+        return "vtol"
+    if mav_type in (2, 3, 4, 13, 14, 15, 29):
+        return "copter"
+    return None
+
+
+class _Flight:
+    """The state of one vehicle flying its items: where it is, how high, and the segments.
+
+    Segment table rows: kind, from seq, to seq, x0, y0, x1, y1, a0, a1, terrain_ref, z0, z1,
+    speed, hold, extra (see :func:`_sample`).
+    """
+
+    def __init__(self, terrain: Terrain, home_xy: tuple[float, float], home_amsl: float,
+                 speed: float, climb_rate: float, model: str) -> None:
+        self.terrain, self.model = terrain, model
+        self.climb_rate = climb_rate
+        self.home_xy, self.home_amsl = home_xy, home_amsl
+        self.x, self.y = home_xy
+        self.prev_xy = home_xy
+        self.z = home_amsl
+        self.seq = 0
+        self.speed = speed
+        self.airborne = False
+        self.segs: list[tuple] = []
+        self.notes: list[str] = []
+
+    @property
+    def winged(self) -> bool:
+        return self.model != "copter"
+
+    def ground(self, x: float, y: float) -> float:
+        return float(self.terrain.height(np.array([x]), np.array([y]))[0])
+
+    def alt(self, it: mi.MissionItem, x: float, y: float) -> tuple[float, bool, float]:
+        """(altitude in its reference, terrain-referenced?, AMSL) of ``it`` at (x, y)."""
+        if it.frame in mi.TERRAIN_FRAMES:
+            g = self.ground(x, y)
+            return float(it.alt_m), True, g + it.alt_m if math.isfinite(g) else self.z
+        if it.frame in mi.RELATIVE_FRAMES:
+            return self.home_amsl + it.alt_m, False, self.home_amsl + it.alt_m
+        return float(it.alt_m), False, float(it.alt_m)
+
+    def add(self, kind: int, to_seq: int, x1: float, y1: float, z1: float, *,
+            a: tuple[float, float] | None = None, terrain_ref: bool = False,
+            hold: float = 0.0, extra: float = 0.0) -> None:
+        """A segment from where the vehicle is to (x1, y1, z1 AMSL); ``a`` the altitudes in
+        the terrain reference at both ends when ``terrain_ref``."""
+        a0, a1 = a if a is not None else (self.z, z1)
+        self.segs.append((kind, self.seq, to_seq, self.x, self.y, x1, y1, a0, a1, terrain_ref,
+                          self.z, z1, self.speed, hold, extra))
+        if (x1, y1) != (self.x, self.y):
+            self.prev_xy = (self.x, self.y)
+        self.x, self.y, self.z, self.seq = x1, y1, z1, to_seq
+
+    def go(self, it: mi.MissionItem, x1: float, y1: float) -> None:
+        """A straight leg to (x1, y1) at ``it``'s altitude, interpolated in its frame."""
+        a1, terrain_ref, z1 = self.alt(it, x1, y1)
+        a0 = self.z
+        if terrain_ref:
+            g = self.ground(self.x, self.y)
+            a0 = self.z - g if math.isfinite(g) else a1
+        self.add(CRUISE, it.seq, x1, y1, z1, a=(a0, a1), terrain_ref=terrain_ref)
+
+    def take_off(self, it: mi.MissionItem, z1: float, toward: tuple[float, float] | None,
+                 vertical: bool) -> None:
+        """From the ground to ``z1``: straight up (copter, VTOL), or a climb-out along the
+        bearing to the next waypoint at the climb rate and cruise speed (plane)."""
+        if vertical or toward is None or toward == (self.x, self.y):
+            self.add(CLIMB, it.seq, self.x, self.y, z1)
+        else:
+            dx, dy = toward[0] - self.x, toward[1] - self.y
+            run = max(z1 - self.z, 0.0) / self.climb_rate * self.speed
+            scale = run / math.hypot(dx, dy)
+            self.add(CLIMB, it.seq, self.x + dx * scale, self.y + dy * scale, z1)
+        self.airborne = True
+
+    def circle(self, seq: int, radius_m: float, z1: float | None = None) -> float:
+        """One loiter circle of ``radius_m`` round the current point (out along +x, round,
+        back to the centre), the altitude going linearly to ``z1``; returns its length."""
+        cx, cy, z0 = self.x, self.y, self.z
+        z1 = z0 if z1 is None else z1
+        angles = np.linspace(0.0, 2.0 * math.pi, CIRCLE_PIECES + 1)
+        for k, t in enumerate(angles):
+            z = z0 + (z1 - z0) * k / CIRCLE_PIECES
+            self.add(CRUISE, seq, cx + radius_m * math.cos(t), cy + radius_m * math.sin(t), z)
+        self.add(CRUISE, seq, cx, cy, z1)
+        return 2.0 * math.pi * radius_m
+
+    def spline(self, it: mi.MissionItem, x1: float, y1: float,
+               after: tuple[float, float]) -> None:
+        """A spline leg to (x1, y1): a Catmull-Rom curve through the point before, the start,
+        the target and the point after (ArduCopter's spline takes its tangents from the
+        neighbouring waypoints the same way), flown as :data:`SPLINE_PIECES` straight pieces
+        with the altitude interpolated along them in the target's frame."""
+        p0, p1 = np.array(self.prev_xy), np.array((self.x, self.y))
+        p2, p3 = np.array((x1, y1)), np.array(after)
+        a1, terrain_ref, z_end = self.alt(it, x1, y1)
+        g0 = self.ground(self.x, self.y)
+        a0 = (self.z - g0 if math.isfinite(g0) else a1) if terrain_ref else self.z
+        for k in range(1, SPLINE_PIECES + 1):
+            t = k / SPLINE_PIECES
+            pt = 0.5 * (2 * p1 + (p2 - p0) * t + (2 * p0 - 5 * p1 + 4 * p2 - p3) * t * t
+                        + (3 * p1 - p0 - 3 * p2 + p3) * t ** 3)
+            a_prev = a0 + (a1 - a0) * (k - 1) / SPLINE_PIECES
+            a_next = a0 + (a1 - a0) * t
+            if terrain_ref:
+                g = self.ground(*pt)
+                z = g + a_next if math.isfinite(g) else z_end
+            else:
+                z = a_next
+            self.add(CRUISE, it.seq, float(pt[0]), float(pt[1]), z_end if k == SPLINE_PIECES else z,
+                     a=(a_prev, a_next), terrain_ref=terrain_ref)
+
+
+def _target_xy(it: mi.MissionItem, xs: np.ndarray, ys: np.ndarray, idx: int,
+               here: tuple[float, float]) -> tuple[float, float]:
+    """Where a positional item sends the vehicle: its position, or where it is (lat/lon 0, 0 or
+    NaN: ArduPilot flies "here")."""
+    return (float(xs[idx]), float(ys[idx])) if it.has_position else here
+
+
+def fly_mission(vm: VehicleMission, terrain: Terrain, vehicle: Vehicle,
+                step_m: float | None = None, model: str = "copter") -> FlownPath:
+    """Fly a mission item list through the flight model of this module.
+
+    Parameters
+    ----------
+    vm : VehicleMission
+        Items; item 0 is home.  Items that do not move the vehicle pass through (DO_ and
+        CONDITION_ commands, camera, gripper, servo, mount); holds add time; DO_JUMP and
+        DO_JUMP_TAG are unrolled.  With ``vm.resume`` the flight starts in the air at the
+        resume point (see :class:`Resume`).
+    terrain : Terrain
+        Ground heights (for terrain-frame altitudes and the clearance under each sample).
+    vehicle : Vehicle
+        ``speed_mps`` and ``climb_rate_mps`` set the clock.
+    step_m : float, optional
+        Largest horizontal spacing of samples; default half the DEM cell (so every cell a
+        leg crosses is sampled at least twice).
+    model : {"copter", "plane", "vtol"}
+        How the autopilot flies the items (:data:`FLIGHT_MODELS`, module docstring).
+
+    Returns
+    -------
+    FlownPath
+
+    Raises
+    ------
+    PlanningError
+        Item 0 has no usable position (no home to fly from), or an unknown model.
+    """
+    if model not in FLIGHT_MODELS:
+        raise PlanningError(f"unknown flight model {model!r}; use one of {', '.join(FLIGHT_MODELS)}")
+    items = list(vm.items)
+    if not items or not items[0].has_position:
+        raise PlanningError(f"vehicle {vm.name}: item 0 is not a home position; "
+                            "the mission file must start with the home item")
+    step = float(step_m) if step_m else terrain.cell_m / 2.0
+    resume = vm.resume
+    speed = float(resume.speed_mps if resume is not None and resume.speed_mps
+                  else vehicle.speed_mps)
+    lat = [it.lat_deg if it.has_position else items[0].lat_deg for it in items]
+    lon = [it.lon_deg if it.has_position else items[0].lon_deg for it in items]
+    if resume is not None:  # one more position after the items': where the vehicle is
+        lat.append(resume.lat_deg)
+        lon.append(resume.lon_deg)
+    xs, ys = terrain.to_xy(np.array(lat), np.array(lon))
+    g0 = float(terrain.height(xs[:1], ys[:1])[0])
+    home = items[0]
+    if home.frame in mi.AMSL_FRAMES and math.isfinite(home.alt_m):
+        home_amsl = float(home.alt_m)
+    else:
+        home_amsl = g0 if math.isfinite(g0) else 0.0
+
+    f = _Flight(terrain, (float(xs[0]), float(ys[0])), home_amsl, speed,
+                float(vehicle.climb_rate_mps), model)
+    if resume is not None:
+        f.x, f.y, f.z, f.seq, f.airborne = float(xs[-1]), float(ys[-1]), float(resume.alt_amsl_m), -1, True
+    order, jump_notes = _execution_order(items, 1 if resume is None else resume.seq)
+    f.notes += jump_notes
+    land_start = next((it.seq for it in items if it.command == mi.Command.DO_LAND_START), None)
+    moves = mi.FAMILIES[mi.Family.MOVES]
+
+    def next_target(pos: int) -> tuple[float, float] | None:
+        """Where the next item that moves the vehicle somewhere goes (for climb-outs, splines)."""
+        for j in order[pos + 1:]:
+            if items[j].command in moves and items[j].has_position:
+                return float(xs[j]), float(ys[j])
+        return None
+
+    C = mi.Command
+    for pos, idx in enumerate(order):
+        it = items[idx]
+        cmd = it.command
+        fam = mi.family(cmd)
+        if cmd == C.DO_CHANGE_SPEED:
+            if math.isfinite(it.param2) and it.param2 > 0:
+                if it.param1 in (2, 3):   # climb / descent speed
+                    f.climb_rate = float(it.param2)
+                else:                     # 0 airspeed, 1 ground speed
+                    f.speed = float(it.param2)
+            continue
+        if fam is mi.Family.HOLDS:
+            seconds = _hold_seconds(it, f.notes)
+            if f.airborne and seconds > 0:
+                f.add(HOLD, it.seq, f.x, f.y, f.z, hold=seconds)
+            continue
+        if cmd not in moves:
+            continue  # passes through: no motion (unknown commands are the sanity check's)
+        landing = cmd in (C.NAV_LAND, C.NAV_VTOL_LAND, C.NAV_RETURN_TO_LAUNCH)
+        if not landing and (it.frame not in mi.ALTITUDE_FRAMES or not math.isfinite(it.alt_m)):
+            continue  # no altitude reference: the sanity check reports it
+        here = (f.x, f.y)
+        tx, ty = _target_xy(it, xs, ys, idx, here)
+        vertical_takeoff = model == "copter" or cmd == C.NAV_VTOL_TAKEOFF
+        if cmd in (C.NAV_TAKEOFF, C.NAV_VTOL_TAKEOFF):
+            # A copter takes off where it stands, whatever the item's lat/lon say.
+            z = f.alt(it, f.x, f.y)[2]
+            if not f.airborne:
+                f.take_off(it, z, next_target(pos), vertical_takeoff)
+            elif z > f.z:
+                f.add(CRUISE, it.seq, f.x, f.y, z)
+            continue
+        if landing:
+            if not f.airborne:
+                f.notes.append(f"item {it.seq} lands before any takeoff")
+                break
+            _land(f, it, (tx, ty), land_start)
+            if pos + 1 < len(order):
+                what = "RTL" if cmd == C.NAV_RETURN_TO_LAUNCH else "LAND"
+                f.notes.append(f"items after the {what} at item {it.seq} are never flown")
+            break
+        # Every other move starts with an implicit take-off when the vehicle is on the ground.
+        if not f.airborne:
+            f.take_off(it, f.alt(it, f.x, f.y)[2], (tx, ty), model == "copter")
+        if cmd == C.NAV_SPLINE_WAYPOINT and model == "copter":
+            f.spline(it, tx, ty, next_target(pos) or (tx, ty))
+        elif cmd == C.NAV_LOITER_TO_ALT:
+            # Fly there at the current altitude, then climb or descend to the item's.
+            z1 = f.alt(it, tx, ty)[2]
+            f.add(CRUISE, it.seq, tx, ty, f.z)
+            if f.winged:
+                f.circle(it.seq, _radius(it.param2, f), z1)
+            else:
+                f.add(CRUISE, it.seq, tx, ty, z1)
+        elif cmd == C.NAV_CONTINUE_AND_CHANGE_ALT:
+            f.add(CRUISE, it.seq, f.x, f.y, f.alt(it, f.x, f.y)[2])
+            if f.winged:
+                f.notes.append(f"item {it.seq} NAV_CONTINUE_AND_CHANGE_ALT: flown as a climb or "
+                               "descent in place (a plane holds its course meanwhile)")
+        else:
+            f.go(it, tx, ty)
+        if cmd == C.NAV_PAYLOAD_PLACE:
+            g = f.ground(f.x, f.y)
+            if math.isfinite(g):
+                z_air = f.z
+                f.add(DESCENT, it.seq, f.x, f.y, g)
+                f.add(CLIMB, it.seq, f.x, f.y, z_air)
+        elif cmd == C.NAV_WAYPOINT or cmd == C.NAV_SPLINE_WAYPOINT:
+            hold = max(float(it.param1), 0.0) if math.isfinite(it.param1) else 0.0
+            if hold > 0 and not f.winged:   # a plane cannot hold at a waypoint
+                f.add(HOLD, it.seq, f.x, f.y, f.z, hold=hold)
+        elif cmd == C.NAV_LOITER_TIME:
+            seconds = max(float(it.param1), 0.0) if math.isfinite(it.param1) else 0.0
+            if f.winged:
+                f.circle(it.seq, _radius(it.param3, f))
+            if seconds > 0:
+                f.add(HOLD, it.seq, f.x, f.y, f.z, hold=seconds)
+        elif cmd == C.NAV_LOITER_TURNS:
+            turns = max(float(it.param1), 0.0) if math.isfinite(it.param1) else 0.0
+            radius = _radius(it.param3, f)
+            if turns > 0 and radius > 0:
+                length = f.circle(it.seq, radius)
+                more = (turns - 1.0) * length   # further turns: same ground, more time
+                if more > 0:
+                    f.add(HOLD, it.seq, f.x, f.y, f.z, hold=more / f.speed, extra=more)
+        elif cmd == C.NAV_LOITER_UNLIM:
+            if f.winged:
+                f.circle(it.seq, _radius(it.param3, f))
+            f.notes.append(f"item {it.seq} loiters without limit: items after it are not flown")
+            break
+    if resume is not None and not f.segs:  # nothing left to fly: it holds where it is
+        f.add(HOLD, resume.seq, f.x, f.y, f.z)
+    return _sample(vm.name, f.segs, terrain, step, f.climb_rate, home_amsl, f.airborne,
+                   tuple(f.notes), f.home_xy, starts_airborne=resume is not None)
+
+
+def _radius(param: float, f: _Flight) -> float:
+    """A loiter radius from its param (sign = direction), or the plane's default; 0 for a
+    copter that hovers."""
+    r = abs(float(param)) if math.isfinite(param) else 0.0
+    return r if r > 0 else (PLANE_LOITER_RADIUS_M if f.winged else 0.0)
+
+
+def _hold_seconds(it: mi.MissionItem, notes: list[str]) -> float:
+    """Seconds a hold command keeps the vehicle where it is."""
+    C = mi.Command
+    p1, p2 = it.param1, it.param2
+    if it.command in (C.NAV_DELAY, C.CONDITION_DELAY):
+        if it.command == C.NAV_DELAY and not (math.isfinite(p1) and p1 >= 0):
+            notes.append(f"item {it.seq} NAV_DELAY waits for a time of day: not timed here")
+            return 0.0
+        return max(float(p1), 0.0) if math.isfinite(p1) else 0.0
+    if it.command == C.NAV_SCRIPT_TIME:
+        notes.append(f"item {it.seq} NAV_SCRIPT_TIME: the script's motion is not modelled, "
+                     "held in place up to its timeout")
+        return max(float(p2), 0.0) if math.isfinite(p2) else 0.0
+    if it.command == C.NAV_ATTITUDE_TIME:
+        notes.append(f"item {it.seq} NAV_ATTITUDE_TIME: its attitude flight is not modelled, "
+                     "held in place for its time")
+        return max(float(p1), 0.0) if math.isfinite(p1) else 0.0
+    notes.append(f"item {it.seq} {mi.describe_command(it.command)}: waits for a condition "
+                 "the checker cannot time")
+    return 0.0
+
+
+def _land(f: _Flight, it: mi.MissionItem, target: tuple[float, float],
+          land_start: int | None) -> None:
+    """LAND, VTOL_LAND or RTL as the flight model flies them; the mission ends there.
+
+    Copter (and VTOL for VTOL_LAND): fly to the point at the current altitude and descend
+    vertically; RTL first climbs to :data:`COPTER_RTL_ALT_M` above home if lower and lands at
+    home.  Plane: LAND is the approach, a straight descent from where it is to the ground at
+    the point; RTL flies home to :data:`PLANE_RTL_ALT_M` and loiters there (it does not land).
+    """
+    C = mi.Command
+    rtl = it.command == C.NAV_RETURN_TO_LAUNCH
+    vertical = f.model == "copter" or it.command == C.NAV_VTOL_LAND
+    hx, hy = f.home_xy
+    if rtl and f.winged:
+        z = f.home_amsl + PLANE_RTL_ALT_M
+        f.add(CRUISE, it.seq, hx, hy, z)
+        f.circle(it.seq, PLANE_LOITER_RADIUS_M)
+        f.notes.append(f"item {it.seq} RTL: a plane loiters over home at {PLANE_RTL_ALT_M:.0f} m "
+                       "(ALT_HOLD_RTL) and does not land"
+                       + (f"; with RTL_AUTOLAND it flies the landing sequence of DO_LAND_START "
+                          f"item {land_start} instead" if land_start is not None else ""))
+        f.airborne = True
+        return
+    if rtl:
+        target = (hx, hy)
+        floor = f.home_amsl + COPTER_RTL_ALT_M
+        if f.z < floor:
+            f.add(CRUISE, it.seq, f.x, f.y, floor)
+    g = f.ground(*target)
+    ground = f.home_amsl if rtl or not math.isfinite(g) else g
+    if vertical:
+        if target != (f.x, f.y):
+            f.add(CRUISE, it.seq, target[0], target[1], f.z)
+        f.add(DESCENT, it.seq, target[0], target[1], ground)
+    else:
+        f.add(DESCENT, it.seq, target[0], target[1], ground)
+    f.airborne = False
+
+
+MAX_EXECUTED_ITEMS = 100_000
+
+
+def _execution_order(items: Sequence[mi.MissionItem],
+                     start: int = 1) -> tuple[list[int], list[str]]:
+    """Indices of the items after home in the order the autopilot runs them, from ``start``.
+
+    DO_JUMP (param1 = target seq, param2 = repeat count, -1 = forever) and DO_JUMP_TAG
+    (param1 = the tag of a JUMP_TAG item, param2 = repeat count) are unrolled as ArduPilot
+    runs them; a loop that repeats forever is flown once round and noted.
+    """
+    C = mi.Command
+    by_seq = {it.seq: i for i, it in enumerate(items)}
+    tags: dict[int, int] = {}
+    for i, it in enumerate(items):
+        if it.command == C.JUMP_TAG and math.isfinite(it.param1):
+            tags.setdefault(int(it.param1), i)
+    remaining: dict[int, int] = {}
+    order: list[int] = []
+    notes: list[str] = []
+    pc = max(int(start), 1)
+    while pc < len(items) and len(order) < MAX_EXECUTED_ITEMS:
+        it = items[pc]
+        if it.command not in (C.DO_JUMP, C.DO_JUMP_TAG):
+            order.append(pc)
+            pc += 1
+            continue
+        where = by_seq if it.command == C.DO_JUMP else tags
+        target = where.get(int(it.param1)) if math.isfinite(it.param1) else None
+        if target is None:
+            what = "item" if it.command == C.DO_JUMP else "tag"
+            notes.append(f"item {it.seq} jumps to missing {what} {it.param1:g}: jump ignored")
+            pc += 1
+            continue
+        if pc not in remaining:
+            repeat = int(it.param2) if math.isfinite(it.param2) else 0
+            if repeat < 0:
+                notes.append(f"item {it.seq} repeats forever: the checker flies the loop once")
+                repeat = 1
+            remaining[pc] = repeat
+        if remaining[pc] > 0:
+            remaining[pc] -= 1
+            pc = max(target, 1)
+        else:
+            pc += 1
+    if len(order) >= MAX_EXECUTED_ITEMS:
+        notes.append(f"more than {MAX_EXECUTED_ITEMS} items executed: the rest is not flown")
+    return order, notes
+
+
+def _ramp(lo: np.ndarray, count: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Flattened ``lo[i] + 0..count[i]-1`` for every i, with the owner index of each value."""
+    owner = np.repeat(np.arange(count.size), count)
+    start = np.repeat(np.cumsum(count) - count, count)
+    return owner, lo[owner] + (np.arange(owner.size) - start)
+
+
+def _leg_fractions(terrain: Terrain, cruise: np.ndarray, x0: np.ndarray, y0: np.ndarray,
+                   x1: np.ndarray, y1: np.ndarray, step_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Where to sample each segment: (segment index, fraction along it), sorted.
+
+    Every segment gets both ends; a cruise leg gets samples at most ``step_m`` apart, plus
+    every crossing of the lines through the DEM's cell centres and, between two such
+    crossings, the turning point of the terrain profile.  Between cell-centre lines the
+    bilinear DEM along a straight line is a quadratic, so the terrain's highest and lowest
+    points under the leg are samples: the clearance, AGL and ceiling extremes of a leg flown
+    at linearly interpolated altitude are exact, not merely sampled (a one-cell spike
+    between two half-cell samples is not missed).
+    """
+    g = x0.size
+    horiz = np.hypot(x1 - x0, y1 - y0)
+    n = np.where(cruise, np.maximum(np.ceil(horiz / step_m).astype(np.int64) + 1, 2), 2)
+    seg, k = _ramp(np.zeros(g, np.int64), n)
+    parts_seg, parts_frac = [seg], [k / (n[seg] - 1)]
+    cell = terrain.cell_m
+    for a, b, origin, sign in ((x0, x1, terrain.transform.c, 1.0),
+                               (y0, y1, terrain.transform.f, -1.0)):
+        # Cell-centre lines: origin + sign * (j + 0.5) * cell for integer j.
+        ja = sign * (a - origin) / cell - 0.5
+        jb = sign * (b - origin) / cell - 0.5
+        lo = np.ceil(np.minimum(ja, jb)).astype(np.int64)
+        count = np.where(cruise & (ja != jb),
+                         np.floor(np.maximum(ja, jb)).astype(np.int64) - lo + 1, 0).clip(0)
+        owner, j = _ramp(lo, count)
+        parts_seg.append(owner)
+        parts_frac.append((j - ja[owner]) / (jb - ja)[owner])
+    seg, frac = _sorted_unique(np.concatenate(parts_seg), np.concatenate(parts_frac))
+    # The terrain's turning point between consecutive samples (within one quadratic piece).
+    same = (seg[1:] == seg[:-1]) & cruise[seg[1:]] & (frac[1:] > frac[:-1])
+    i = np.flatnonzero(same)
+    s, f0, f1 = seg[i], frac[i], frac[i + 1]
+    fm = 0.5 * (f0 + f1)
+    dx, dy = (x1 - x0)[s], (y1 - y0)[s]
+    h = terrain.height(x0[s][None, :] + np.stack([f0, fm, f1]) * dx,
+                       y0[s][None, :] + np.stack([f0, fm, f1]) * dy)
+    quad = 2.0 * h[0] - 4.0 * h[1] + 2.0 * h[2]
+    lin = -3.0 * h[0] + 4.0 * h[1] - h[2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = np.where(np.abs(quad) > 1e-9, -lin / (2.0 * quad), -1.0)
+    turn = np.isfinite(u) & (u > 0.0) & (u < 1.0)
+    return _sorted_unique(np.concatenate([seg, s[turn]]),
+                          np.concatenate([frac, (f0 + u * (f1 - f0))[turn]]))
+
+
+def _sorted_unique(seg: np.ndarray, frac: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Samples ordered by segment then fraction, without repeats (fractions clipped to 0..1)."""
+    frac = np.clip(frac, 0.0, 1.0)
+    order = np.lexsort((frac, seg))
+    seg, frac = seg[order], frac[order]
+    keep = np.ones(seg.size, dtype=bool)
+    keep[1:] = (seg[1:] != seg[:-1]) | (frac[1:] - frac[:-1] > 1e-12)
+    return seg[keep], frac[keep]
+
+
+def _sample(name: str, segs: list[tuple], terrain: Terrain, step_m: float, climb_mps: float,
+            home_amsl: float, end_airborne: bool, notes: tuple[str, ...],
+            home_xy: tuple[float, float], starts_airborne: bool = False) -> FlownPath:
+    """Sample the segment table (vectorised over segments) and put it on the clock."""
+    flown = bool(segs)
+    if not flown:  # nothing flown: the vehicle sits at home
+        segs = [(HOLD, 0, 0, *home_xy, *home_xy, home_amsl, home_amsl, False, home_amsl,
+                 home_amsl, 1.0, 0.0, 0.0)]
+    tab = np.array(segs, dtype=np.float64)
+    kind, src, dst = tab[:, 0].astype(np.int64), tab[:, 1].astype(np.int64), tab[:, 2].astype(np.int64)
+    x0, y0, x1, y1, a0, a1, tref, z0, z1, speed, hold, extra = tab[:, 3:].T
+    # Every segment with a horizontal extent is sampled densely (a plane's climb-out and
+    # approach too); vertical ones and holds keep their two ends.
+    seg, frac = _leg_fractions(terrain, kind != HOLD, x0, y0, x1, y1, step_m)
+    n = np.bincount(seg, minlength=len(segs))
+    x = x0[seg] + frac * (x1 - x0)[seg]
+    y = y0[seg] + frac * (y1 - y0)[seg]
+    ground_m = terrain.height(x, y)
+    alt = a0[seg] + frac * (a1 - a0)[seg]
+    z_lin = z0[seg] + frac * (z1 - z0)[seg]
+    on_terrain = tref[seg] > 0
+    z = np.where(on_terrain, np.where(np.isfinite(ground_m), ground_m + alt, z_lin), alt)
+    # Segment endpoints are exact (terrain-frame targets were computed at the point).
+    ends = np.cumsum(n) - 1
+    z[ends] = z1
+    z[ends - n + 1] = z0
+
+    dl = np.hypot(np.diff(x), np.diff(y))
+    dz = np.diff(z)
+    same = seg[1:] == seg[:-1]
+    l3 = np.where(same, np.hypot(dl, dz), 0.0)
+    sp = speed[seg[1:]]
+    dt = np.where(same, np.maximum(l3 / sp, np.abs(dz) / climb_mps), 0.0)
+    is_hold = same & (kind[seg[1:]] == HOLD)
+    dt = np.where(is_hold, hold[seg[1:]], dt)
+    t = np.concatenate(([0.0], np.cumsum(dt)))
+
+    airborne = np.full(seg.size, flown)
+    airborne[0] = starts_airborne
+    if not end_airborne:
+        airborne[-1] = False
+    return FlownPath(
+        name=name, x_m=x, y_m=y, z_m=z, ground_m=ground_m, t_s=t, seg=seg,
+        seg_kind=kind, seg_from=src, seg_item=dst, airborne=airborne,
+        length_m=float(l3.sum() + extra.sum()), duration_s=float(t[-1]),
+        home_amsl_m=home_amsl, notes=notes,
+    )
