@@ -13,8 +13,15 @@ Sections (all measured side by side in one run, markdown tables on stdout):
   closed routes, alpha = 0 (min-max), exchange 10 s and OR-Tools GLS 5 s against LKH-3's
   best known values.
 * ``exact``: 20 instances with N <= 10 against the exact optimum of a MILP (HiGHS).
-* ``speed``: exchange without time limit (the paper's algorithm) for growing N, with
+* ``speed``: exchange with ``time_limit=0`` (the paper's algorithm) for growing N, with
   Stage A + B alone as the reference measured in the same run (medians of 5 alternated runs).
+* ``defaults``: on every shipped mission (``missions/``, ``missions/bench/``), the default
+  search (its budget counted in iterations) against a 60 s run and the paper's algorithm:
+  J, time, vehicles left idle.
+* ``coldstart``: the README demo (``gcs-planner plan``) and one 10 s solve (eil76, m = 3,
+  min-max), each in a fresh process on a fresh clone of the repository's HEAD with fresh
+  numba and oracle cache directories (cold), then again with those caches (warm), cold and
+  warm alternated.
 
 ``--long SECONDS`` instead runs exchange (seed 1, the timed runs use seed 0) and OR-Tools
 GLS (``--solvers`` picks one or both) for SECONDS each on every random instance and records
@@ -31,6 +38,7 @@ Usage::
     python benchmarks/bench_planner.py --sections seeds --seeds 4     # ~15 minutes
     python benchmarks/bench_planner.py --long 120         # best-known generation
     python benchmarks/bench_planner.py --long 120 --solvers ortools --instances 0-9
+    python benchmarks/bench_planner.py --sections defaults,coldstart     # ~15 minutes
 """
 
 from __future__ import annotations
@@ -38,8 +46,11 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import re
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -50,7 +61,7 @@ sys.path.insert(0, str(ROOT))
 
 from gcs_planner.atomic import write_text_atomic  # noqa: E402
 from gcs_planner.planners import solve  # noqa: E402
-from gcs_planner.planners.exchange import iterative_exchange  # noqa: E402
+from gcs_planner.planners.exchange import iterative_exchange, prepare_kernels  # noqa: E402
 from gcs_planner.planners.objective import evaluate  # noqa: E402
 from gcs_planner.progress import Progress  # noqa: E402
 
@@ -397,7 +408,7 @@ def section_exact(ids: list[int], t_ex: float) -> list[str]:
             t0 = time.perf_counter()
             opt = milp_optimum(D, K, alpha, closed)
             t_milp = time.perf_counter() - t0
-            a = solve(D, K, alpha, "exchange", closed=closed).objective
+            a = solve(D, K, alpha, "exchange", closed=closed, time_limit=0).objective
             b = solve(D, K, alpha, "exchange", seed=0, time_limit=t_ex, closed=closed).objective
             ok_a = math.isclose(a, opt, rel_tol=1e-6, abs_tol=1e-6)
             ok_b = math.isclose(b, opt, rel_tol=1e-6, abs_tol=1e-6)
@@ -426,7 +437,7 @@ def section_speed(sizes: list[tuple[int, int]], repeats: int = 5) -> list[str]:
             t_ab, t_ex = [], []
             for _ in range(repeats):
                 ab = solve(D, K, 0.5, "lpt_balanced")
-                ex = solve(D, K, 0.5, "exchange")
+                ex = solve(D, K, 0.5, "exchange", time_limit=0)
                 t_ab.append(ab.stats["time_s"])
                 t_ex.append(ex.stats["time_s"])
                 bar.update()
@@ -437,6 +448,94 @@ def section_speed(sizes: list[tuple[int, int]], repeats: int = 5) -> list[str]:
         n = np.log([s[0] for s in sizes])
         slope = np.polyfit(n, np.log(times), 1)[0]
         out.append(f"\nexchange time grows as N^{slope:.2f} over this range.")
+    return out
+
+
+def shipped_missions() -> list[Path]:
+    """Every mission file that ships with the repository."""
+    return sorted((ROOT / "missions").glob("*.yaml")) + sorted(
+        (ROOT / "missions" / "bench").glob("*.yaml"))
+
+
+def section_defaults(paths: list[Path], reference_s: float) -> list[str]:
+    """The default search (budget counted in iterations, seed 0) against a ``reference_s``
+    run (seed 0) and the paper's algorithm on every mission of ``paths``, one after the
+    other per mission; the oracles come from bench's cache."""
+    from gcs_planner.bench import load_dataset
+
+    out = [f"| mission | K | N | paper: J (idle) | default: J (idle) | iterations | s | "
+           f"{reference_s:g} s: J (idle) | default / {reference_s:g} s |",
+           "|---|---|---|---|---|---|---|---|---|"]
+    ratios = []
+    with Progress(len(paths), "defaults") as bar:
+        for path in paths:
+            ds = load_dataset(path)
+            args = (ds.dist, ds.n_vehicles, ds.alpha)
+            sols = [solve(*args, "exchange", seed=0, time_limit=t, closed=ds.closed)
+                    for t in (0, None, reference_s)]
+            plain, default, ref = sols
+            idle = [sum(1 for r in sol.routes if not r) for sol in sols]
+            ratios.append(default.objective / ref.objective)
+            out.append(f"| {ds.name} | {ds.n_vehicles} | {ds.dist.shape[0] - ds.n_vehicles} "
+                       f"| {plain.objective:.1f} ({idle[0]}) | {default.objective:.1f} "
+                       f"({idle[1]}) | {default.stats['ils_iterations']} | "
+                       f"{default.stats['time_s']:.2f} | {ref.objective:.1f} ({idle[2]}) | "
+                       f"{ratios[-1]:.4f} |")
+            bar.update()
+    out.append(f"| **max** | | | | | | | | **{max(ratios):.4f}** |")
+    return out
+
+
+#: One solve in a fresh process: eil76 with m = 3, closed, min-max, 10 s (the issue's case).
+_COLD_SOLVE = """
+import json, sys, time
+t0 = time.perf_counter()
+sys.path.insert(0, sys.argv[1])
+from bench_planner import mtsp_instance
+from gcs_planner.planners import solve
+sol = solve(mtsp_instance("eil76", 3), 3, 0.0, "exchange", seed=0, time_limit=10, closed=True)
+print(json.dumps({"wall_s": time.perf_counter() - t0, "solve_s": sol.stats["time_s"],
+                  "iterations": sol.stats["ils_iterations"], "makespan": sol.makespan}))
+"""
+
+
+def section_coldstart(rounds: int) -> list[str]:
+    """Cold and warm wall times of the demo and of one 10 s solve, alternated per round.
+
+    Each round clones the repository's HEAD afresh; its cold runs get empty numba and oracle
+    cache directories (``NUMBA_CACHE_DIR``, ``GCS_PLANNER_CACHE``), its warm runs the same
+    directories again.
+    """
+    rows: dict[str, list[tuple[float, str]]] = {k: [] for k in
+                                                ("demo cold", "demo warm", "solve cold",
+                                                 "solve warm")}
+    with tempfile.TemporaryDirectory() as tmp, Progress(4 * rounds, "coldstart") as bar:
+        for r in range(rounds):
+            clone = Path(tmp) / f"clone{r}"
+            subprocess.run(["git", "clone", "--quiet", str(ROOT), str(clone)], check=True)
+            env = {**os.environ, "NUMBA_CACHE_DIR": str(Path(tmp) / f"numba{r}"),
+                   "GCS_PLANNER_CACHE": str(Path(tmp) / f"oracle{r}"),
+                   "GCS_PLANNER_PROGRESS": "0", "PYTHONPATH": str(clone)}
+            for kind in ("cold", "warm"):
+                t0 = time.perf_counter()
+                subprocess.run([sys.executable, "-m", "gcs_planner", "plan",
+                                "missions/jacksboro_demo.yaml", "--out", str(Path(tmp) / "out")],
+                               cwd=clone, env=env, check=True, capture_output=True)
+                rows[f"demo {kind}"].append((time.perf_counter() - t0, ""))
+                bar.update()
+                res = json.loads(subprocess.run(
+                    [sys.executable, "-c", _COLD_SOLVE, str(clone / "benchmarks")], cwd=clone,
+                    env=env, check=True, capture_output=True, text=True).stdout)
+                rows[f"solve {kind}"].append(
+                    (res["wall_s"], f"{res['iterations']} ILS iterations in "
+                                    f"{res['solve_s']:.2f} s, makespan {res['makespan']:.0f}"))
+                bar.update()
+    out = ["| run | wall s, each round | what the solve did (last round) |", "|---|---|---|"]
+    for name, vals in rows.items():
+        out.append(f"| {name} | {', '.join(f'{v:.1f}' for v, _ in vals)} | {vals[-1][1]} |")
+    for what in ("demo", "solve"):
+        ratios = [c / w for (c, _), (w, _) in zip(rows[f"{what} cold"], rows[f"{what} warm"])]
+        out.append(f"\n{what}: cold / warm = {', '.join(f'{x:.2f}' for x in ratios)}")
     return out
 
 
@@ -464,9 +563,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="random section: exchange only (no OR-Tools reference runs)")
     args = ap.parse_args(argv)
 
-    # compile the numba kernels once (the ILS ones too: a time-limited warm-up can end before
-    # its first ILS batch) so that the first timed run measures search, not JIT
-    iterative_exchange(random_instance(0)[1], 4, 0.5, ils_iterations=20)
+    prepare_kernels()   # solve() does it too, before its clock; here once for all sections
 
     if args.long:
         print("\n".join(section_long(parse_ids(args.instances, RANDOM_SUITE), args.long,
@@ -491,6 +588,11 @@ def main(argv: list[str] | None = None) -> int:
             sizes = [(100, 4), (200, 8)] if q else [(100, 4), (200, 8), (400, 8), (700, 14),
                                                    (1000, 20)]
             lines = section_speed(sizes)
+        elif sec == "defaults":
+            paths = shipped_missions()
+            lines = section_defaults(paths[:3] if q else paths, 2.0 if q else 60.0)
+        elif sec == "coldstart":
+            lines = section_coldstart(1 if q else 2)
         else:
             raise SystemExit(f"unknown section {sec!r}")
         print("\n".join(lines), flush=True)

@@ -5,10 +5,12 @@ seed (``seed = trial``), so each dataset's distance oracle is computed once (and
 by :mod:`gcs_planner.oracle`) and every method of a trial sees the same matrix, the same K,
 the same alpha and the same objective J (:func:`gcs_planner.planners.solve` recomputes J from
 scratch for all of them).  Methods run without a time limit -- ``exchange`` is the paper's
-plain Algorithm 1 -- so every row of ``results.csv`` except ``seconds`` is reproducible bit
-for bit from the seeds.  The one exception is the ``ortools`` reference row, which is given
-``--ortools-time-s`` seconds: a time-limited search stops wherever the clock finds it, so its
-results vary from run to run and with the machine's load.
+plain Algorithm 1 (``time_limit=0``), and the ``exchange_search`` row is what ``plan`` runs
+by default, the search beyond it with its budget counted in iterations -- so every row of
+``results.csv`` except ``seconds`` is reproducible bit for bit from the seeds, whatever
+``--threads`` and ``--workers``.  The one exception is the ``ortools`` reference row, which
+is given ``--ortools-time-s`` seconds: a time-limited search stops wherever the clock finds
+it, so its results vary from run to run and with the machine's load.
 
 Jobs run in local processes (``--workers``, :mod:`concurrent.futures`) or on a Dask
 distributed cluster (``--scheduler ADDRESS``, the optional ``dask`` extra; the workers need
@@ -43,11 +45,16 @@ from .errors import GcsPlannerError
 
 HELP = "benchmark the planners on datasets x trials (Table I, box plot, route figures)"
 
-# Table I's rows in the paper's order, then the OR-Tools reference.
+# Table I's rows in the paper's order (``exchange``: its plain Algorithm 1), then the rows
+# beyond the paper: the search that ``plan`` runs by default, and the OR-Tools reference.
 PAPER_METHODS = ("hungarian_insertion", "prioritized_mapf", "christofides_clustering",
                  "grasp_2opt", "genetic_mtsp", "mst_cut_nn", "nearest_insertion",
                  "round_robin", "lpt_balanced", "exchange")
+PRODUCT_METHODS = ("exchange_search",)
 REFERENCE_METHODS = ("ortools",)
+#: Rows that run a registered planner under another name, with the time limit they get
+#: (None: the planner's default).  The paper's ``exchange`` row is its plain algorithm.
+ROW_PLANNERS = {"exchange_search": "exchange"}
 LABELS = {
     "hungarian_insertion": "Hungarian-Insertion A*",
     "prioritized_mapf": "Prioritized MAPF",
@@ -59,6 +66,7 @@ LABELS = {
     "round_robin": "Randomized Round-Robin A*",
     "lpt_balanced": "LPT-Balanced A*",
     "exchange": "Iterative-Exchange A* (herein)",
+    "exchange_search": "Iterative-Exchange + search (plan's default, beyond the paper)",
     "ortools": "OR-Tools GLS (reference, time-limited)",
 }
 CSV_COLUMNS = ("dataset", "method", "trial", "seed", "J", "total", "makespan", "seconds")
@@ -80,13 +88,19 @@ class Dataset:
 
 @dataclass(frozen=True)
 class Job:
-    """One solve: a method on a dataset with a seed."""
+    """One solve: a method (a row of the table) on a dataset with a seed."""
 
     dataset: str
     method: str
     trial: int
     seed: int
     time_limit: float | None
+    threads: int = 1
+
+    @property
+    def planner(self) -> str:
+        """The registered planner the row runs."""
+        return ROW_PLANNERS.get(self.method, self.method)
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -94,14 +108,17 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--datasets", nargs="+", default=[DEFAULT_DATASETS], metavar="YAML",
                         help=f"mission files or glob patterns (default {DEFAULT_DATASETS})")
     parser.add_argument("--methods", nargs="+", default=None, metavar="NAME",
-                        help="planners to compare (default: the ten of Table I, plus ortools "
-                             "when it is installed)")
+                        help="planners to compare (default: the ten of Table I, exchange_search "
+                             "(plan's default search), and ortools when it is installed)")
     parser.add_argument("--trials", type=int, default=10, help="trials per dataset; trial t uses seed t")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1,
                         help="local worker processes (default: one per core; 1 runs in-process)")
     parser.add_argument("--scheduler", metavar="ADDRESS", default=None,
                         help="run the jobs on this Dask distributed scheduler instead "
                              "(e.g. tcp://10.0.0.5:8786; needs the dask extra)")
+    parser.add_argument("--threads", type=int, default=None, metavar="N",
+                        help="threads per solve (default: the usable cores shared among the "
+                             "workers; results do not depend on it)")
     parser.add_argument("--ortools-time-s", type=float, default=1.0,
                         help="time limit of the ortools reference per solve (default 1 s)")
     parser.add_argument("--routes-dataset", default=None, metavar="NAME",
@@ -131,14 +148,16 @@ def resolve_datasets(patterns: Sequence[str]) -> list[Path]:
 
 
 def resolve_methods(requested: Sequence[str] | None) -> list[str]:
-    """The requested planners (default: Table I's, plus ortools when installed)."""
+    """The requested rows (default: Table I's, the default search, and ortools when
+    installed)."""
     from .planners import methods
 
-    available = methods()
+    available = [*methods(), *ROW_PLANNERS]
     if requested is None:
         # the reference needs the optional OR-Tools package (the bench extra)
         have_ortools = importlib.util.find_spec("ortools") is not None
-        return [m for m in (*PAPER_METHODS, *(REFERENCE_METHODS if have_ortools else ()))
+        return [m for m in (*PAPER_METHODS, *PRODUCT_METHODS,
+                            *(REFERENCE_METHODS if have_ortools else ()))
                 if m in available]
     unknown = [m for m in requested if m not in available]
     if unknown:
@@ -174,28 +193,38 @@ def run_job(dist: np.ndarray, n_vehicles: int, alpha: float, closed: bool,
     """Solve one job; module level so that worker processes and Dask can pickle it."""
     from .planners import solve
 
-    sol = solve(dist, n_vehicles, alpha=alpha, method=job.method, seed=job.seed,
-                time_limit=job.time_limit, closed=closed)
+    sol = solve(dist, n_vehicles, alpha=alpha, method=job.planner, seed=job.seed,
+                time_limit=job.time_limit, closed=closed, threads=job.threads)
     return {"dataset": job.dataset, "method": job.method, "trial": job.trial, "seed": job.seed,
             "J": sol.objective, "total": sol.total, "makespan": sol.makespan,
             "seconds": sol.stats["time_s"], "routes": sol.routes}
 
 
 def warm_up(methods: Sequence[str]) -> None:
-    """Run each method once on a tiny matrix, so that numba's compile-or-load of the kernels
-    happens before the clock of the first real solve starts (it would inflate its seconds)."""
+    """Run each planner once on a tiny matrix, so that numba's compile-or-load of the kernels
+    happens before the clock of the first real solve starts (it would inflate its seconds;
+    :func:`~gcs_planner.planners.solve` prepares a planner's own kernels, not those of the
+    helpers a baseline calls)."""
     from .planners import solve
 
     xy = np.arange(16, dtype=float).reshape(8, 2) ** 1.5
     dist = np.linalg.norm(xy[:, None] - xy[None], axis=2)
-    for m in methods:
+    for m in dict.fromkeys(ROW_PLANNERS.get(m, m) for m in methods):
         solve(dist, 2, method=m, time_limit=0.1)
 
 
+def row_time_limit(method: str, ortools_time_s: float) -> float | None:
+    """The time limit a row's solves get: the reference's budget, 0 (the plain algorithm)
+    for the paper's ``exchange``, else None (the planner's default)."""
+    if method in REFERENCE_METHODS:
+        return ortools_time_s
+    return 0.0 if method == "exchange" else None
+
+
 def make_jobs(datasets: Sequence[Dataset], methods: Sequence[str], trials: int,
-              ortools_time_s: float) -> list[Job]:
+              ortools_time_s: float, threads: int = 1) -> list[Job]:
     """Every (dataset, method, trial), in the order the results are reported."""
-    return [Job(ds.name, m, t, t, ortools_time_s if m in REFERENCE_METHODS else None)
+    return [Job(ds.name, m, t, t, row_time_limit(m, ortools_time_s), threads)
             for ds in datasets for m in methods for t in range(trials)]
 
 
@@ -205,7 +234,7 @@ def execute(datasets: Sequence[Dataset], jobs: Sequence[Job], *, workers: int = 
     from .progress import Progress
 
     by_name = {ds.name: ds for ds in datasets}
-    methods = sorted({job.method for job in jobs})
+    methods = sorted({job.planner for job in jobs})
 
     def args(job: Job) -> tuple[Any, ...]:
         ds = by_name[job.dataset]
@@ -291,8 +320,9 @@ def relative_objective(results: Sequence[dict[str, Any]], ranked: Sequence[str])
 
 
 def ranked_methods(methods: Sequence[str]) -> list[str]:
-    """The methods that compete for bold and underline (not the time-limited reference)."""
-    return [m for m in methods if m not in REFERENCE_METHODS]
+    """The methods that compete for bold and underline: the paper's (not the rows beyond
+    it, the default search and the time-limited reference)."""
+    return [m for m in methods if m not in (*PRODUCT_METHODS, *REFERENCE_METHODS)]
 
 
 def table_markdown(results: Sequence[dict[str, Any]], methods: Sequence[str],
@@ -310,7 +340,9 @@ def table_markdown(results: Sequence[dict[str, Any]], methods: Sequence[str],
         f"Overall results on {len(datasets)} datasets x {n_trials} trials, objective J with the "
         "datasets' alpha (mean +/- sample std over all solves; lower is better). Best in "
         "**bold**, second <u>underlined</u>"
-        + (" (the time-limited OR-Tools reference is not ranked)." if set(methods) & set(REFERENCE_METHODS) else "."),
+        + (" (the rows beyond the paper, the default search and the time-limited OR-Tools "
+           "reference, are not ranked)." if set(methods) & {*PRODUCT_METHODS, *REFERENCE_METHODS}
+           else "."),
         "",
         "| Algorithm | Objective J | Total distance (m) | Makespan (m) | Time per solve (s) |",
         "|---|---|---|---|---|",
@@ -345,11 +377,15 @@ def run(args: argparse.Namespace) -> int:
     """Run the benchmark and write its outputs; returns the exit code."""
     from .atomic import atomic_directory
     from .bench_plots import box_objective, route_figure
+    from .planners.exchange import usable_cores
 
     if args.trials < 1:
         raise GcsPlannerError(f"--trials must be at least 1, got {args.trials}")
     if args.workers < 1:
         raise GcsPlannerError(f"--workers must be at least 1, got {args.workers}")
+    if args.threads is not None and args.threads < 1:
+        raise GcsPlannerError(f"--threads must be at least 1, got {args.threads}")
+    threads = args.threads or max(1, usable_cores() // args.workers)
     paths = resolve_datasets(args.datasets)
     methods = resolve_methods(args.methods)
     datasets = [load_dataset(p) for p in paths]
@@ -357,7 +393,7 @@ def run(args: argparse.Namespace) -> int:
     routes_dataset = args.routes_dataset or names[0]
     if routes_dataset not in names:
         raise GcsPlannerError(f"--routes-dataset: {routes_dataset!r} is not one of {', '.join(names)}")
-    jobs = make_jobs(datasets, methods, args.trials, args.ortools_time_s)
+    jobs = make_jobs(datasets, methods, args.trials, args.ortools_time_s, threads)
     results = execute(datasets, jobs, workers=args.workers, scheduler=args.scheduler)
     with atomic_directory(args.out) as out:
         (out / "results.csv").write_text(results_csv(results))

@@ -121,15 +121,18 @@ def log(message: str) -> None:
 def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | None = None,
                  seed: int = 0, time_limit: float | None = None, frame: str = "relative",
                  end: str = "rtl", return_home: bool = False,
-                 deconflict_mode: str | None = None, oracle_method: str = "auto") -> PlanResult:
+                 deconflict_mode: str | None = None, oracle_method: str = "auto",
+                 threads: int | None = None, progress: bool | None = None) -> PlanResult:
     """Run the planning chain on a mission file (nothing is written).
 
     Parameters
     ----------
     mission : Mission
         The loaded mission file (:func:`gcs_planner.mission.load_mission`).
-    method, alpha, seed, time_limit
-        As :func:`gcs_planner.planners.solve` (``alpha`` defaults to the mission's).
+    method, alpha, seed, time_limit, threads, progress
+        As :func:`gcs_planner.planners.solve` (``alpha`` defaults to the mission's; the
+        oracle runs on ``threads`` too).  A vehicle whose mission then fails its endurance
+        check is planned again with its route length limited (:data:`ENDURANCE_ROUNDS`).
     frame, end
         As :func:`gcs_planner.missionfiles.route_items`.  The ``terrain`` frame also stitches
         terrain-following legs (far fewer waypoints); PX4 vehicles refuse it.
@@ -157,7 +160,7 @@ def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | N
     from .missionfiles import route_items
     from .mission import locate_points, no_fly_xy
     from .oracle import UnreachableError, compute_oracle, flown_pairs
-    from .planners import solve
+    from .planners import prepare_in_background, solve, takes_length_limits
     from .planners.objective import evaluate
     from .space import build_space
     from .stitch import stitch_routes
@@ -175,8 +178,11 @@ def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | N
 
     if alpha is not None and not (math.isfinite(alpha) and 0.0 <= alpha <= 1.0):
         raise MissionError(f"--alpha {alpha}: must be a number in 0..1")
-    if time_limit is not None and not (math.isfinite(time_limit) and time_limit > 0):
-        raise MissionError(f"--time-limit {time_limit}: must be a positive number of seconds")
+    if time_limit is not None and not (math.isfinite(time_limit) and time_limit >= 0):
+        raise MissionError(f"--time-limit {time_limit}: must be a number of seconds >= 0 "
+                           "(0: the paper's plain algorithm)")
+    if threads is not None and threads < 1:
+        raise MissionError(f"--threads {threads}: must be at least 1")
     px4 = [v.name for v in mission.vehicles if v.firmware == "px4"]
     if frame == "terrain" and px4:
         # PX4 rejects MAV_FRAME_GLOBAL_TERRAIN_ALT items on upload (missionfiles.layout, "Frames").
@@ -184,6 +190,7 @@ def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | N
         raise MissionError(f"--frame terrain: {mission.path}: {who} PX4 (firmware: px4), which "
                            "rejects terrain-frame mission items; use --frame relative or amsl")
     alpha = mission.alpha if alpha is None else float(alpha)
+    prepare_in_background(method)   # the planner's kernels load while the terrain does
     labels = ([f"start of vehicle {v.name}" for v in mission.vehicles]
               + [f"task {t.name}" for t in mission.tasks])
     closed = bool(return_home or mission.return_home)
@@ -191,6 +198,14 @@ def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | N
     # ending in RTL gets the terrain-safe home leg as waypoints even when the routes were
     # optimised open (it then just does not count in J).
     fly_home = closed or end == "rtl"
+    def flown_exact(sol: Solution) -> None:
+        """Exact paths for the legs ``sol`` flies (a coarse oracle's D holds estimates), the
+        flight home of open routes (for the RTL, counted nowhere) included."""
+        oracle.make_exact(flown_pairs(sol.routes, closed=closed))
+        if fly_home and not closed:
+            oracle.make_paths([(r[-1], k) for k, r in enumerate(sol.routes) if r],
+                              within=HOME_LEG_SLACK)
+
     # Only the mission's area of the DEM is read (gcs_planner.area), larger if a path needs.
     area = AreaOfInterest(open_dem(mission.dem_files), mission)
     while True:
@@ -205,7 +220,8 @@ def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | N
         log(f"{mission.name}: {len(mission.vehicles)} vehicles, {len(mission.tasks)} tasks on "
             f"{terrain}")
         try:
-            oracle = compute_oracle(space, points_xy, labels, method=oracle_method)
+            oracle = compute_oracle(space, points_xy, labels, method=oracle_method,
+                                    workers=threads)
         except UnreachableError:
             if not area.widen(terrain):
                 raise
@@ -215,23 +231,27 @@ def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | N
             lap("oracle")
         if area.fits(terrain, oracle.reach_m()):
             solution = solve(oracle.dist, len(mission.vehicles), alpha=alpha, method=method,
-                             seed=seed, time_limit=time_limit, closed=closed)
+                             seed=seed, time_limit=time_limit, closed=closed,
+                             threads=threads, progress=progress)
             lap("solve")
-            # A coarse oracle's D holds estimates: the legs flown get exact paths, and J the
-            # lengths of those (the plan's J is then what is flown).
-            oracle.make_exact(flown_pairs(solution.routes, closed=closed))
-            if fly_home and not closed:  # flown home for the RTL, counted nowhere
-                oracle.make_paths([(r[-1], k) for k, r in enumerate(solution.routes) if r],
-                                  within=HOME_LEG_SLACK)
+            flown_exact(solution)
             lap("oracle")
             if area.fits(terrain, oracle.reach_m()):
                 break
         log("a shortest path reaches the edge of the area read: reading a larger one")
-    if not oracle.exact:
-        J, total, makespan, lengths = evaluate(oracle.dist, solution.routes, alpha, closed)
-        solution = replace(solution, objective=J, total=total, makespan=makespan,
-                           lengths=lengths)
-    log(f"{method}: J = {solution.objective:.0f} m in {timings['solve']:.2f} s")
+
+    def exact_J(sol: Solution) -> Solution:
+        """``sol`` with J and the lengths of the flown legs' exact paths (a coarse oracle's
+        D holds estimates: the plan's J is then what is flown)."""
+        if oracle.exact:
+            return sol
+        J, total, makespan, lengths = evaluate(oracle.dist, sol.routes, alpha, closed)
+        return replace(sol, objective=J, total=total, makespan=makespan, lengths=lengths)
+
+    solution = exact_J(solution)
+    iterations = solution.stats.get("ils_iterations")
+    search = "" if iterations is None else f" (search: {iterations:,} iterations)"
+    log(f"{method}: J = {solution.objective:.0f} m in {timings['solve']:.2f} s{search}")
 
     def stitched(layers_m: dict[str, float] | None = None) -> tuple[list, list]:
         routes = stitch_routes(oracle, space, solution, mission, closed=fly_home,
@@ -247,6 +267,28 @@ def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | N
     routes, missions = stitched()
     lap("stitch")
     report = run_checks(missions, native, mission)
+    lap("checks")
+    # The planner sees distances, not batteries: a vehicle whose mission fails its endurance
+    # check is planned again with its route capped at the share of its length that fits.
+    caps = [math.inf] * len(mission.vehicles)
+    for _ in range(ENDURANCE_ROUNDS if takes_length_limits(method) else 0):
+        if not _cap_over_endurance(report, mission, solution.lengths, caps):
+            break
+        log("endurance: planning again with the route length of "
+            + ", ".join(f"{v.name} at most {c / 1000:.2f} km"
+                        for v, c in zip(mission.vehicles, caps) if math.isfinite(c)))
+        solution = solve(oracle.dist, len(mission.vehicles), alpha=alpha, method=method,
+                         seed=seed, time_limit=time_limit, closed=closed, threads=threads,
+                         progress=progress, max_lengths=caps)
+        lap("solve")
+        flown_exact(solution)
+        solution = exact_J(solution)
+        lap("oracle")
+        log(f"{method}: J = {solution.objective:.0f} m")
+        routes, missions = stitched()
+        lap("stitch")
+        report = run_checks(missions, native, mission)
+        lap("checks")
     delays = {v.name: float(v.start_delay_s) for v in mission.vehicles}
     layers: dict[str, float] = {}
     if deconflict_mode is not None and report.failed("separation"):
@@ -266,6 +308,31 @@ def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | N
                       missions=missions, delays_s=delays, layers_m=layers, report=report,
                       closed=closed, fly_home=fly_home, timings_s=timings, seed=seed,
                       frame=frame, end=end)
+
+
+#: Re-plans at most for vehicles over their endurance, and the share of the length that
+#: fits kept for each (a margin for what does not scale with it: the climb, the home leg).
+ENDURANCE_ROUNDS = 3
+ENDURANCE_MARGIN = 0.99
+
+
+def _cap_over_endurance(report: CheckReport, mission: Mission, lengths: Sequence[float],
+                        caps: list[float]) -> bool:
+    """Lower ``caps`` (planned route length limits, one per vehicle) for every vehicle whose
+    range or flight time failed the endurance check, in proportion to what fits; returns
+    whether any was lowered."""
+    fits: dict[str, float] = {}
+    for f in report.failed("endurance"):
+        if f.vehicle is not None and f.value and f.limit is not None:
+            fits[f.vehicle] = min(fits.get(f.vehicle, 1.0), f.limit / f.value)
+    lowered = False
+    for k, v in enumerate(mission.vehicles):
+        if v.name in fits:
+            cap = float(lengths[k]) * fits[v.name] * ENDURANCE_MARGIN
+            if cap < caps[k]:
+                caps[k] = cap
+                lowered = True
+    return lowered
 
 
 def layer_offsets(before: Sequence[VehicleMission],

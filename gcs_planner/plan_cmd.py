@@ -40,7 +40,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="weight of total length vs makespan, 0..1 (default: the mission's)")
     parser.add_argument("--seed", type=int, default=0, help="seed of randomised planners")
     parser.add_argument("--time-limit", type=float, default=None, metavar="S",
-                        help="seconds the planner may keep improving after its local optimum")
+                        help="seconds for the planner's whole search (default: its budget "
+                             "rule, counted in iterations, so the same mission and seed give "
+                             "the same plan on any machine; 0: the paper's plain Algorithm 1)")
+    parser.add_argument("--threads", type=int, default=None, metavar="N",
+                        help="threads for the distance oracle and the search (default: the "
+                             "usable cores; the plan does not depend on it)")
     parser.add_argument("--frame", choices=("relative", "amsl", "terrain"), default="relative",
                         help="altitude frame of the mission items (default: relative to home)")
     parser.add_argument("--end", choices=("rtl", "land", "none"), default="rtl",
@@ -112,7 +117,7 @@ def run(args: argparse.Namespace) -> int:
     result = plan_mission(mission, method=args.method, alpha=args.alpha, seed=args.seed,
                           time_limit=args.time_limit, frame=args.frame, end=args.end,
                           return_home=args.return_home, deconflict_mode=args.deconflict,
-                          oracle_method=args.oracle)
+                          oracle_method=args.oracle, threads=args.threads)
     passed = result.report.passed
     record = result.record(out, forced=args.force and not passed)
     if not passed and not args.force:

@@ -64,10 +64,15 @@ class Progress:
     """
 
     def __init__(self, total: int, label: str, *, enabled: bool | None = None,
-                 stream: TextIO | None = None, log_every: float | None = None) -> None:
+                 stream: TextIO | None = None, log_every: float | None = None,
+                 unit: str = "", scale: float = 1.0) -> None:
         self.total = max(int(total), 0)
         self.label = label
         self.done = 0
+        self.unit = unit        # shown after the counts ("s", "iterations")
+        self.scale = scale      # counts are shown multiplied by it (0.1: tenths of a unit)
+        self.status = ""        # free text after the times ("best J 65,821")
+        self._width = 0
         self.stream = stream if stream is not None else sys.stderr
         self.enabled = _enabled(enabled, self.stream)
         silenced = enabled is False or os.environ.get("GCS_PLANNER_PROGRESS") == "0"
@@ -85,19 +90,37 @@ class Progress:
             self.stream.write("\n")
             self.stream.flush()
 
-    def update(self, n: int = 1) -> None:
-        """Advance by ``n`` steps."""
+    def update(self, n: int = 1, status: str | None = None) -> None:
+        """Advance by ``n`` steps (and replace the status text, if given)."""
+        self.set(self.done + n, status)
+
+    def set(self, done: int, status: str | None = None) -> None:
+        """Set the count to ``done`` steps (and replace the status text, if given)."""
         before = self.done
-        self.done = min(self.done + n, self.total) if self.total else self.done + n
+        self.done = min(done, self.total) if self.total else done
+        if status is not None:
+            self.status = status
         if self._log_every and self.total:
             step = self._log_every * self.total
             # Quick work (under a second so far) logs nothing: the line would be noise.
             if (int(self.done / step + 1e-9) > int(before / step + 1e-9)
                     and time.monotonic() - self._start >= _LOG_AFTER_S):
-                self.stream.write(f"{self.label}: {self.done}/{self.total} "
-                                  f"({100 * self.done // self.total} %){self._times()}\n")
+                self.stream.write(f"{self.label}: {self._counts()} "
+                                  f"({100 * self.done // self.total} %){self._times()}"
+                                  f"{self._status()}\n")
                 self.stream.flush()
         self._draw()
+
+    def _counts(self) -> str:
+        """``12/40``, ``3.2/10.0 s`` (scaled counts, with the unit)."""
+        if self.scale == 1.0:
+            counts = f"{self.done}/{self.total}"
+        else:
+            counts = f"{self.done * self.scale:.1f}/{self.total * self.scale:.1f}"
+        return counts + (f" {self.unit}" if self.unit else "")
+
+    def _status(self) -> str:
+        return f"  {self.status}" if self.status else ""
 
     def _times(self) -> str:
         """``, 12 s, ETA 1 min 05 s`` (no ETA before the first step or after the last)."""
@@ -113,9 +136,11 @@ class Progress:
         width = 30
         frac = self.done / self.total if self.total else 1.0
         bar = "#" * int(frac * width)
-        self.stream.write(f"\r{self.label:<12} [{bar:<{width}}] {self.done}/{self.total}"
-                          f"{self._times()}   ")
+        line = f"{self.label:<12} [{bar:<{width}}] {self._counts()}{self._times()}{self._status()}"
+        self.stream.write("\r" + line.ljust(self._width))
         self.stream.flush()
+        self._width = len(line)
+        self._width = len(line)
 
 
 @dataclass

@@ -167,9 +167,27 @@ def test_shipped_datasets_are_valid_reachable_and_varied(repo_root: Path, tmp_pa
 def test_default_methods_are_table_one_and_ortools_only_when_installed(monkeypatch: pytest.MonkeyPatch) -> None:
     import importlib.util
 
-    from gcs_planner.bench import PAPER_METHODS, resolve_methods
+    from gcs_planner.bench import PAPER_METHODS, PRODUCT_METHODS, resolve_methods
 
     real = importlib.util.find_spec
     monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "ortools" else real(name, *a))
-    assert resolve_methods(None) == list(PAPER_METHODS)
+    assert resolve_methods(None) == [*PAPER_METHODS, *PRODUCT_METHODS]
     assert resolve_methods(["exchange", "round_robin", "exchange"]) == ["exchange", "round_robin"]
+
+
+def test_paper_row_is_the_plain_algorithm_and_the_product_row_the_default_search() -> None:
+    from gcs_planner.planners import solve
+
+    rng = np.random.default_rng(3)
+    xy = rng.random((4 + 30, 2)) * 1000
+    dist = np.linalg.norm(xy[:, None] - xy[None], axis=2)
+    ds = [Dataset("m", Path("m.yaml"), dist, 4, 0.5, False)]
+    rows = ["exchange", "exchange_search", "ortools"]
+    jobs = make_jobs(ds, rows, 1, 0.2, threads=1)
+    assert [j.time_limit for j in jobs] == [0.0, None, 0.2]
+    assert [j.planner for j in jobs] == ["exchange", "exchange", "ortools"]
+    one = execute(ds, jobs[:2], workers=1, progress=False)
+    two = execute(ds, make_jobs(ds, rows[:2], 1, 0.2, threads=2), workers=1, progress=False)
+    assert [r["J"] for r in one] == [r["J"] for r in two]      # whatever the threads
+    assert one[0]["J"] == solve(dist, 4, 0.5, "exchange", time_limit=0).objective
+    assert one[1]["J"] == solve(dist, 4, 0.5, "exchange").objective < one[0]["J"]

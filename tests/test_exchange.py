@@ -69,7 +69,7 @@ def test_methods_are_registered():
 def test_every_task_once_and_exact_objective(seed, K, N, asym, closed, alpha):
     D = matrix(seed, K + N, asym)
     start = solve(D, K, alpha, "lpt_balanced", closed=closed)
-    sol = solve(D, K, alpha, "exchange", closed=closed)   # solve() checks coverage too
+    sol = solve(D, K, alpha, "exchange", closed=closed, time_limit=0)   # checks coverage
     assert sorted(t for r in sol.routes for t in r) == list(range(K, K + N))
     J, total, makespan, lengths = evaluate(D, sol.routes, alpha, closed)
     assert sol.objective == pytest.approx(J, rel=1e-12, abs=1e-12)
@@ -83,7 +83,7 @@ def test_every_task_once_and_exact_objective(seed, K, N, asym, closed, alpha):
 def test_more_vehicles_than_tasks_leaves_empty_routes():
     D = matrix(1, 9 + 3)
     for closed in (False, True):
-        sol = solve(D, 9, 0.5, "exchange", closed=closed)
+        sol = solve(D, 9, 0.5, "exchange", closed=closed, time_limit=0)
         assert len(sol.routes) == 9
         assert sum(1 for r in sol.routes if not r) >= 6
         assert sol.objective == pytest.approx(brute_force(D, 9, 0.5, closed)[0])
@@ -95,7 +95,7 @@ def test_single_vehicle_is_an_open_tsp(closed):
         D = matrix(seed, 8, asymmetric=seed % 2 == 1)
         exact = min(route_length(D, 0, list(p), closed)
                     for p in itertools.permutations(range(1, 8)))
-        sol = solve(D, 1, 0.5, "exchange", closed=closed)
+        sol = solve(D, 1, 0.5, "exchange", closed=closed, time_limit=0)
         assert sol.objective >= exact - 1e-9
         anytime = iterative_exchange(D, 1, 0.5, closed, seed=seed, ils_iterations=300)
         assert route_length(D, 0, anytime.routes[0], closed) == pytest.approx(exact)
@@ -120,8 +120,8 @@ def test_same_seed_same_result_and_anytime_never_worse():
     a = iterative_exchange(D, 4, 0.5, False, seed=3, ils_iterations=60)
     b = iterative_exchange(D, 4, 0.5, False, seed=3, ils_iterations=60)
     assert a.routes == b.routes
-    plain = solve(D, 4, 0.5, "exchange")
-    assert plain.routes == solve(D, 4, 0.5, "exchange", seed=9).routes
+    plain = solve(D, 4, 0.5, "exchange", time_limit=0)
+    assert plain.routes == solve(D, 4, 0.5, "exchange", seed=9, time_limit=0).routes
     timed = solve(D, 4, 0.5, "exchange", time_limit=0.5, seed=1)
     assert timed.stats["ils_iterations"] > 0
     assert timed.objective <= plain.objective + 1e-9
@@ -170,13 +170,20 @@ def test_ctrl_c_stops_the_parallel_chains_at_once():
 
 def test_soft_makespan_tends_to_the_makespan():
     from gcs_planner.planners.exchange import _soft_J
+    from gcs_planner.planners.moves import PENALTY
+
     L = np.array([3.0, 9.0, 8.5, 0.0])
+    free = np.full(4, np.inf)
     for width in (1.0, 0.1, 1e-3):
-        soft = _soft_J(L, 0.25, width)
+        soft = _soft_J(L, free, 0.25, width)
         assert soft >= 0.25 * L.sum() + 0.75 * 9.0
-    assert _soft_J(L, 0.25, 1e-3) == pytest.approx(0.25 * L.sum() + 0.75 * 9.0, rel=1e-9)
+    assert _soft_J(L, free, 0.25, 1e-3) == pytest.approx(0.25 * L.sum() + 0.75 * 9.0, rel=1e-9)
     # the second-longest route is paid for while the width is comparable to the gap
-    assert _soft_J(np.array([3.0, 9.0, 8.0, 0.0]), 0.25, 1.0) < _soft_J(L, 0.25, 1.0)
+    assert _soft_J(np.array([3.0, 9.0, 8.0, 0.0]), free, 0.25, 1.0) < _soft_J(L, free, 0.25, 1.0)
+    # and a route over its limit pays the penalty on each metre over
+    capped = np.array([np.inf, 8.0, np.inf, np.inf])
+    assert _soft_J(L, capped, 0.25, 1e-3) == pytest.approx(
+        _soft_J(L, free, 0.25, 1e-3) + PENALTY * 1.0, rel=1e-9)
 
 
 @pytest.mark.parametrize("closed", [False, True])
@@ -271,3 +278,111 @@ def test_route_split_gives_unused_vehicles_work_and_keeps_the_state_exact(closed
     before = state_routes(st)
     assert not _split_routes(D, st, closed, 0.5, np.empty(34, np.int64))
     assert state_routes(st) == before
+
+
+def tempting(seed: int = 30) -> tuple[np.ndarray, int]:
+    """Three clusters, K = 3: the paper's local optimum leaves vehicle 0 idle although a
+    string of tasks would lower J by 16 % (found by a scan of seeded instances)."""
+    rng = np.random.default_rng(seed)
+    K, N = int(rng.integers(3, 6)), int(rng.integers(12, 30))
+    centres = rng.random((3, 2)) * 100
+    P = np.vstack([rng.random((K, 2)) * 100,
+                   centres[rng.integers(0, 3, N)] + rng.normal(0, 5, (N, 2))])
+    return np.linalg.norm(P[:, None] - P[None], axis=2), K
+
+
+def string_moves_to_idle(routes: list[list[int]]):
+    """Every plan that moves one string of one route, as it is or reversed, to an idle vehicle."""
+    for u, idle in enumerate(routes):
+        if idle:
+            continue
+        for r, route in enumerate(routes):
+            for s in range(len(route)):
+                for e in range(s + 1, len(route) + 1):
+                    for piece in (route[s:e], route[s:e][::-1]):
+                        new = [list(x) for x in routes]
+                        new[u] = list(piece)
+                        new[r] = route[:s] + route[e:]
+                        yield new
+
+
+@pytest.mark.parametrize("closed", [False, True])
+def test_default_search_leaves_no_vehicle_idle_where_work_lowers_J(closed):
+    D, K = tempting()
+    plain = solve(D, K, 0.5, "exchange", time_limit=0, closed=closed)
+    assert not all(plain.routes)                # the paper's local optimum leaves one idle
+    for res in (solve(D, K, 0.5, "exchange", closed=closed),
+                # the feeding alone, from the paper's plan (the search may fix it first)
+                iterative_exchange(D, K, 0.5, closed, ils_iterations=1)):
+        J = evaluate(D, res.routes, 0.5, closed)[0]
+        # open routes: the idle vehicle should fly (-16 %); closed ones: it may stay idle
+        assert J <= plain.objective * (1.0 if closed else 0.9)
+        for other in string_moves_to_idle(res.routes):
+            assert evaluate(D, other, 0.5, closed)[0] >= J - 1e-9 * J
+
+
+def test_default_search_gives_the_same_plan_whatever_the_threads_and_batches(monkeypatch):
+    from gcs_planner.planners import exchange as ex
+
+    D = matrix(7, 4 + 24, clustered=True)
+    one = solve(D, 4, 0.5, "exchange", threads=1)
+    two = solve(D, 4, 0.5, "exchange", threads=2)
+    assert one.routes == two.routes and one.stats["chain_J"] == two.stats["chain_J"]
+    assert one.stats["ils_iterations"] == two.stats["ils_iterations"] > 0
+    assert one.objective <= solve(D, 4, 0.5, "exchange", time_limit=0).objective
+    # the annealing temperature is a function of the iteration: batches of any size (here
+    # one or two iterations, then ~20 ms) give the same plan
+    budget = ex.Budget(iterations=2000, cycle=500, stall=2)
+    args = (D, 4, 0.5, False, 3, budget, ex.MAX_SWEEPS, ex.NEIGHBOURS, ex.KL_DEPTH, 2, 2, False)
+    big = ex._search(*args)
+    monkeypatch.setattr(ex, "BATCH_S", 1e-9)
+    small = ex._search(*args)
+    improvements = [[(i, J) for i, _, J in c] for c in big.stats["trace"]]
+    assert small.routes == big.routes
+    assert [[(i, J) for i, _, J in c] for c in small.stats["trace"]] == improvements
+
+
+def test_the_clock_starts_after_the_kernels_are_ready(monkeypatch):
+    from gcs_planner.planners import exchange as ex
+
+    def slow_prepare():
+        time.sleep(0.6)     # a first run compiles here (~40 s after an install)
+
+    D = matrix(8, 3 + 30)
+    ex.prepare_kernels()
+    monkeypatch.setattr(ex, "prepare_kernels", slow_prepare)
+    res = ex.iterative_exchange(D, 3, 0.5, time_limit=0.3)
+    assert res.stats["ils_iterations"] > 0          # the search got its time
+    monkeypatch.setattr(ex, "prepare_kernels", lambda: None)
+    monkeypatch.setattr(ex.exchange, "prepare", slow_prepare)
+    sol = solve(D, 3, 0.5, "exchange", time_limit=0.3)
+    assert sol.stats["ils_iterations"] > 0 and sol.stats["time_s"] < 0.55
+
+
+def test_search_progress_line(capsys):
+    D = matrix(9, 3 + 20)
+    solve(D, 3, 0.5, "exchange", progress=True)
+    err = capsys.readouterr().err
+    assert "search" in err and "iterations" in err and "best J" in err
+    solve(D, 3, 0.5, "exchange", time_limit=0.3, progress=True)
+    err = capsys.readouterr().err
+    assert "/0.3 s" in err and "best J" in err
+
+
+def test_route_length_limits_are_kept_where_a_plan_within_them_exists():
+    # a vehicle's endurance, as the pipeline derives it from a failed check
+    D = matrix(13, 4 + 30)
+    free = solve(D, 4, 0.5, "exchange")
+    k = int(np.argmax(free.lengths))
+    caps = [np.inf] * 4
+    caps[k] = 0.9 * free.lengths[k]
+    for time_limit in (None, 0.5):
+        capped = solve(D, 4, 0.5, "exchange", time_limit=time_limit, max_lengths=caps)
+        assert capped.lengths[k] <= caps[k] * (1 + 1e-9)
+        assert capped.objective == pytest.approx(evaluate(D, capped.routes, 0.5)[0])
+    unbinding = solve(D, 4, 0.5, "exchange", max_lengths=[1e12] * 4)   # never binding
+    assert unbinding.routes == free.routes
+    with pytest.raises(PlanningError, match="takes no route length limits"):
+        solve(D, 4, 0.5, "lpt_balanced", max_lengths=caps)
+    with pytest.raises(PlanningError, match="3 route length limits for 4 vehicles"):
+        solve(D, 4, 0.5, "exchange", max_lengths=caps[:3])

@@ -46,7 +46,7 @@ def check_state(D, state, K, alpha, closed):
     routes = mv.state_routes(state)
     J, total, makespan, lengths = evaluate(D, routes, alpha, closed)
     np.testing.assert_allclose(state.L, lengths, rtol=1e-9, atol=1e-9)
-    np.testing.assert_allclose(state.obj, [J, makespan, total], rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(state.obj[:3], [J, makespan, total], rtol=1e-9, atol=1e-9)
     for k, r in enumerate(routes):
         for m, t in enumerate(r, start=1):
             assert state.rof[t] == k and state.pos[t] == m
@@ -78,7 +78,7 @@ def test_relocate_delta_matches_recomputation(params):
             continue
         J_pred, L_pred = predicted_score(s, alpha, i, Li, j, Lj)
         sc = mv.snapshot(s, alpha)
-        assert mv.score(sc, s.L, i, Li, j, Lj)[0] == pytest.approx(J_pred, rel=1e-12)
+        assert mv.score(sc, s.L, s.cap, i, Li, j, Lj)[0] == pytest.approx(J_pred, rel=1e-12)
         mv.relocate_apply(Dz, s, closed, alpha, t, x)
         routes = check_state(D, s, K, alpha, closed)
         np.testing.assert_allclose(s.L, L_pred, rtol=1e-9, atol=1e-9)

@@ -1,25 +1,30 @@
 """Multi-vehicle task allocation and ordering on a plain distance matrix.
 
-``solve(dist, n_vehicles, alpha, method, seed, time_limit, closed)`` is the one entry point
-used by the CLI, the benchmark and the tests.  Planners know nothing of terrain, files or
-MAVLink.  Nodes 0..K-1 of ``dist`` are the vehicle starts, K..K+N-1 the tasks; see
-:mod:`gcs_planner.planners.objective` for the objective J.
+``solve(dist, n_vehicles, alpha, method, seed, time_limit, closed, threads=, progress=)`` is
+the one entry point used by the CLI, the benchmark and the tests.  Planners know nothing of
+terrain, files or MAVLink.  Nodes 0..K-1 of ``dist`` are the vehicle starts, K..K+N-1 the
+tasks; see :mod:`gcs_planner.planners.objective` for the objective J.
 
 A planner is a function registered with :func:`register`::
 
     @register("name")
-    def my_planner(dist, n_vehicles, *, alpha, seed, time_limit, closed) -> PlannerResult
+    def my_planner(dist, n_vehicles, *, alpha, seed, time_limit, closed, threads,
+                   progress) -> PlannerResult
 
 that returns the routes (and optional statistics); :func:`solve` validates the input, times
 the call, checks that every task is covered exactly once and recomputes J from scratch, so
-every method is measured by the same yardstick.
+every method is measured by the same yardstick.  A planner with compiled kernels exposes
+them as a ``prepare()`` attribute, which :func:`solve` calls before its clock starts (a
+time limit counts planning, not compiling).
 """
 
 from __future__ import annotations
 
 import importlib
+import inspect
+import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -27,10 +32,13 @@ from typing import Any, Protocol
 import numpy as np
 
 from ..errors import PlanningError
-from .kernel_cache import drop_stale_kernels
+from .kernel_cache import install
 from .objective import evaluate
 
-drop_stale_kernels(Path(__file__).resolve().parent)
+#: The package's directory: every kernel compiled from a source under it is cached with a
+#: hash of all of them (:mod:`.kernel_cache`).
+PACKAGE_DIR = Path(__file__).resolve().parent
+install(PACKAGE_DIR)
 
 
 @dataclass
@@ -73,7 +81,8 @@ class Solution:
 
 class Planner(Protocol):
     def __call__(self, dist: np.ndarray, n_vehicles: int, *, alpha: float, seed: int,
-                 time_limit: float | None, closed: bool) -> PlannerResult: ...
+                 time_limit: float | None, closed: bool, threads: int | None,
+                 progress: bool | None) -> PlannerResult: ...
 
 
 _REGISTRY: dict[str, Planner] = {}
@@ -117,6 +126,34 @@ def methods() -> list[str]:
     return sorted(_REGISTRY)
 
 
+def takes_length_limits(method: str) -> bool:
+    """Whether the registered planner ``method`` takes per-route length limits."""
+    _load_all()
+    planner = _REGISTRY.get(method)
+    return planner is not None and "max_lengths" in inspect.signature(planner).parameters
+
+
+def prepare_in_background(method: str) -> None:
+    """Start compiling (or loading from the cache) ``method``'s kernels on a daemon thread.
+
+    ``gcs-planner plan`` calls it before it reads the DEM and computes the oracle, so that
+    the kernels are ready, or nearly, when the planner starts (:func:`solve` then waits for
+    them; a failure here is left for it to raise).  Unknown methods are left to it too.
+    """
+    _load_all()
+    prepare = getattr(_REGISTRY.get(method), "prepare", None)
+    if prepare is not None:
+        threading.Thread(target=_quietly, args=(prepare,), name=f"prepare-{method}",
+                         daemon=True).start()
+
+
+def _quietly(fn: Callable[[], None]) -> None:
+    try:
+        fn()
+    except Exception:  # noqa: BLE001 -- solve() prepares again and raises it
+        pass
+
+
 def check_routes(routes: list[list[int]], n_vehicles: int, n_nodes: int) -> None:
     """Raise ``AssertionError`` unless ``routes`` covers every task node exactly once."""
     assert len(routes) == n_vehicles, f"{len(routes)} routes for {n_vehicles} vehicles"
@@ -125,7 +162,9 @@ def check_routes(routes: list[list[int]], n_vehicles: int, n_nodes: int) -> None
 
 
 def solve(dist: np.ndarray, n_vehicles: int, alpha: float = 0.5, method: str = "exchange",
-          seed: int = 0, time_limit: float | None = None, closed: bool = False) -> Solution:
+          seed: int = 0, time_limit: float | None = None, closed: bool = False, *,
+          threads: int | None = None, progress: bool | None = False,
+          max_lengths: Sequence[float] | None = None) -> Solution:
     """Plan routes for ``n_vehicles`` over the distance matrix ``dist``.
 
     Parameters
@@ -141,9 +180,19 @@ def solve(dist: np.ndarray, n_vehicles: int, alpha: float = 0.5, method: str = "
     seed : int
         Seed of randomised methods; deterministic ones ignore it.
     time_limit : float or None
-        Seconds the method may keep improving (methods without anytime behaviour ignore it).
+        Seconds for the whole call (methods without anytime behaviour ignore it).  For
+        ``exchange``: None runs its default search, whose budget is counted in iterations
+        (the same plan on any machine), and 0 the paper's plain Algorithm 1.
     closed : bool
         Routes return to their start (the return leg counts in every length).
+    threads : int or None
+        Threads a parallel method may use (None: the usable cores).  ``exchange`` gives the
+        same plan for a given seed and budget counted in iterations whatever the number.
+    progress : bool or None
+        A progress line on stderr for methods that search (None: when it is a terminal).
+    max_lengths : sequence of float or None
+        A length limit per route (``inf``: none), for the methods that take limits
+        (:func:`takes_length_limits`); J stays the paper's, the limits steer the search.
 
     Returns
     -------
@@ -168,8 +217,19 @@ def solve(dist: np.ndarray, n_vehicles: int, alpha: float = 0.5, method: str = "
         planner = _REGISTRY[method]
     except KeyError:
         raise PlanningError(f"unknown method {method!r}; choose one of {', '.join(methods())}") from None
+    if threads is not None and threads < 1:
+        raise PlanningError(f"threads must be at least 1, got {threads}")
+    prepare = getattr(planner, "prepare", None)
+    if prepare is not None:
+        prepare()
     t0 = time.perf_counter()
-    result = planner(dist, n_vehicles, alpha=alpha, seed=seed, time_limit=time_limit, closed=closed)
+    options: dict[str, Any] = {}
+    if max_lengths is not None:
+        if not takes_length_limits(method):
+            raise PlanningError(f"method {method!r} takes no route length limits")
+        options["max_lengths"] = [float(x) for x in max_lengths]
+    result = planner(dist, n_vehicles, alpha=alpha, seed=seed, time_limit=time_limit,
+                     closed=closed, threads=threads, progress=progress, **options)
     elapsed = time.perf_counter() - t0
     routes = [[int(t) for t in r] for r in result.routes]
     check_routes(routes, n_vehicles, dist.shape[0])

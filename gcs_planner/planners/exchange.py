@@ -9,41 +9,51 @@ Registered methods:
     Stages A and B, then the improvement loop of Algorithm 1: up to ``I_max`` sweeps of the
     five neighbourhoods (relocate from critical routes first, swap*, intra-route 2-opt,
     cross-exchange, Kernighan-Lin boundary rebalancing; see :mod:`.moves`), best-improving,
-    a move accepted only on a strict decrease of J (ties: makespan, then total).
-    With ``time_limit`` set the planner goes on past the local optimum with an iterated local
-    search (beyond the paper): ruin-and-recreate in the style of SISR (Christiaens and Vanden
-    Berghe 2020: remove strings of tasks around a random task, reinsert them greedily with
-    blinks at the positions next to their nearest neighbours), with shares of the
-    iterations moving a whole string (of the longest route half of the time) into another
-    route instead (``BLOCK_MOVE``), swapping two vehicles' task sequences (``ROUTE_SWAP``),
-    emptying a whole route (``ROUTE_RUIN``), splitting the longest routes into unused
-    vehicles (``SPLIT``) or rotating strings along a cycle of routes (``CYCLIC``),
-    simulated-annealing acceptance, the same
-    exchange descent on every candidate that matches or beats the best plan, keeping the
-    best plan, which is therefore never worse than the plain local optimum.  Two such
-    chains run in parallel threads (``CHAINS``, one per core), the second annealing on a
-    soft makespan; the better plan wins.
+    a move accepted only on a strict decrease of J (ties: makespan, then total); with
+    ``time_limit=0`` that is all.  By default the planner goes on past the local optimum
+    with an iterated local search (beyond the paper), for a budget counted in iterations
+    (:func:`default_budget`) or, with ``time_limit`` seconds, until the clock runs out:
+    ruin-and-recreate in the style of SISR (Christiaens and Vanden Berghe 2020: remove
+    strings of tasks around a random task, reinsert them greedily with blinks at the
+    positions next to their nearest neighbours), with shares of the iterations moving a
+    whole string (of the longest route half of the time) into another route instead
+    (``BLOCK_MOVE``), swapping two vehicles' task sequences (``ROUTE_SWAP``), emptying a
+    whole route (``ROUTE_RUIN``), splitting the longest routes into unused vehicles
+    (``SPLIT``) or rotating strings along a cycle of routes (``CYCLIC``), simulated
+    annealing acceptance, the same exchange descent on every candidate that matches or beats
+    the best plan, keeping the best plan, which is therefore never worse than the plain
+    local optimum. Several such chains run in parallel threads (``CHAINS`` for a budget in
+    iterations, one per thread with a time limit), the odd ones annealing on a soft
+    makespan; the best plan wins. Then every idle vehicle that a string of tasks would lower
+    J for gets the best one (:func:`_feed_idle_vehicles`).
 
-Without a time limit the result is deterministic; with one it is deterministic for a given
-seed, number of chains and number of ILS iterations (the iterations that fit in the time
-vary with load).
+The plain algorithm and the default search are deterministic: the same instance and seed
+give the same plan on any machine, under any load and whatever the number of threads.  A
+time-limited search is deterministic for a given seed, number of chains and number of ILS
+iterations, but the iterations that fit in the time vary with the machine and its load.
 """
 
 from __future__ import annotations
 
+import functools
 import os
 import threading
 import time
+from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numba import njit
 
-from . import PlannerResult, register
-from .moves import (RouteState, _best_insertion, _insert, _nn_order, _two_opt_nodes, better,
-                    descent, hot_njit, load_routes, make_state, neighbour_lists, rebuild,
-                    refresh, score, snapshot, state_routes, zero_diagonal)
+from ..errors import PlanningError
+from ..progress import Progress
+from . import PACKAGE_DIR, PlannerResult, register
+from .kernel_cache import cache_lock
+from .moves import (NONE, PENALTY, RouteState, _best_insertion, _insert, _nn_order, _two_opt_nodes,
+                    better, descent, hot_njit, load_routes, make_state, neighbour_lists,
+                    rebuild, refresh, score, snapshot, state_routes, zero_diagonal)
 
 #: Sweeps of the five neighbourhoods at most (I_max of Algorithm 1).
 MAX_SWEEPS = 1000
@@ -77,9 +87,24 @@ SPLIT = 0.0003
 #: followed by the exchange descent: r12 went from 5 of 6 runs above +0.5 % of its best
 #: known to 1 of 10 at 0.002 (at 0.006 the descents cost too many iterations elsewhere).
 CYCLIC = 0.002
-#: Parallel ILS chains (threads) by default, at most one per available core.  Even chains
-#: anneal on J, odd ones on a soft makespan (see _soft_J); the best plan of all is kept.
+#: ILS chains of a search counted in iterations (the default search), whatever the number
+#: of threads they run on (a time-limited search runs one per thread).  Even chains anneal
+#: on J, odd ones on a soft makespan (see _soft_J); the best plan of all is kept.
 CHAINS = 2
+#: The default search's budget rule (see default_budget and docs/benchmarks.md, "Default
+#: search"): annealing cycles of CYCLE_PER_TASK ILS iterations per task, within
+#: [MIN_CYCLE, MAX_CYCLE], ...
+CYCLE_PER_TASK = 250
+MIN_CYCLE = 5_000
+MAX_CYCLE = 100_000
+#: ... at most MAX_CYCLES of them, stopping after STALL_CYCLES cycles in a row without a
+#: better plan.
+MAX_CYCLES = 6
+STALL_CYCLES = 2
+#: Seconds of one compiled ILS batch: long enough to keep the Python overhead negligible,
+#: short enough for a close deadline and a prompt Ctrl-C and progress line (the plan of a
+#: search counted in iterations does not depend on it).
+BATCH_S = 0.02
 _LOG_1M_BLINK = np.log(1.0 - BLINK)
 _MOVE_NAMES = ("relocate", "swap", "two_opt", "cross", "kl")
 
@@ -89,23 +114,17 @@ _MOVE_NAMES = ("relocate", "swap", "two_opt", "cross", "kl")
 # --------------------------------------------------------------------------------------
 
 @njit(cache=True)
-def _lpt_assign(D, K, alpha):
+def _lpt_assign(D, K, alpha, order):
     """Stage A: task -> route, LPT order by max_k of the marginal-cost proxy.
 
     The proxy c_k(t) = min(D(s_k, t), min_{t' in sigma_k} D(t', t)) is the paper's; tasks
-    are taken in descending max_k c_k(t) (computed on the empty routes, i.e. the distance
-    from the farthest start) and each goes to the route whose estimated length (sum of the
-    proxies of its tasks) gives the smallest J, ties by makespan, total, then lowest k.
+    are taken in ``order``, descending max_k c_k(t) (computed on the empty routes, i.e. the
+    distance from the farthest start; see :func:`_stage_ab`), and each goes to the route
+    whose estimated length (sum of the proxies of its tasks) gives the smallest J, ties by
+    makespan, total, then lowest k.
     """
     M = D.shape[0]
     N = M - K
-    key = np.empty(N)
-    for t in range(K, M):
-        v = 0.0
-        for k in range(K):
-            v = max(v, D[k, t])
-        key[t - K] = -v
-    order = np.argsort(key, kind="mergesort")
     c = D[:K, :].copy()
     E = np.zeros(K)
     assign = np.empty(N, np.int64)
@@ -114,7 +133,7 @@ def _lpt_assign(D, K, alpha):
         tot = E.sum()
         m1 = -1.0
         m2 = -1.0
-        k1 = -1
+        k1 = NONE
         for k in range(K):
             if E[k] > m1:
                 m2 = m1
@@ -122,7 +141,7 @@ def _lpt_assign(D, K, alpha):
                 k1 = k
             elif E[k] > m2:
                 m2 = E[k]
-        bk = -1
+        bk = NONE
         bJ = 0.0
         bm = 0.0
         bt = 0.0
@@ -144,7 +163,9 @@ def _lpt_assign(D, K, alpha):
 
 def _stage_ab(D: np.ndarray, K: int, alpha: float, closed: bool) -> list[list[int]]:
     """Stages A and B of Algorithm 1: LPT assignment, then NN order + 2-opt per route."""
-    assign = _lpt_assign(D, K, alpha)
+    # the LPT order, stable (ties by task index); numba's own sort took 3 s to compile
+    order = np.argsort(-D[:K, K:].max(axis=0), kind="stable").astype(np.int64)
+    assign = _lpt_assign(D, K, alpha, order)
     routes = []
     for k in range(K):
         nodes = np.concatenate(([k], np.flatnonzero(assign == k) + K)).astype(np.int64)
@@ -214,8 +235,8 @@ def _move_string(D, st, closed, alpha, r, max_len, only, buf):
     refresh(st, alpha)
     a, z = buf[0], buf[length - 1]
     sc = snapshot(st, alpha)
-    bk = -1
-    bq = -1
+    bk = NONE
+    bq = NONE
     brev = False
     bJ = 0.0
     bm = 0.0
@@ -229,7 +250,7 @@ def _move_string(D, st, closed, alpha, r, max_len, only, buf):
             for rev in (False, True):
                 h, t, inner = (z, a, bwd) if rev else (a, z, fwd)
                 c = D[x, h] + inner + (D[t, y] - D[x, y] if y >= 0 else 0.0)
-                J, ms, tt = score(sc, st.L, k, st.L[k] + c, -1, 0.0)
+                J, ms, tt = score(sc, st.L, st.cap, k, st.L[k] + c, NONE, 0.0)
                 if bk < 0 or better(J, ms, tt, bJ, bm, bt):
                     bk, bq, brev, bJ, bm, bt = k, q, rev, J, ms, tt
     for p in range(st.n[bk], bq, -1):
@@ -260,7 +281,7 @@ def _block_move(D, st, closed, alpha, max_len, buf):
         return False
     longest = np.random.random() < 0.5
     k = _move_string(D, st, closed, alpha, st.topi[0] if longest else np.random.randint(K),
-                     max_len, -1, buf)
+                     max_len, NONE, buf)
     if k < 0:
         return False
     if longest and np.random.random() < 0.5:
@@ -298,7 +319,7 @@ def _route_swap(D, st, closed, alpha, buf):
     if n1 + n2 == 0:
         return False
     if n1 > 0:
-        _oriented(D, st, r1, r2, closed, buf, 0)
+        _oriented(D, st, r1, r2, closed, buf, np.int64(0))   # typed: see moves.NONE
     if n2 > 0:
         _oriented(D, st, r2, r1, closed, buf, n1)
     for m in range(n1):
@@ -322,7 +343,7 @@ def _ruin_route(D, st, closed, removed, mark):
     """
     K = st.L.shape[0]
     used = 0
-    r = -1
+    r = NONE
     for k in range(K):
         if st.n[k] > 0:
             used += 1
@@ -338,7 +359,7 @@ def _ruin_route(D, st, closed, removed, mark):
                     r = k
                     break
                 pick -= 1
-    return _remove_string(D, st, r, st.R[r, 1], st.n[r], closed, removed, mark, 0)
+    return _remove_string(D, st, r, st.R[r, 1], st.n[r], closed, removed, mark, np.int64(0))
 
 
 @hot_njit
@@ -361,8 +382,8 @@ def _split_routes(D, st, closed, alpha, buf):
         r = st.topi[ri]
         if r < 0 or st.n[r] < 2 or st.L[r] < 0.8 * ms:
             continue
-        bu = -1
-        bp = -1
+        bu = NONE
+        bp = NONE
         bd = np.inf
         for u in range(K):
             if st.n[u] != 0:
@@ -380,7 +401,7 @@ def _split_routes(D, st, closed, alpha, buf):
         st.n[bu] = length
         _cut(D, st, r, s0, length, closed)
         rebuild(D, st, bu, closed)
-        _oriented(D, st, bu, bu, closed, buf, 0)
+        _oriented(D, st, bu, bu, closed, buf, np.int64(0))
         for m in range(length):
             st.R[bu, 1 + m] = buf[m]
         rebuild(D, st, bu, closed)
@@ -527,8 +548,8 @@ def _ruin_recreate(D, st, nl, closed, alpha, max_remove, max_string, block_p, sw
     skip = int(np.log(1.0 - np.random.random()) / _LOG_1M_BLINK)
     for m in range(cnt):
         t = todo[m]
-        bk = -1
-        bq = -1
+        bk = NONE
+        bq = NONE
         bJ = 0.0
         bm = 0.0
         bt = 0.0
@@ -555,7 +576,7 @@ def _ruin_recreate(D, st, nl, closed, alpha, max_remove, max_string, block_p, sw
             x = st.R[k, q]
             y = st.R[k, q + 1] if q < st.n[k] else (k if closed else -1)
             c = D[x, t] + (D[t, y] - D[x, y] if y >= 0 else 0.0)
-            J, ms, tt = score(sc, st.L, k, st.L[k] + c, -1, 0.0)
+            J, ms, tt = score(sc, st.L, st.cap, k, st.L[k] + c, NONE, 0.0)
             if bk < 0 or better(J, ms, tt, bJ, bm, bt):
                 bk, bq, bJ, bm, bt = k, q, J, ms, tt
         _insert(st, bk, bq + 1, t)
@@ -610,8 +631,9 @@ def _sync_changed(D, st, closed, alpha, cur_R, cur_n, accept):
 
 
 @hot_njit
-def _soft_J(L, alpha, width):
-    """J with the makespan replaced by a log-sum-exp of the route lengths of ``width``.
+def _soft_J(L, cap, alpha, width):
+    """J with the makespan replaced by a log-sum-exp of the route lengths of ``width`` (and
+    the penalty of the routes over their limits ``cap``, as in :func:`.moves.score`).
 
     Under the max only the critical route's length counts, so a move that shortens the
     second-longest route by a kilometre looks free to the annealing; the soft maximum pays
@@ -624,18 +646,105 @@ def _soft_J(L, alpha, width):
         m = max(m, L[k])
     tot = 0.0
     e = 0.0
+    over = 0.0
     for k in range(L.shape[0]):
         tot += L[k]
         e += np.exp((L[k] - m) / width)
-    return alpha * tot + (1.0 - alpha) * (m + width * np.log(e))
+        over += max(0.0, L[k] - cap[k])
+    return alpha * tot + (1.0 - alpha) * (m + width * np.log(e)) + PENALTY * over
+
+
+@hot_njit
+def _best_string_for(D, st, closed, alpha, u):
+    """The move of one string of another route, as it is or reversed, into empty route u
+    that gives the best (J, makespan, total), if it beats the plan's.
+
+    Every string of every route is scored in O(1) from the prefix lengths (O(N^2 / K) in
+    all).  Returns ``(route, first position, last position, reversed)``, route -1 when
+    no string lowers (J, makespan, total).
+    """
+    K = st.L.shape[0]
+    sc = snapshot(st, alpha)
+    bJ, bm, bt = st.obj[0], st.obj[1], st.obj[2]
+    br, bs, be, brev = NONE, NONE, NONE, False
+    for r in range(K):
+        n = st.n[r]
+        if r == u or n == 0:
+            continue
+        for s in range(1, n + 1):
+            a = st.R[r, s - 1]
+            h = st.R[r, s]
+            for e in range(s, n + 1):
+                z = st.R[r, e]
+                b = st.R[r, e + 1] if e < n else (r if closed else -1)
+                join = D[a, b] - D[z, b] if b >= 0 else 0.0
+                Lr = st.L[r] - (st.pre[r, e] - st.pre[r, s - 1]) + join
+                for rev in (False, True):
+                    if rev:
+                        Lu = D[u, z] + st.rpre[r, e] - st.rpre[r, s] + (D[h, u] if closed else 0.0)
+                    else:
+                        Lu = D[u, h] + st.pre[r, e] - st.pre[r, s] + (D[z, u] if closed else 0.0)
+                    J, m, t = score(sc, st.L, st.cap, r, Lr, u, Lu)
+                    if better(J, m, t, bJ, bm, bt):
+                        bJ, bm, bt = J, m, t
+                        br, bs, be, brev = r, s, e, rev
+    return br, bs, be, brev
+
+
+@hot_njit
+def _give_string(D, st, closed, alpha, u, r, s, e, rev):
+    """Move positions s..e of route r into empty route u (reversed if ``rev``)."""
+    length = e - s + 1
+    for m in range(length):
+        st.R[u, 1 + m] = st.R[r, e - m] if rev else st.R[r, s + m]
+    st.n[u] = length
+    _cut(D, st, r, s, length, closed)
+    rebuild(D, st, u, closed)
+    refresh(st, alpha)
+
+
+def _feed_idle_vehicles(D: np.ndarray, st: RouteState, nl: np.ndarray, alpha: float,
+                        closed: bool, max_sweeps: int, kl_depth: int,
+                        counts: np.ndarray) -> int:
+    """Give idle vehicles work wherever that lowers J; returns the strings given.
+
+    For each vehicle without a task, the best string of another route (:func:`_best_string_for`)
+    moves to it when that lowers (J, makespan, total), followed by the exchange descent,
+    until no idle vehicle can take any string for a lower J.  The ILS splits routes into
+    unused vehicles only now and then and cannot guarantee this; the paper's local optimum
+    often leaves a vehicle idle where a whole chain of tasks would lower J (one relocate at a
+    time adds an approach leg before it shortens the makespan).
+    """
+    given = 0
+    while True:
+        moved = False
+        for u in range(st.L.shape[0]):
+            if st.n[u] != 0:
+                continue
+            r, s, e, rev = _best_string_for(D, st, closed, alpha, u)
+            if r >= 0:
+                _give_string(D, st, closed, alpha, u, r, s, e, rev)
+                descent(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts)
+                given += 1
+                moved = True
+        if not moved:
+            return given
 
 
 @njit(cache=True, nogil=True)
 def _ils_batch(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts, n_iter, temp,
-               polish, max_remove, max_string, block_p, swap_p, route_p, cur_R,
-               cur_n, cur_obj, best_R, best_n, best_obj, split_p, soft, cyc_p):
-    """``n_iter`` iterations of ruin-and-recreate with SA acceptance at ``temp`` (on J, or
-    with ``soft`` on :func:`_soft_J`; the best plan is always the one of least J).
+               t_hot, log_ratio, it0, cycle_len, polish, max_remove, max_string, block_p,
+               swap_p, route_p, cur_R, cur_n, cur_obj, best_R, best_n, best_obj, split_p,
+               soft, cyc_p):
+    """``n_iter`` iterations of ruin-and-recreate with SA acceptance (on J, or with ``soft``
+    on :func:`_soft_J`; the best plan is always the one of least J).
+
+    The temperature is ``temp`` throughout when ``cycle_len`` is 0 (a time-limited search
+    sets it per batch), else iteration ``it0 + i`` of an annealing cycle of ``cycle_len``
+    iterations gets ``t_hot * exp(log_ratio * (it0 + i) / cycle_len)``: a function of the
+    iteration alone, so that a search counted in iterations gives the same plan however
+    its iterations are cut into batches.  The state holds the current plan at the start of
+    every iteration.
 
     The exchange descent (the costly part) polishes only the promising candidates: those
     within a factor ``1 + polish`` of the best J, and every route split and cyclic
@@ -652,8 +761,10 @@ def _ils_batch(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts, n_iter, t
     owner = np.empty(M, np.int64)
     cyc = np.empty((3, K), np.int64)
     accepted = 0
-    cs = _soft_J(st.L, alpha, temp) if soft else 0.0
-    for _ in range(n_iter):
+    for i in range(n_iter):
+        if cycle_len > 0:
+            temp = t_hot * np.exp(log_ratio * ((it0 + i) / cycle_len))
+        cs = _soft_J(st.L, st.cap, alpha, temp) if soft else 0.0
         split = _ruin_recreate(D, st, nl, closed, alpha, max_remove, max_string, block_p,
                                swap_p, route_p, removed, mark, ruined, far, split_p, cyc_p,
                                owner, cyc)
@@ -661,36 +772,70 @@ def _ils_batch(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts, n_iter, t
             descent(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts)
         o = st.obj
         if soft:
-            sn = _soft_J(st.L, alpha, temp)
-            acc = sn < cs - temp * np.log(np.random.random())
+            acc = _soft_J(st.L, st.cap, alpha, temp) < cs - temp * np.log(np.random.random())
         else:
             acc = (better(o[0], o[1], o[2], cur_obj[0], cur_obj[1], cur_obj[2])
                    or o[0] < cur_obj[0] - temp * np.log(np.random.random()))
+        _sync_changed(D, st, closed, alpha, cur_R, cur_n, acc)
         if acc:
-            if soft:
-                cs = sn
             accepted += 1
-            _sync_changed(D, st, closed, alpha, cur_R, cur_n, True)
             cur_obj[:] = o
             if better(o[0], o[1], o[2], best_obj[0], best_obj[1], best_obj[2]):
                 _copy_routes(st.R, st.n, best_R, best_n)
                 best_obj[:] = o
-        else:
-            _sync_changed(D, st, closed, alpha, cur_R, cur_n, False)
     return accepted
 
 
-def _iterated_local_search(D: np.ndarray, st: RouteState, nl: np.ndarray, alpha: float,
-                           closed: bool, seed: int, deadline: float | None,
-                           max_iterations: int | None, max_sweeps: int, kl_depth: int,
-                           counts: np.ndarray, soft: bool,
-                           stop: threading.Event) -> dict[str, Any]:
-    """Run the ILS on ``st`` (a local optimum) until ``deadline``, ``max_iterations`` or
-    ``stop`` is set, accepting on :func:`_soft_J` if ``soft``.
+@dataclass(frozen=True)
+class Budget:
+    """Where each chain of the iterated local search stops.
 
-    The SA temperature falls geometrically from ``TEMPERATURE * J / N`` to a hundredth of
-    it over the run (values tuned on the random benchmark suite, instances r04, r10, r19);
-    the state ends holding the best plan found.
+    Counted in iterations (``deadline`` None): annealing cycles of ``cycle`` iterations, at
+    most ``iterations`` in all, ending early once ``stall`` cycles in a row ended without a
+    better plan (None: never).  The plan then depends only on the instance, the seed and
+    these numbers, never on the machine or its load.  With a ``deadline``
+    (``time.perf_counter()`` instant) the cycles last about ``CYCLE_S`` seconds instead and
+    ``iterations``, if set, caps the run.
+    """
+
+    iterations: int | None = None
+    cycle: int | None = None
+    stall: int | None = None
+    deadline: float | None = None
+
+
+def default_budget(n_tasks: int, n_vehicles: int, closed: bool) -> Budget:
+    """The budget of the default search (``plan`` without ``--time-limit``).
+
+    Rule: annealing cycles of ``CYCLE_PER_TASK * N`` iterations (within ``MIN_CYCLE`` ..
+    ``MAX_CYCLE``), at most ``MAX_CYCLES`` of them, stopping after ``STALL_CYCLES`` cycles
+    in a row that did not improve the chain's best plan.  The iterations a good plan needs
+    grow with N; 250 per task met the shipped missions' target (the J of a 60 s run) with
+    every cycle length tried (100 to 500 per task), and on the random suite (N = 50 to 200)
+    left 5 of 40 runs above +0.5 % of the best known J against 11 of 40 for 100 per task
+    and 1 of 40 for 500 per task at twice the time (docs/benchmarks.md, "Default search").
+    Up to N = 200 this takes a few seconds here; the cap keeps larger instances within
+    about a minute.  K and ``closed`` are not in the rule: a cycle costs more with more
+    vehicles, but needs no more iterations.
+    """
+    del n_vehicles, closed      # not in the rule (see the docstring)
+    cycle = min(MAX_CYCLE, max(MIN_CYCLE, CYCLE_PER_TASK * n_tasks))
+    return Budget(iterations=MAX_CYCLES * cycle, cycle=cycle, stall=STALL_CYCLES)
+
+
+def _iterated_local_search(D: np.ndarray, st: RouteState, nl: np.ndarray, alpha: float,
+                           closed: bool, seed: int, budget: Budget, max_sweeps: int,
+                           kl_depth: int, counts: np.ndarray, soft: bool,
+                           stop: threading.Event,
+                           report: Callable[[int, float], None]) -> dict[str, Any]:
+    """Run the ILS on ``st`` (a local optimum) until ``budget`` is spent or ``stop`` is set,
+    accepting on :func:`_soft_J` if ``soft``; ``report(iterations, best J)`` after every
+    batch.
+
+    In each annealing cycle the SA temperature falls geometrically from
+    ``TEMPERATURE * J / N`` to a hundredth of it; each cycle restarts from the best plan, so
+    a longer search never ends worse than a shorter one with the same cycles.  The state
+    ends holding the best plan found.
     """
     K = st.L.shape[0]
     N = D.shape[0] - K
@@ -700,55 +845,74 @@ def _iterated_local_search(D: np.ndarray, st: RouteState, nl: np.ndarray, alpha:
     st.changed[:] = False
     start_J = float(st.obj[0])
     t_hot = TEMPERATURE * max(start_J, 1e-12) / N
-    t_cold = t_hot / 100.0
+    log_ratio = float(np.log(0.01))
     max_remove = min(N, max(5, min(MAX_REMOVE, N // 3)))
-    max_string = MAX_STRING
     t0 = time.perf_counter()
-    # long runs are split in annealing cycles of about CYCLE_S seconds, each restarting
-    # from the best plan: a longer limit then (statistically) never ends worse than a
-    # shorter one, which a single slow schedule did not guarantee
-    cycles = 1 if deadline is None else max(1, round((deadline - t0) / CYCLE_S))
+    deadline, cap = budget.deadline, budget.iterations
+    if deadline is not None:
+        cycles = max(1, round((deadline - t0) / CYCLE_S))
+    else:
+        cycle_len = budget.cycle or cap
     cycle = 0
+    cycle_start = 0
+    cycle_best = start_J
+    stalled = 0
     iters = 0
     accepted = 0
     batch = 1
+    trace = [(0, 0.0, start_J)]
+
+    def restart() -> None:
+        _load_plan(D, st, closed, alpha, best_R, best_n)
+        _copy_routes(best_R, best_n, cur_R, cur_n)
+        cur_obj[:] = best_obj
+
     while not stop.is_set():
-        frac = 0.0
+        temp = 0.0
         if deadline is not None:
             now = time.perf_counter()
-            if now >= deadline:
+            if now >= deadline or cap is not None and iters >= cap:
                 break
             frac = (now - t0) / max(deadline - t0, 1e-9) * cycles
             if int(frac) > cycle:
                 cycle = int(frac)
-                _copy_routes(best_R, best_n, cur_R, cur_n)
-                _load_plan(D, st, closed, alpha, best_R, best_n)
-                cur_obj[:] = best_obj
-            frac -= cycle
-        if max_iterations is not None:
-            if iters >= max_iterations:
+                restart()
+            temp = t_hot * np.exp(log_ratio * (frac - cycle))
+            n_iter, it0, clen = batch, 0, 0
+            if cap is not None:
+                n_iter = min(n_iter, cap - iters)
+        else:
+            if iters - cycle_start >= cycle_len:
+                stalled = stalled + 1 if best_obj[0] >= cycle_best else 0
+                cycle_best = float(best_obj[0])
+                if budget.stall is not None and stalled >= budget.stall:
+                    break
+                cycle_start = iters
+                restart()
+            if iters >= cap:
                 break
-            frac = max(frac, iters / max_iterations)
-            batch = min(batch, max_iterations - iters)
-        temp = t_hot * (t_cold / t_hot) ** frac
+            it0, clen = iters - cycle_start, cycle_len
+            n_iter = min(batch, clen - it0, cap - iters)
         tb = time.perf_counter()
-        accepted += _ils_batch(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts, batch,
-                               temp, POLISH, max_remove, max_string, BLOCK_MOVE, ROUTE_SWAP,
-                               ROUTE_RUIN, cur_R, cur_n, cur_obj,
-                               best_R, best_n, best_obj, SPLIT, soft, CYCLIC)
-        iters += batch
+        accepted += _ils_batch(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts, n_iter,
+                               temp, t_hot, log_ratio, it0, clen, POLISH, max_remove,
+                               MAX_STRING, BLOCK_MOVE, ROUTE_SWAP, ROUTE_RUIN, cur_R, cur_n,
+                               cur_obj, best_R, best_n, best_obj, SPLIT, soft, CYCLIC)
+        iters += n_iter
+        now = time.perf_counter()
+        if best_obj[0] < trace[-1][2]:
+            trace.append((iters, now - t0, float(best_obj[0])))
+        report(iters, float(best_obj[0]))
+        dt = max(now - tb, 1e-6)
+        batch = max(1, min(int(n_iter * BATCH_S / dt) + 1, 2 * n_iter))
         if deadline is not None:
-            # batches of ~20 ms keep the Python overhead negligible and the deadline close
-            dt = max(time.perf_counter() - tb, 1e-6)
-            left = deadline - time.perf_counter()
-            batch = max(1, min(int(batch * 0.02 / dt) + 1, 2 * batch,
-                               int(batch * max(left, 0.0) / dt)))
+            batch = max(1, min(batch, int(n_iter * max(deadline - now, 0.0) / dt)))
     _load_plan(D, st, closed, alpha, best_R, best_n)
-    return {"ils_iterations": iters, "ils_accepted": accepted,
-            "local_optimum_J": start_J}
+    return {"ils_iterations": iters, "ils_accepted": accepted, "local_optimum_J": start_J,
+            "trace": trace}
 
 
-def _usable_cores() -> int:
+def usable_cores() -> int:
     """Cores this process may run on (its affinity where the OS has one: Linux)."""
     if hasattr(os, "sched_getaffinity"):
         return len(os.sched_getaffinity(0))
@@ -756,31 +920,33 @@ def _usable_cores() -> int:
 
 
 def _ils_chains(D: np.ndarray, st: RouteState, nl: np.ndarray, alpha: float, closed: bool,
-                seed: int, deadline: float | None, max_iterations: int | None,
-                max_sweeps: int, kl_depth: int, counts: np.ndarray,
-                chains: int) -> dict[str, Any]:
-    """Run ``chains`` independent ILS chains from ``st`` in threads; ``st`` ends holding the
-    best plan of all of them (ties: the lowest chain).
+                seed: int, budget: Budget, max_sweeps: int, kl_depth: int, counts: np.ndarray,
+                chains: int, threads: int,
+                report: Callable[[int, int, float], None]) -> dict[str, Any]:
+    """Run ``chains`` independent ILS chains from ``st`` on ``threads`` threads (a chain
+    waits for a free one); ``st`` ends holding the best plan of all of them (ties: the
+    lowest chain).
 
     The compiled batches release the GIL, so the chains run in parallel on as many cores.
     Chain c gets its own seed (``seed`` for chain 0, so one chain is the plain ILS) and,
     when c is odd, the soft-makespan acceptance: with two chains the second explores the
-    basins the first one's acceptance on J misses.  Each chain runs ``max_iterations``.
+    basins the first one's acceptance on J misses.  A chain's plan depends on its seed and
+    budget alone, not on the thread it runs on nor on what runs beside it.
     """
     states = [st] + [RouteState(*(a.copy() for a in st)) for _ in range(chains - 1)]
     cnts = [counts] + [np.zeros_like(counts) for _ in range(chains - 1)]
     stop = threading.Event()
-    with ThreadPoolExecutor(chains) as pool:
+    with ThreadPoolExecutor(max(1, min(threads, chains))) as pool:
         futures = [pool.submit(_iterated_local_search, D, states[c], nl, alpha, closed,
-                               (seed + 0x9E3779B1 * c) % (1 << 32), deadline,
-                               max_iterations, max_sweeps, kl_depth, cnts[c], c % 2 == 1,
-                               stop)
+                               (seed + 0x9E3779B1 * c) % (1 << 32), budget, max_sweeps,
+                               kl_depth, cnts[c], c % 2 == 1, stop,
+                               functools.partial(report, c))
                    for c in range(chains)]
         try:
             outs = [f.result() for f in futures]
         except BaseException:
             # Ctrl-C (or a failed chain): the pool's exit waits for the chains, so stop
-            # them at their next batch instead of at the deadline
+            # them at their next batch instead of at the end of their budget
             stop.set()
             raise
     chain_J = [float(x.obj[0]) for x in states]
@@ -795,20 +961,115 @@ def _ils_chains(D: np.ndarray, st: RouteState, nl: np.ndarray, alpha: float, clo
         counts += cnts[c]
     return {"ils_iterations": sum(o["ils_iterations"] for o in outs),
             "ils_accepted": sum(o["ils_accepted"] for o in outs),
-            "local_optimum_J": outs[0]["local_optimum_J"], "chain_J": chain_J}
+            "local_optimum_J": outs[0]["local_optimum_J"], "chain_J": chain_J,
+            "trace": [o["trace"] for o in outs]}
+
+
+class _SearchMeter:
+    """The search's progress line on stderr: done / budget (iterations or seconds), best J."""
+
+    def __init__(self, chains: int, budget: Budget, enabled: bool | None) -> None:
+        self.t0 = time.perf_counter()
+        self.deadline = budget.deadline
+        self.done = [0] * chains
+        self.best = [np.inf] * chains
+        self.lock = threading.Lock()
+        if budget.deadline is not None:
+            total = max(budget.deadline - self.t0, 0.0)
+            self.bar = Progress(round(10 * total), "search", enabled=enabled, unit="s",
+                                scale=0.1)
+        else:
+            self.bar = Progress(chains * (budget.iterations or 0), "search",
+                                enabled=enabled, unit="iterations")
+
+    def __call__(self, chain: int, iterations: int, best_J: float) -> None:
+        with self.lock:
+            self.done[chain] = iterations
+            self.best[chain] = best_J
+            done = (round(10 * (time.perf_counter() - self.t0)) if self.deadline is not None
+                    else sum(self.done))
+            self.bar.set(done, f"best J {min(self.best):,.0f}")
+
+    def __enter__(self) -> _SearchMeter:
+        self.bar.__enter__()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self.deadline is None:
+            self.bar.total = sum(self.done)     # a stall rule may stop a chain early
+        self.bar.set(self.bar.total if self.deadline is None else self.bar.done)
+        self.bar.__exit__(*exc)
 
 
 # --------------------------------------------------------------------------------------
 # Planners
 # --------------------------------------------------------------------------------------
 
+_prepared = threading.Lock()
+_ready = False
+
+
+def prepare_kernels() -> None:
+    """Compile the planner's numba kernels, or load them from the on-disk cache, once per
+    process (a no-op after the first call); :func:`iterative_exchange` calls it before its
+    clock starts, so a time limit counts planning only.
+
+    Runs every kernel once on a tiny instance, under the cache's inter-process lock
+    (:func:`.kernel_cache.cache_lock`): of several first runs at once, one compiles and
+    writes the cache while the others wait, then load it.
+    """
+    global _ready
+    with _prepared:
+        if _ready:
+            return
+        with cache_lock(PACKAGE_DIR):
+            P = np.array([[0.0, 0.0], [9.0, 1.0], [1.0, 2.0], [3.0, 7.0], [8.0, 8.0],
+                          [2.0, 9.0], [6.0, 3.0], [7.0, 6.0], [4.0, 4.0], [5.0, 9.5]])
+            dist = np.linalg.norm(P[:, None] - P[None], axis=2)
+            _search(dist, 3, 0.5, False, 0, Budget(iterations=8), MAX_SWEEPS, NEIGHBOURS,
+                    KL_DEPTH, chains=2, threads=1, progress=False)
+            # idle vehicles to feed (the search above may leave none)
+            D, st = make_state(dist, 3, [list(range(3, 10)), [], []], 0.5, False)
+            _feed_idle_vehicles(D, st, neighbour_lists(D, 3, NEIGHBOURS), 0.5, False,
+                                MAX_SWEEPS, KL_DEPTH, np.zeros(5, np.int64))
+        _ready = True
+
+
+def _search(dist: np.ndarray, K: int, alpha: float, closed: bool, seed: int,
+            budget: Budget | None, max_sweeps: int, neighbours: int, kl_depth: int,
+            chains: int, threads: int, progress: bool | None,
+            max_lengths: Sequence[float] | None = None) -> PlannerResult:
+    """Algorithm 1, then (``budget`` not None) the ILS chains and the feeding of idle
+    vehicles; the body of :func:`iterative_exchange` after its arguments are resolved."""
+    N = dist.shape[0] - K
+    if N == 0:
+        return PlannerResult([[] for _ in range(K)], {"sweeps": 0, "moves": {}})
+    D, st = make_state(dist, K, [[] for _ in range(K)], alpha, closed, max_lengths)
+    load_routes(D, st, _stage_ab(D, K, alpha, closed), alpha, closed)
+    stats: dict[str, Any] = {"start_J": float(st.obj[0])}
+    nl = neighbour_lists(D, K, neighbours)
+    counts = np.zeros(5, np.int64)
+    stats["sweeps"] = int(descent(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts))
+    stats["local_optimum_J"] = float(st.obj[0])
+    if budget is not None:
+        with _SearchMeter(chains, budget, progress) as meter:
+            stats.update(_ils_chains(D, st, nl, alpha, closed, seed, budget, max_sweeps,
+                                     kl_depth, counts, chains, threads, meter))
+        stats["idle_fed"] = _feed_idle_vehicles(D, st, nl, alpha, closed, max_sweeps,
+                                                kl_depth, counts)
+    stats["moves"] = dict(zip(_MOVE_NAMES, (int(c) for c in counts)))
+    stats["iterations"] = stats["sweeps"] + stats.get("ils_iterations", 0)
+    return PlannerResult(state_routes(st), stats)
+
+
 def iterative_exchange(dist: np.ndarray, n_vehicles: int, alpha: float = 0.5,
                        closed: bool = False, seed: int = 0, time_limit: float | None = None,
                        *, max_sweeps: int = MAX_SWEEPS, neighbours: int = NEIGHBOURS,
-                       kl_depth: int = KL_DEPTH,
-                       ils_iterations: int | None = None,
-                       chains: int | None = None) -> PlannerResult:
-    """The Iterative Exchange planner (Algorithm 1 of the paper), optionally anytime.
+                       kl_depth: int = KL_DEPTH, ils_iterations: int | None = None,
+                       chains: int | None = None, threads: int | None = None,
+                       progress: bool | None = False,
+                       max_lengths: Sequence[float] | None = None) -> PlannerResult:
+    """The Iterative Exchange planner (Algorithm 1 of the paper), and the search beyond it.
 
     Parameters
     ----------
@@ -823,8 +1084,11 @@ def iterative_exchange(dist: np.ndarray, n_vehicles: int, alpha: float = 0.5,
     seed : int
         Seed of the iterated local search.
     time_limit : float or None
-        Seconds for the whole call; past the local optimum the remaining time goes to the
-        iterated local search.  None: stop at the local optimum (the paper's algorithm).
+        None (the default): the search with the budget of :func:`default_budget`, counted
+        in iterations (reproducible on any machine).  0: stop at the local optimum (the
+        paper's algorithm).  Otherwise seconds for the whole call (the kernels are
+        compiled or loaded before its clock starts); past the local optimum the remaining
+        time goes to the search.
     max_sweeps : int
         I_max, sweeps of the five neighbourhoods at most.
     neighbours : int
@@ -832,52 +1096,69 @@ def iterative_exchange(dist: np.ndarray, n_vehicles: int, alpha: float = 0.5,
     kl_depth : int
         Transfers per Kernighan-Lin chain (0 disables the fifth neighbourhood).
     ils_iterations : int or None
-        Stop the iterated local search after this many iterations (with or without a time
-        limit) in each chain; makes an anytime run reproducible.
+        Iterations of each chain (one annealing cycle), instead of the default budget or
+        as a cap on a time-limited search.
     chains : int or None
-        Parallel ILS chains (threads; see :func:`_ils_chains`).  None: ``CHAINS``, at most
-        one per core this process may use.  A reproducible run fixes it with the seed and
-        ``ils_iterations``.
+        Parallel ILS chains (see :func:`_ils_chains`).  None: ``CHAINS`` for a search
+        counted in iterations (so its plan is the same whatever ``threads``), one per
+        thread for a time-limited one.
+    threads : int or None
+        Threads the chains run on (None: the usable cores); with fewer threads than chains,
+        chains wait for a free one.
+    progress : bool or None
+        The search's progress line on stderr (None: when stderr is a terminal).
+    max_lengths : sequence of float or None
+        A length limit per route (``inf``: none), e.g. from a vehicle's endurance: every
+        metre over it costs ``moves.PENALTY`` in the J that every move and the search
+        minimise, so a plan within the limits wins wherever one is found (the returned plan
+        may still exceed them where none is).
 
     Returns
     -------
     PlannerResult
         Routes, and stats: ``start_J`` (after Stage A + B), ``local_optimum_J``, ``sweeps``,
         ``moves`` per family, ``ils_iterations`` (all chains), ``chain_J`` (the best J
-        of each chain).
+        of each chain), ``trace`` (per chain: (iterations, seconds, best J) at each
+        improvement), ``idle_fed`` (strings given to idle vehicles at the end).
     """
+    prepare_kernels()
     t_begin = time.perf_counter()
     K = n_vehicles
     N = dist.shape[0] - K
-    if N == 0:
-        return PlannerResult([[] for _ in range(K)], {"sweeps": 0, "moves": {}})
-    D, st = make_state(dist, K, [[] for _ in range(K)], alpha, closed)
-    load_routes(D, st, _stage_ab(D, K, alpha, closed), alpha, closed)
-    stats: dict[str, Any] = {"start_J": float(st.obj[0])}
-    nl = neighbour_lists(D, K, neighbours)
-    counts = np.zeros(5, np.int64)
-    stats["sweeps"] = int(descent(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts))
-    stats["local_optimum_J"] = float(st.obj[0])
-    if time_limit is not None or ils_iterations is not None:
-        deadline = None if time_limit is None else t_begin + time_limit
-        if chains is None:
-            chains = min(CHAINS, _usable_cores())
-        stats.update(_ils_chains(D, st, nl, alpha, closed, seed, deadline, ils_iterations,
-                                 max_sweeps, kl_depth, counts, max(1, chains)))
-    stats["moves"] = dict(zip(_MOVE_NAMES, (int(c) for c in counts)))
-    stats["iterations"] = stats["sweeps"] + stats.get("ils_iterations", 0)
-    return PlannerResult(state_routes(st), stats)
+    threads = max(1, usable_cores() if threads is None else int(threads))
+    budget: Budget | None
+    if time_limit is not None and time_limit <= 0:
+        budget = None
+    elif time_limit is not None:
+        budget = Budget(iterations=ils_iterations, deadline=t_begin + time_limit)
+    elif ils_iterations is not None:
+        budget = Budget(iterations=ils_iterations)
+    else:
+        budget = default_budget(N, K, closed)
+    if chains is None:
+        chains = threads if budget is not None and budget.deadline is not None else CHAINS
+    if max_lengths is not None and len(max_lengths) != K:
+        raise PlanningError(f"{len(max_lengths)} route length limits for {K} vehicles")
+    return _search(dist, K, alpha, closed, seed, budget, max_sweeps, neighbours, kl_depth,
+                   max(1, chains), threads, progress, max_lengths)
 
 
 @register("exchange")
 def exchange(dist: np.ndarray, n_vehicles: int, *, alpha: float, seed: int,
-             time_limit: float | None, closed: bool) -> PlannerResult:
+             time_limit: float | None, closed: bool, threads: int | None = None,
+             progress: bool | None = None,
+             max_lengths: Sequence[float] | None = None) -> PlannerResult:
     """Registered ``"exchange"``: :func:`iterative_exchange` with its defaults."""
-    return iterative_exchange(dist, n_vehicles, alpha, closed, seed, time_limit)
+    return iterative_exchange(dist, n_vehicles, alpha, closed, seed, time_limit,
+                              threads=threads, progress=progress, max_lengths=max_lengths)
+
+
+exchange.prepare = prepare_kernels  # type: ignore[attr-defined]
 
 
 @register("lpt_balanced")
 def lpt_balanced(dist: np.ndarray, n_vehicles: int, *, alpha: float, seed: int,
-                 time_limit: float | None, closed: bool) -> PlannerResult:
+                 time_limit: float | None, closed: bool, threads: int | None = None,
+                 progress: bool | None = None) -> PlannerResult:
     """Registered ``"lpt_balanced"``: the paper's Stage A + B alone (deterministic)."""
     return PlannerResult(_stage_ab(zero_diagonal(dist), n_vehicles, alpha, closed), {})

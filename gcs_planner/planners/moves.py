@@ -17,8 +17,13 @@ Route state (:class:`RouteState`) for K vehicles over M = K + N nodes:
   costs ``rpre[q] - rpre[p]`` instead of ``pre[q] - pre[p]``;
 * ``L[k]`` the route length (``pre[k, n[k]]`` plus the return leg when closed);
 * ``rof[v]`` / ``pos[v]``: route and position of node v (starts: ``rof[k] = k, pos = 0``);
-* ``obj = (J, makespan, total)``, ``topi`` / ``topv`` the three longest routes, which give
-  the makespan after any move touching two routes in O(1).
+* ``obj = (J, makespan, total, excess)``, ``topi`` / ``topv`` the three longest routes,
+  which give the makespan after any move touching two routes in O(1);
+* ``cap[k]`` a limit on the length of route k (``inf``: none, the default): every metre over
+  it adds ``PENALTY`` to J, and ``excess`` (obj[3]) is the sum of the metres over.  J in
+  ``obj[0]`` and in every score includes that penalty, so the moves respect the limits
+  (a vehicle's endurance) wherever a plan within them exists; without limits it is the
+  paper's J exactly.
 
 The successor of the last task is the route's start when ``closed`` (the return leg), and
 "none" (-1, costing 0) on an open route.  The diagonal of D must be zero (an empty closed
@@ -40,6 +45,12 @@ from numba import njit
 hot_njit = njit(cache=True, _nrt=False)
 _EPS = 1e-9          # relative tolerance of the acceptance rule, as objective.better
 _INF = np.inf
+#: "No node / route" in compiled code.  A typed -1: numba types a bare -1 as a literal, and
+#: a variable initialised to it and overwritten later makes it compile every function that
+#: variable reaches twice, once for the literal (the first step of its type inference).
+NONE = np.int64(-1)
+#: J per metre of a route over its length limit (``RouteState.cap``).
+PENALTY = 10.0
 
 
 class RouteState(NamedTuple):
@@ -54,11 +65,12 @@ class RouteState(NamedTuple):
     pos: np.ndarray      # (M,) int64
     dirty: np.ndarray    # (K,) bool: route changed since its insertion table was built
     changed: np.ndarray  # (K,) bool: route rebuilt since the caller last cleared it
-    obj: np.ndarray      # (3,) float64: J, makespan, total
+    obj: np.ndarray      # (4,) float64: J (with the penalty), makespan, total, excess
     topi: np.ndarray     # (3,) int64: the three longest routes (-1 when K < 3)
     topv: np.ndarray     # (3,) float64
     insc: np.ndarray     # (M, K, 3) float64: three cheapest insertion costs of task t in k
     insx: np.ndarray     # (M, K, 3) int64: node after which each of them inserts
+    cap: np.ndarray      # (K,) float64: route length limits (inf: none)
 
 
 # --------------------------------------------------------------------------------------
@@ -125,15 +137,18 @@ def rebuild(D, st, k, closed, start=1):
 
 @hot_njit
 def refresh(st, alpha):
-    """Recompute (J, makespan, total) and the three longest routes from ``L`` (O(K))."""
+    """Recompute (J, makespan, total, excess) and the three longest routes from ``L``
+    (O(K))."""
     K = st.L.shape[0]
     tot = 0.0
+    over = 0.0
     for r in range(3):
         st.topi[r] = -1
         st.topv[r] = 0.0
     for k in range(K):
         v = st.L[k]
         tot += v
+        over += max(0.0, v - st.cap[k])
         for r in range(3):
             if st.topi[r] < 0 or v > st.topv[r]:
                 for s in range(2, r, -1):
@@ -143,29 +158,35 @@ def refresh(st, alpha):
                 st.topv[r] = v
                 break
     ms = st.topv[0]
-    st.obj[0] = alpha * tot + (1.0 - alpha) * ms
+    st.obj[0] = alpha * tot + (1.0 - alpha) * ms + PENALTY * over
     st.obj[1] = ms
     st.obj[2] = tot
+    st.obj[3] = over
 
 
 @hot_njit
 def snapshot(st, alpha):
-    """Scalars :func:`score` needs: (alpha, total, (route, length) of the 3 longest)."""
+    """Scalars :func:`score` needs: (alpha, total, (route, length) of the 3 longest,
+    excess).  Scalars only: a hot function must not hand an array to its caller (without
+    reference counting, the caller would release it)."""
     return (alpha, st.obj[2], st.topi[0], st.topv[0], st.topi[1], st.topv[1],
-            st.topi[2], st.topv[2])
+            st.topi[2], st.topv[2], st.obj[3])
 
 
 @njit(cache=True)
-def score(sc, L, i, Li, j, Lj):
+def score(sc, L, cap, i, Li, j, Lj):
     """(J, makespan, total) if route i gets length Li and route j (-1: none) gets Lj.
 
-    ``sc`` is the :func:`snapshot` of the current state, ``L`` its route lengths: O(1).
+    ``sc`` is the :func:`snapshot` of the current state, ``L`` its route lengths and ``cap``
+    their limits: O(1).  J includes the penalty of the routes over their limits.
     """
-    alpha, tot, i0, v0, i1, v1, i2, v2 = sc
+    alpha, tot, i0, v0, i1, v1, i2, v2, over = sc
     tot = tot - L[i] + Li
+    over += max(0.0, Li - cap[i]) - max(0.0, L[i] - cap[i])
     m = Li
     if j >= 0:
         tot += Lj - L[j]
+        over += max(0.0, Lj - cap[j]) - max(0.0, L[j] - cap[j])
         if Lj > m:
             m = Lj
     if i0 >= 0 and i0 != i and i0 != j:
@@ -178,7 +199,7 @@ def score(sc, L, i, Li, j, Lj):
         other = 0.0
     if other > m:
         m = other
-    return alpha * tot + (1.0 - alpha) * m, m, tot
+    return alpha * tot + (1.0 - alpha) * m + PENALTY * over, m, tot
 
 
 @hot_njit
@@ -208,7 +229,7 @@ def _ins_cost(D, t, x, y):
 def _best_insertion(D, R, n, k, t, closed):
     """Cheapest position of task t in route k: (added length, node after which)."""
     best = _INF
-    bx = -1
+    bx = NONE
     for q in range(n[k] + 1):
         x = R[k, q]
         c = _ins_cost(D, t, x, _succ(R, n, k, q, closed))
@@ -280,9 +301,9 @@ def build_insertion_table(D, st, k, closed):
         c0 = _INF
         c1 = _INF
         c2 = _INF
-        x0 = -1
-        x1 = -1
-        x2 = -1
+        x0 = NONE
+        x1 = NONE
+        x2 = NONE
         for q in range(st.n[k] + 1):
             x = st.R[k, q]
             y = _succ(st.R, st.n, k, q, closed)
@@ -462,8 +483,8 @@ def scan_relocate(D, st, nl, closed, alpha, critical):
     K = L.shape[0]
     W = nl.shape[1]
     bJ, bm, bt_ = st.obj[0], st.obj[1], st.obj[2]
-    bt = -1
-    bx = -1
+    bt = NONE
+    bx = NONE
     for k in range(K):
         if _is_critical(L, st.obj[1], k) != critical:
             continue
@@ -491,7 +512,7 @@ def scan_relocate(D, st, nl, closed, alpha, critical):
                 i, Li, j, Lj = relocate_lengths(D, R, L, rof, pos, t, x, gain, c)
                 if i < 0:
                     continue
-                J, m, tt = score(sc, L, i, Li, j, Lj)
+                J, m, tt = score(sc, L, st.cap, i, Li, j, Lj)
                 if better(J, m, tt, bJ, bm, bt_):
                     bJ, bm, bt_ = J, m, tt
                     bt = t
@@ -513,10 +534,10 @@ def scan_swap(D, st, nl, closed, alpha):
     R, n, L, rof, pos, insc, insx = st.R, st.n, st.L, st.rof, st.pos, st.insc, st.insx
     sc = snapshot(st, alpha)
     bJ, bm, bt_ = st.obj[0], st.obj[1], st.obj[2]
-    ba = -1
-    bb = -1
-    bxi = -1
-    bxj = -1
+    ba = NONE
+    bb = NONE
+    bxi = NONE
+    bxj = NONE
     for ta in range(K, M):
         for h in range(nl.shape[1]):
             tb = nl[ta, h]
@@ -524,7 +545,7 @@ def scan_swap(D, st, nl, closed, alpha):
                 continue
             i, Li, xi, j, Lj, xj = swap_lengths(D, R, n, L, rof, pos, insc, insx, closed,
                                                 ta, tb)
-            J, m, tt = score(sc, L, i, Li, j, Lj)
+            J, m, tt = score(sc, L, st.cap, i, Li, j, Lj)
             if better(J, m, tt, bJ, bm, bt_):
                 bJ, bm, bt_ = J, m, tt
                 ba, bb, bxi, bxj = ta, tb, xi, xj
@@ -541,9 +562,9 @@ def scan_two_opt(D, st, nl, closed, alpha):
     sc = snapshot(st, alpha)
     K = L.shape[0]
     bJ, bm, bt_ = st.obj[0], st.obj[1], st.obj[2]
-    bk = -1
-    bp = -1
-    bq = -1
+    bk = NONE
+    bp = NONE
+    bq = NONE
     for k in range(K):
         for p1 in range(n[k]):
             a = R[k, p1]
@@ -561,7 +582,7 @@ def scan_two_opt(D, st, nl, closed, alpha):
                             continue
                         p, q = p1, pos[c] - 1
                     Lk = two_opt_length(D, R, n, pre, rpre, L, closed, k, p, q)
-                    J, m, tt = score(sc, L, k, Lk, -1, 0.0)
+                    J, m, tt = score(sc, L, st.cap, k, Lk, NONE, 0.0)
                     if better(J, m, tt, bJ, bm, bt_):
                         bJ, bm, bt_ = J, m, tt
                         bk, bp, bq = k, p, q
@@ -578,10 +599,10 @@ def scan_cross(D, st, nl, closed, alpha):
     sc = snapshot(st, alpha)
     M = D.shape[0]
     bJ, bm, bt_ = st.obj[0], st.obj[1], st.obj[2]
-    bi = -1
-    bp = -1
-    bj = -1
-    bq = -1
+    bi = NONE
+    bp = NONE
+    bj = NONE
+    bq = NONE
     for a in range(M):
         i = rof[a]
         p = pos[a]
@@ -592,7 +613,7 @@ def scan_cross(D, st, nl, closed, alpha):
                 continue
             q = pos[b] - 1
             Li, Lj = cross_lengths(D, R, n, pre, closed, i, p, j, q)
-            J, m, tt = score(sc, L, i, Li, j, Lj)
+            J, m, tt = score(sc, L, st.cap, i, Li, j, Lj)
             if better(J, m, tt, bJ, bm, bt_):
                 bJ, bm, bt_ = J, m, tt
                 bi, bp, bj, bq = i, p, j, q
@@ -662,14 +683,14 @@ def _restore_rows(D, st, closed, alpha, i, j, saved, row):
 def _kl_chain(D, st, nl, closed, alpha, depth, i, j, lock, saved):
     start = st.obj.copy()
     best = st.obj.copy()
-    _save_rows(st, i, j, saved, 0)
+    _save_rows(st, i, j, saved, np.int64(0))     # typed: see NONE
     improved = False
     for step in range(depth):
         cJ = _INF
         cm = _INF
         ct = _INF
-        bt = -1
-        bx = -1
+        bt = NONE
+        bx = NONE
         sc = snapshot(st, alpha)
         for side in range(2):
             r = i if side == 0 else j
@@ -680,7 +701,7 @@ def _kl_chain(D, st, nl, closed, alpha, depth, i, j, lock, saved):
                     continue
                 Lr = st.L[r] - removal_gain(D, st.R, st.n, r, p, closed)
                 c, x = _best_insertion(D, st.R, st.n, o, t, closed)
-                J, m, tt = score(sc, st.L, r, Lr, o, st.L[o] + c)
+                J, m, tt = score(sc, st.L, st.cap, r, Lr, o, st.L[o] + c)
                 if bt < 0 or better(J, m, tt, cJ, cm, ct):
                     cJ, cm, ct = J, m, tt
                     bt = t
@@ -691,7 +712,7 @@ def _kl_chain(D, st, nl, closed, alpha, depth, i, j, lock, saved):
         lock[bt] = 1
         if better(st.obj[0], st.obj[1], st.obj[2], best[0], best[1], best[2]):
             best[:] = st.obj
-            _save_rows(st, i, j, saved, 2)
+            _save_rows(st, i, j, saved, np.int64(2))
             improved = True
     for side in range(2):
         r = i if side == 0 else j
@@ -722,9 +743,10 @@ def descent(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts):
         sweeps += 1
         improved = False
         while True:     # relocate, critical routes first
-            t, x = scan_relocate(D, st, nl, closed, alpha, True)
-            if t < 0:
-                t, x = scan_relocate(D, st, nl, closed, alpha, False)
+            for critical in (True, False):
+                t, x = scan_relocate(D, st, nl, closed, alpha, critical)
+                if t >= 0:
+                    break
             if t < 0:
                 break
             relocate_apply(D, st, closed, alpha, t, x)
@@ -796,8 +818,8 @@ def _two_opt_nodes(D, nodes, closed):
             pre[i] = pre[i - 1] + D[nodes[i - 1], nodes[i]]
             rpre[i] = rpre[i - 1] + D[nodes[i], nodes[i - 1]]
         best = 0.0
-        bp = -1
-        bq = -1
+        bp = NONE
+        bq = NONE
         for p in range(1, m):
             a = nodes[p - 1]
             u = nodes[p]
@@ -913,8 +935,11 @@ def zero_diagonal(dist: np.ndarray) -> np.ndarray:
 
 
 def make_state(dist: np.ndarray, n_vehicles: int, routes: Sequence[Sequence[int]],
-               alpha: float, closed: bool) -> tuple[np.ndarray, RouteState]:
-    """Compiled state of ``routes``; returns ``(D, state)`` where D has a zero diagonal."""
+               alpha: float, closed: bool, caps: Sequence[float] | None = None
+               ) -> tuple[np.ndarray, RouteState]:
+    """Compiled state of ``routes``, with route length limits ``caps`` (one per vehicle,
+    ``inf`` for none; None: no limits); returns ``(D, state)`` where D has a zero
+    diagonal."""
     D = zero_diagonal(dist)
     M = D.shape[0]
     K = n_vehicles
@@ -923,9 +948,10 @@ def make_state(dist: np.ndarray, n_vehicles: int, routes: Sequence[Sequence[int]
         R=np.zeros((K, N + 2), np.int64), n=np.zeros(K, np.int64),
         pre=np.zeros((K, N + 2)), rpre=np.zeros((K, N + 2)), L=np.zeros(K),
         rof=np.zeros(M, np.int64), pos=np.zeros(M, np.int64), dirty=np.ones(K, np.bool_),
-        changed=np.ones(K, np.bool_), obj=np.zeros(3), topi=np.full(3, -1, np.int64),
+        changed=np.ones(K, np.bool_), obj=np.zeros(4), topi=np.full(3, -1, np.int64),
         topv=np.zeros(3),
-        insc=np.zeros((M, K, 3)), insx=np.full((M, K, 3), -1, np.int64))
+        insc=np.zeros((M, K, 3)), insx=np.full((M, K, 3), -1, np.int64),
+        cap=np.full(K, np.inf) if caps is None else np.array(caps, dtype=np.float64))
     load_routes(D, st, routes, alpha, closed)
     return D, st
 

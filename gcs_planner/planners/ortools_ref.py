@@ -35,7 +35,8 @@ def _import_ortools():
 
 @register("ortools")
 def ortools_routing(dist: np.ndarray, n_vehicles: int, *, alpha: float, seed: int,
-                    time_limit: float | None, closed: bool) -> PlannerResult:
+                    time_limit: float | None, closed: bool, threads: int | None = None,
+                    progress: bool | None = None) -> PlannerResult:
     """Solve J with OR-Tools routing (guided local search for ``time_limit`` seconds).
 
     ``seed`` is ignored: OR-Tools' search is deterministic for a given time budget

@@ -99,7 +99,8 @@ def christofides_cycle(sym: np.ndarray) -> list[int]:
 
 @register("christofides_clustering")
 def christofides_clustering(dist: np.ndarray, n_vehicles: int, *, alpha: float, seed: int,
-                            time_limit: float | None, closed: bool) -> PlannerResult:
+                            time_limit: float | None, closed: bool, threads: int | None = None,
+                            progress: bool | None = None) -> PlannerResult:
     """k-medoids clusters + Christofides tour per cluster (see the module docstring)."""
     K = n_vehicles
     if dist.shape[0] == K:

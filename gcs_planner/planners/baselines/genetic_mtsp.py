@@ -103,7 +103,8 @@ def _tournament(fit: np.ndarray, rng: np.random.Generator) -> np.ndarray:
 
 @register("genetic_mtsp")
 def genetic_mtsp(dist: np.ndarray, n_vehicles: int, *, alpha: float, seed: int,
-                 time_limit: float | None, closed: bool) -> PlannerResult:
+                 time_limit: float | None, closed: bool, threads: int | None = None,
+                 progress: bool | None = None) -> PlannerResult:
     """Two-part-chromosome GA (see the module docstring)."""
     K, M = n_vehicles, dist.shape[0]
     N, P = M - K, POPULATION

@@ -46,7 +46,8 @@ def grasp_construct(dist: np.ndarray, n_vehicles: int, alpha: float, closed: boo
 
 @register("grasp_2opt")
 def grasp_2opt(dist: np.ndarray, n_vehicles: int, *, alpha: float, seed: int,
-               time_limit: float | None, closed: bool) -> PlannerResult:
+               time_limit: float | None, closed: bool, threads: int | None = None,
+               progress: bool | None = None) -> PlannerResult:
     """GRASP with randomised 2-opt (see the module docstring)."""
     rng = np.random.default_rng(seed)
     best, best_key = None, None

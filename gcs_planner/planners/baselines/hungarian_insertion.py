@@ -21,7 +21,8 @@ from ._common import Insertion
 
 @register("hungarian_insertion")
 def hungarian_insertion(dist: np.ndarray, n_vehicles: int, *, alpha: float, seed: int,
-                        time_limit: float | None, closed: bool) -> PlannerResult:
+                        time_limit: float | None, closed: bool, threads: int | None = None,
+                        progress: bool | None = None) -> PlannerResult:
     """Hungarian seeding + cheapest insertion (see the module docstring)."""
     K = n_vehicles
     state = Insertion(dist, K, closed)

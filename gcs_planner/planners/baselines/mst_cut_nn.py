@@ -25,7 +25,8 @@ from ._common import assign_groups, mst_edges, symmetrised
 
 @register("mst_cut_nn")
 def mst_cut_nn(dist: np.ndarray, n_vehicles: int, *, alpha: float, seed: int,
-               time_limit: float | None, closed: bool) -> PlannerResult:
+               time_limit: float | None, closed: bool, threads: int | None = None,
+               progress: bool | None = None) -> PlannerResult:
     """MST cut into K subtrees + nearest-neighbour order (see the module docstring)."""
     K = n_vehicles
     n = dist.shape[0] - K

@@ -21,7 +21,8 @@ from ._common import Insertion
 
 @register("nearest_insertion")
 def nearest_insertion(dist: np.ndarray, n_vehicles: int, *, alpha: float, seed: int,
-                      time_limit: float | None, closed: bool) -> PlannerResult:
+                      time_limit: float | None, closed: bool, threads: int | None = None,
+                      progress: bool | None = None) -> PlannerResult:
     """Nearest insertion over K routes (see the module docstring)."""
     K = n_vehicles
     state = Insertion(dist, K, closed)

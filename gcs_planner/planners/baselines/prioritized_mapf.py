@@ -27,7 +27,8 @@ from .. import PlannerResult, register
 
 @register("prioritized_mapf")
 def prioritized_mapf(dist: np.ndarray, n_vehicles: int, *, alpha: float, seed: int,
-                     time_limit: float | None, closed: bool) -> PlannerResult:
+                     time_limit: float | None, closed: bool, threads: int | None = None,
+                     progress: bool | None = None) -> PlannerResult:
     """Token passing with priority tie-breaks (see the module docstring)."""
     K = n_vehicles
     free = np.ones(dist.shape[0], dtype=bool)

@@ -20,7 +20,8 @@ from ..moves import nearest_neighbour_order
 
 @register("round_robin")
 def round_robin(dist: np.ndarray, n_vehicles: int, *, alpha: float, seed: int,
-                time_limit: float | None, closed: bool) -> PlannerResult:
+                time_limit: float | None, closed: bool, threads: int | None = None,
+                progress: bool | None = None) -> PlannerResult:
     """Randomised round-robin deal + nearest-neighbour order (see the module docstring)."""
     K = n_vehicles
     rng = np.random.default_rng(seed)
