@@ -679,9 +679,9 @@ def _leg_fractions(terrain: Terrain, cruise: np.ndarray, x0: np.ndarray, y0: np.
     """Where to sample each segment: (segment index, fraction along it), sorted.
 
     Every segment gets both ends; a cruise leg gets samples at most ``step_m`` apart, plus
-    every crossing of the lines through the DEM's cell centres and, between two such
-    crossings, the turning point of the terrain profile.  Between cell-centre lines the
-    bilinear DEM along a straight line is a quadratic, so the terrain's highest and lowest
+    every crossing of the lines through the DEM's pixel centres (:meth:`Terrain.crossings`)
+    and, between two such crossings, the turning point of the terrain profile.  Between those
+    lines the bilinear DEM along a straight line is a quadratic, so the terrain's highest and lowest
     points under the leg are samples: the clearance, AGL and ceiling extremes of a leg flown
     at linearly interpolated altitude are exact, not merely sampled (a one-cell spike
     between two half-cell samples is not missed).
@@ -690,20 +690,12 @@ def _leg_fractions(terrain: Terrain, cruise: np.ndarray, x0: np.ndarray, y0: np.
     horiz = np.hypot(x1 - x0, y1 - y0)
     n = np.where(cruise, np.maximum(np.ceil(horiz / step_m).astype(np.int64) + 1, 2), 2)
     seg, k = _ramp(np.zeros(g, np.int64), n)
-    parts_seg, parts_frac = [seg], [k / (n[seg] - 1)]
-    cell = terrain.cell_m
-    for a, b, origin, sign in ((x0, x1, terrain.transform.c, 1.0),
-                               (y0, y1, terrain.transform.f, -1.0)):
-        # Cell-centre lines: origin + sign * (j + 0.5) * cell for integer j.
-        ja = sign * (a - origin) / cell - 0.5
-        jb = sign * (b - origin) / cell - 0.5
-        lo = np.ceil(np.minimum(ja, jb)).astype(np.int64)
-        count = np.where(cruise & (ja != jb),
-                         np.floor(np.maximum(ja, jb)).astype(np.int64) - lo + 1, 0).clip(0)
-        owner, j = _ramp(lo, count)
-        parts_seg.append(owner)
-        parts_frac.append((j - ja[owner]) / (jb - ja)[owner])
-    seg, frac = _sorted_unique(np.concatenate(parts_seg), np.concatenate(parts_frac))
+    # The lines between which the terrain is quadratic along a leg (the DEM's own pixel-centre
+    # lines for a resampled grid: Terrain.crossings), for the cruise legs.
+    legs = np.flatnonzero(cruise)
+    owner, frac = terrain.crossings(x0[legs], y0[legs], x1[legs], y1[legs])
+    seg, frac = _sorted_unique(np.concatenate([seg, legs[owner]]),
+                               np.concatenate([k / (n[seg] - 1), frac]))
     # The terrain's turning point between consecutive samples (within one quadratic piece).
     same = (seg[1:] == seg[:-1]) & cruise[seg[1:]] & (frac[1:] > frac[:-1])
     i = np.flatnonzero(same)

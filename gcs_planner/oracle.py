@@ -42,7 +42,7 @@ from .progress import Progress
 from .space import ConfigSpace, build_space
 from .terrain import Terrain
 
-_CACHE_VERSION = "oracle-v1"
+_CACHE_VERSION = "oracle-v2"  # v2: heights between centres are the source surface
 CACHE_LIMIT_BYTES = 2 << 30  # oldest-used oracles are dropped beyond this
 
 
@@ -65,7 +65,7 @@ def _search(move_mask, step, horizontal_sq, altitude, width, n_buckets, max_entr
     search is exact, and push and pop are O(1) instead of a heap's O(log V).  A node whose
     distance drops is pushed again; its stale entries are skipped once it is settled.
     ``n_buckets`` must exceed ``max(edge) / width + 1`` so the ring never wraps onto live
-    entries.
+    entries, and be a power of two (a mask instead of a modulo on every push).
 
     Returns the distance to each target (inf if unreachable), the node sequences
     ``source .. target`` concatenated, and their offsets (an empty run if unreachable; every
@@ -85,6 +85,8 @@ def _search(move_mask, step, horizontal_sq, altitude, width, n_buckets, max_entr
     # start small and double as needed (a search that stops early touches a few cells, and
     # a whole-grid allocation per search was most of the memory and page faults).
     head = np.full(n_buckets, -1, dtype=np.int32)
+    ring = n_buckets - 1
+    inv_width = 1.0 / width
     capacity = min(max_entries, 1 << 16)
     entry_node = np.empty(capacity, dtype=np.int32)
     entry_next = np.empty(capacity, dtype=np.int32)
@@ -97,8 +99,8 @@ def _search(move_mask, step, horizontal_sq, altitude, width, n_buckets, max_entr
     queued = 1
     k = 0
     while queued > 0 and remaining > 0:
-        e = head[k % n_buckets]
-        head[k % n_buckets] = -1
+        e = head[k & ring]
+        head[k & ring] = -1
         while e != -1 and remaining > 0:
             u = entry_node[e]
             e = entry_next[e]
@@ -126,7 +128,7 @@ def _search(move_mask, step, horizontal_sq, altitude, width, n_buckets, max_entr
                         grown_node[:used] = entry_node[:used]
                         grown_next[:used] = entry_next[:used]
                         entry_node, entry_next = grown_node, grown_next
-                    b = int(nd / width) % n_buckets
+                    b = int(nd * inv_width) & ring
                     entry_node[used] = v
                     entry_next[used] = head[b]
                     head[b] = used
@@ -507,7 +509,7 @@ def _searches(space: ConfigSpace, jobs: Sequence[tuple[int, np.ndarray]],
     width = float(space.terrain.cell_m) * (1.0 - 1e-9)
     free_alt = altitude[~space.blocked.ravel()]
     rise = float(free_alt.max() - free_alt.min()) if free_alt.size else 0.0
-    n_buckets = int(np.sqrt(horizontal_sq.max() + rise * rise) / width) + 3  # 1 spare
+    n_buckets = 1 << (int(np.sqrt(horizontal_sq.max() + rise * rise) / width) + 2).bit_length()
     max_entries = int(np.bitwise_count(move_mask).sum()) + 1
     with Progress(len(jobs), label, enabled=progress, log_every=0.1) as bar, \
             ThreadPoolExecutor(max_workers=workers or _workers()) as pool:
@@ -624,9 +626,11 @@ def extend_oracle(base: DistanceOracle | CoarseOracle, points_xy: np.ndarray,
 #: ``auto`` computes the exact oracle while (points x free cells) stays under this: a few
 #: seconds of searches; above it, the coarse oracle.
 EXACT_WORK = 5e7
-#: The coarse grid of ``auto`` has about this many cells (whatever the number of points:
-#: its searches then cost about as much per point as on a 550 x 550 grid).
-COARSE_CELLS = 3e5
+#: The coarse grid of ``auto`` has about this many cells, whatever the number of points (on
+#: the 1-arc-second test tile: blocks of 10 x 10 cells, 280 m; the K = 8, N = 200 plan flew
+#: the exact oracle's J to 0.01 % with blocks of 7, 8, 10 and 14, +0.2 % with 9, +1.8 % with
+#: 12: the planner's local optimum moves, not the estimate's bias; docs/benchmarks.md).
+COARSE_CELLS = 1.5e5
 METHODS = ("auto", "exact", "coarse")
 
 

@@ -8,6 +8,7 @@ Coordinates are kilometres east/north of the DEM's south-west corner in its metr
 from __future__ import annotations
 
 import io
+import math
 import os
 from collections.abc import Sequence
 from pathlib import Path
@@ -24,6 +25,11 @@ if TYPE_CHECKING:
     from .terrain import Terrain
 
 __all__ = ["colours", "draw_routes", "save_routes_png", "use_file_backend"]
+
+
+#: Largest number of DEM cells a map shades along its longer side (a 9-inch figure at 120 dpi
+#: is about 1100 pixels wide).
+_MAP_CELLS = 2000
 
 
 def use_file_backend() -> None:
@@ -66,21 +72,27 @@ def draw_routes(ax: Axes, terrain: Terrain, routes: Sequence[Any], mission: Miss
     from matplotlib.path import Path as MplPath
 
     xmin, ymin, xmax, ymax = terrain.bounds
-    elev = np.asarray(terrain.elevation_m, dtype=float)
-    filled = np.where(terrain.valid, elev, np.nanmin(np.where(terrain.valid, elev, np.inf)))
+    # A map is a few thousand pixels wide: a whole DEM tile (13 M cells) is shaded at every
+    # stride-th cell, not at full size (that took 3 GB and most of a minute).
+    stride = max(1, math.ceil(max(terrain.shape) / _MAP_CELLS))
+    valid = terrain.valid[::stride, ::stride]
+    elev = np.asarray(terrain.elevation_m[::stride, ::stride], dtype=float)
+    filled = np.where(valid, elev, np.nanmin(np.where(valid, elev, np.inf)))
     # One RGB image: terrain colours shaded by the hillshade (a single opaque layer is far
     # cheaper to render than two blended ones).
     ls = LightSource(azdeg=315, altdeg=45)
+    cell_m = terrain.cell_m * stride
     rgb = ls.shade(filled, cmap=matplotlib.colormaps["terrain"], blend_mode="soft",
-                   vert_exag=2.0, dx=terrain.cell_m, dy=terrain.cell_m)
-    rgb[~terrain.valid] = (0.15, 0.15, 0.15, 1.0)           # DEM holes in dark grey
+                   vert_exag=2.0, dx=cell_m, dy=cell_m)
+    rgb[~valid] = (0.15, 0.15, 0.15, 1.0)                   # DEM holes in dark grey
     extent = (0.0, (xmax - xmin) / 1e3, 0.0, (ymax - ymin) / 1e3)
     ax.imshow(rgb, extent=extent, origin="upper", interpolation="nearest")
 
     if closed_mask is not None and np.any(closed_mask):
-        rows, cols = terrain.shape
-        gx = (np.arange(cols) + 0.5) * terrain.cell_m / 1e3
-        gy = (rows - np.arange(rows) - 0.5) * terrain.cell_m / 1e3
+        closed_mask = closed_mask[::stride, ::stride]
+        rows, cols = closed_mask.shape
+        gx = (np.arange(cols) + 0.5) * cell_m / 1e3
+        gy = (ymax - ymin) / 1e3 - (np.arange(rows) + 0.5) * cell_m / 1e3
         ax.contourf(gx, gy, closed_mask.astype(float), levels=[0.5, 1.5], colors="none",
                     hatches=["xx"])
         ax.contour(gx, gy, closed_mask.astype(float), levels=[0.5], colors="black",

@@ -5,10 +5,11 @@ A* over a terrain-aware configuration space.  Here that space is the terrain's o
 
 * a cell is *blocked* when a no-fly polygon touches it, when ``peak + H_safety`` is above the
   ceiling, or when the DEM has no data there.  ``peak`` is :attr:`Terrain.peak_m`, the cell's
-  highest ground: its centre height at the DEM's own resolution, but on a coarser planning
-  grid (``resolution_m``) the highest point of the native DEM anywhere in the cell, which the
-  centre heights would hide.  So a free cell can be crossed anywhere at ``H_safety`` above
-  the native DEM without rising above the ceiling;
+  highest ground: the highest point of the DEM's own surface anywhere in the cell
+  (:meth:`Terrain.above` decides it cheaply), which the centre heights would hide -- on a
+  coarser planning grid (``resolution_m``) by tens of metres, at the DEM's own resolution by
+  a few.  So a free cell can be crossed anywhere at ``H_safety`` above the DEM without rising
+  above the ceiling;
 * the flight altitude of a cell is ``h + H_safety`` at its centre.  Not the peak: the path
   only crosses a cell, and the stitcher lifts it exactly over the native DEM under each leg,
   whereas flying the centre over the cell's highest point breaks ``max_agl_m`` over the
@@ -173,7 +174,7 @@ class ConfigSpace:
         if self.nofly[row, col]:
             return f"in no-fly zone '{self.zone_names[self.zone_index[row, col]]}'"
         if self.ceiling_amsl_m is not None:
-            peak = float(self.terrain.peak_m[row, col])
+            peak = float(self.terrain.cell_peaks(np.array([row]), np.array([col]))[0])
             over_peak = peak + self.safety_height_m
             z = max(over_peak, float(self.point_altitude_m(x, y)[0]))
             if z > self.ceiling_amsl_m:
@@ -247,14 +248,13 @@ class ConfigSpace:
         the connectivity: equal fingerprints give equal shortest paths.
         """
         h = hashlib.blake2b(digest_size=20)
-        meta = ("space-v1", self.terrain.fingerprint(), float(self.safety_height_m),
+        meta = ("space-v2", self.terrain.fingerprint(), float(self.safety_height_m),
                 self.connectivity, self.ceiling_amsl_m)
         h.update(repr(meta).encode())
         h.update(np.packbits(self.blocked).tobytes())
-        if self.terrain.peak_m is not self.terrain.elevation_m:
-            # A coarse grid has two height arrays; the terrain digest does not pin which one
-            # the altitudes come from, so hash them too (native digests stay as they were).
-            h.update(np.ascontiguousarray(self.altitude_m).tobytes())
+        # The flight altitudes themselves (the terrain digest does not pin which of its
+        # height arrays they come from).
+        h.update(np.ascontiguousarray(self.altitude_m).tobytes())
         return h.hexdigest()
 
 
@@ -304,8 +304,8 @@ def build_space(terrain: Terrain, *, safety_height_m: float,
     no_fly : sequence of (name, PolygonXY or ndarray (V, 2))
         No-fly polygons (holes are flyable) in x, y metres of the terrain's CRS.
     ceiling_amsl_m : float, optional
-        Cells whose highest ground (``terrain.peak_m``) plus ``H_safety`` exceeds it are
-        blocked.
+        Cells whose highest ground (``terrain.peak_m``, via :meth:`Terrain.above`) plus
+        ``H_safety`` exceeds it are blocked.
     connectivity : {8, 16}
         8 neighbours, or 16 with the knight moves (closer to straight lines at any angle).
 
@@ -325,8 +325,7 @@ def build_space(terrain: Terrain, *, safety_height_m: float,
     zone_index = rasterize_zones(terrain, no_fly)
     above = np.zeros(elevation.shape, dtype=bool)
     if ceiling_amsl_m is not None:
-        peak = np.where(nodata, -np.inf, terrain.peak_m)
-        above = ~nodata & (peak + float(safety_height_m) > ceiling_amsl_m)
+        above = ~nodata & terrain.above(float(ceiling_amsl_m) - float(safety_height_m))
     return ConfigSpace(
         terrain=terrain, safety_height_m=float(safety_height_m), connectivity=connectivity,
         ceiling_amsl_m=None if ceiling_amsl_m is None else float(ceiling_amsl_m),

@@ -13,14 +13,15 @@ envelope.  A straight leg is accepted only if, *everywhere along it* (not only a
 * it enters no blocked cell of the configuration space (no-fly, above ceiling, nodata) and
   crosses no no-fly polygon edge.
 
-**Exact envelope test.**  The terrain is :meth:`Terrain.height`, bilinear between cell
-centres.  A leg is cut at every line ``x = x0 + k cell/2`` and ``y = y0 - k cell/2``, i.e. at
-every cell edge *and* every line of cell centres, so that each piece lies inside one DEM
-cell and one bilinear patch.  On such a piece ``h(t) - z(t)`` is exactly a quadratic in the
-leg parameter ``t``; fitting it through the piece's two ends and its midpoint and taking its
-vertex gives the true highest and lowest terrain relative to the leg within the cell (the
-"max over the cell"), so no ridge between samples is missed.  The pieces are never longer
-than half a cell per axis, which also meets the usual "sample at half the DEM spacing".
+**Exact envelope test.**  The terrain is :meth:`Terrain.height`: the DEM's own surface,
+bilinear between its pixel centres (in its own CRS when the planning grid was resampled
+from it).  A leg is cut at every crossing of those pixel-centre lines
+(:meth:`Terrain.crossings`) and of the planning grid's cell edges, so that each piece lies
+inside one bilinear patch and one planning cell.  On such a piece ``h(t) - z(t)`` is exactly
+a quadratic in the leg parameter ``t``; fitting it through the piece's two ends and its
+midpoint and taking its vertex gives the true highest and lowest terrain relative to the leg
+within the patch, so no ridge between samples is missed (:meth:`Terrain.profile`, compiled:
+the stitcher tests thousands of candidate legs).
 
 **Simplification** (greedy farthest reach, Imai-Iri style on a polyline with an envelope
 predicate): from the current waypoint, candidate end points ``a + 1, a + 2, a + 4, ...`` of
@@ -200,38 +201,16 @@ class FlightEnvelope:
             raise_agl_m = 0.5 * (self.safety_height_m + self.max_agl_m)
         self.raise_agl_m = min(float(raise_agl_m), self.max_agl_m)
         self.no_fly_xy = [PolygonXY.of(p) for p in no_fly_xy]
-        # Cutting lines: half-cell lines of the height grid, cell edges of the blocked grid.
-        t = self.terrain
-        self._lines = [(float(t.transform.c), float(t.transform.f), t.cell_m / 2)]
-        if space.terrain is not t:
-            g = space.terrain
-            self._lines.append((float(g.transform.c), float(g.transform.f), g.cell_m))
 
     # -- the exact test ------------------------------------------------------------------
-
-    def _cuts(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """Sorted leg parameters (n, m) where legs a->b cross a cutting line (padded with 1)."""
-        d = b - a
-        ts = [np.zeros((len(a), 1)), np.ones((len(a), 1))]
-        for x0, y0, step in self._lines:
-            for axis, origin, sign in ((0, x0, 1.0), (1, y0, -1.0)):
-                ka = sign * (a[:, axis] - origin) / step
-                kb = sign * (b[:, axis] - origin) / step
-                lo = np.ceil(np.minimum(ka, kb))
-                count = (np.floor(np.maximum(ka, kb)) - lo + 1).astype(np.int64).clip(0)
-                width = int(count.max(initial=0))
-                if width == 0:
-                    continue
-                k = lo[:, None] + np.arange(width)[None, :]
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    t = (origin + sign * k * step - a[:, axis:axis + 1]) / d[:, axis:axis + 1]
-                valid = (np.arange(width)[None, :] < count[:, None]) & np.isfinite(t)
-                ts.append(np.where(valid, t, 1.0).clip(0.0, 1.0))
-        return np.sort(np.concatenate(ts, axis=1), axis=1)
 
     def profile(self, a_xy: np.ndarray, za: np.ndarray, b_xy: np.ndarray,
                 zb: np.ndarray) -> _Profile:
         """Exact clearance extremes and obstacle hits of straight legs (vectorised).
+
+        The terrain's compiled :meth:`Terrain.profile` (pieces between its quadratic lines
+        and the planning grid's cell edges) gives the extremes and the blocked, off-grid and
+        nodata hits; the no-fly polygons are tested exactly here.
 
         Parameters
         ----------
@@ -242,39 +221,8 @@ class FlightEnvelope:
         """
         a = np.atleast_2d(np.asarray(a_xy, dtype=np.float64))
         b = np.atleast_2d(np.asarray(b_xy, dtype=np.float64))
-        za = np.broadcast_to(np.asarray(za, dtype=np.float64), (len(a),))
-        zb = np.broadcast_to(np.asarray(zb, dtype=np.float64), (len(a),))
-        t = self._cuts(a, b)                                  # (n, m+1) piece boundaries
-        tm = 0.5 * (t[:, :-1] + t[:, 1:])                     # (n, m) piece midpoints
-        d = b - a
-        dz = (zb - za)[:, None]
-
-        def g(tt: np.ndarray) -> np.ndarray:                  # terrain minus leg altitude
-            x = a[:, 0:1] + tt * d[:, 0:1]
-            y = a[:, 1:2] + tt * d[:, 1:2]
-            return self.terrain.height(x, y) - (za[:, None] + tt * dz)
-
-        both = g(np.concatenate([t, tm], axis=1))
-        gb, gm = both[:, :t.shape[1]], both[:, t.shape[1]:]
-        g0, g1 = gb[:, :-1], gb[:, 1:]
-        # Quadratic in the piece's own parameter s in [0, 1]: g0 + B s + A s^2.
-        A = 2.0 * g0 - 4.0 * gm + 2.0 * g1
-        B = -3.0 * g0 + 4.0 * gm - g1
-        with np.errstate(divide="ignore", invalid="ignore"):
-            s = np.where(np.abs(A) > 1e-12, -B / (2.0 * A), -1.0)
-        inner = (s > 0.0) & (s < 1.0)
-        gv = np.where(inner, g0 + B * s + A * s * s, np.nan)
-        tv = t[:, :-1] + np.clip(s, 0.0, 1.0) * (t[:, 1:] - t[:, :-1])
-        hi = np.where(inner & (A < 0), gv, -np.inf)           # crest inside a piece
-        lo = np.where(inner & (A > 0), gv, np.inf)            # trough inside a piece
-        cand_hi = np.concatenate([gb, hi], axis=1)
-        cand_t = np.concatenate([t, tv], axis=1)
-        arg = np.argmax(np.nan_to_num(cand_hi, nan=-np.inf), axis=1)
-        rows = np.arange(len(a))
-        worst = cand_hi[rows, arg]
-        lowest = np.minimum(np.nanmin(gb, axis=1, initial=np.inf), np.min(lo, axis=1))
-        nodata = np.isnan(gb).any(axis=1) | np.isnan(gm).any(axis=1)
-        forbidden = nodata | self._blocked(a, d, tm, t)
+        clearance, clearance_t, agl, forbidden = self.terrain.profile(
+            a, za, b, zb, blocked=(self.space.blocked, self.space.terrain.transform))
         box_lo, box_hi = np.minimum(a, b), np.maximum(a, b)
         for poly in self.no_fly_xy:
             pmin, pmax = poly.bounds
@@ -284,27 +232,8 @@ class FlightEnvelope:
                                   & ~forbidden)
             if near.size:
                 forbidden[near] |= segments_cross_polygon(a[near], b[near], poly)
-        return _Profile(clearance_m=-worst, clearance_t=cand_t[rows, arg], agl_m=-lowest,
+        return _Profile(clearance_m=clearance, clearance_t=clearance_t, agl_m=agl,
                         forbidden=forbidden)
-
-    def _blocked(self, a: np.ndarray, d: np.ndarray, tm: np.ndarray, t: np.ndarray) -> np.ndarray:
-        """Whether any piece lies in (or runs along the edge of) a blocked or off-grid cell."""
-        grid = self.space.terrain
-        rows, cols = self.space.shape
-        real = (t[:, 1:] - t[:, :-1]) > 0
-        fc = (a[:, 0:1] + tm * d[:, 0:1] - grid.transform.c) / grid.cell_m
-        fr = (grid.transform.f - (a[:, 1:2] + tm * d[:, 1:2])) / grid.cell_m
-        # A piece running exactly along a cell edge belongs to both sides: probe both.
-        eps = 1e-6
-        hit = np.zeros(len(a), dtype=bool)
-        for r in (np.floor(fr - eps), np.floor(fr + eps)):
-            for c in (np.floor(fc - eps), np.floor(fc + eps)):
-                inside = (r >= 0) & (r < rows) & (c >= 0) & (c < cols)
-                bad = ~inside
-                bad[inside] = self.space.blocked[r[inside].astype(np.int64),
-                                                 c[inside].astype(np.int64)]
-                hit |= (bad & real).any(axis=1)
-        return hit
 
     # -- feasibility with the end altitude free to rise ------------------------------------
 

@@ -372,9 +372,10 @@ def test_demo_points_are_flyable_and_mutually_reachable(demo, terrain, demo_spac
     labels, _ = scipy.ndimage.label(~demo_space.blocked)
     row, col = terrain.rowcol(points[:, 0], points[:, 1])
     assert len(set(labels[row, col])) == 1
-    # The ceiling closes real terrain (the summits), without taking most of the map.
-    h = terrain.elevation_m[demo_space.above_ceiling]
-    assert 0.005 < demo_space.above_ceiling.mean() < 0.05 and h.min() > 900
+    # The ceiling closes real terrain (the summits: cells whose ground rises above 910 m
+    # somewhere), without taking most of the map.
+    h = terrain.peak_m[demo_space.above_ceiling]
+    assert 0.005 < demo_space.above_ceiling.mean() < 0.05 and h.min() > 910
     # Every point's flight altitude (h + H) is under the ceiling.
     z = terrain.height(points[:, 0], points[:, 1]) + demo.safety_height_m
     assert (z < demo.ceiling_amsl_m).all() and demo.safety_height_m <= demo.max_agl_m

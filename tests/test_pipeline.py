@@ -7,6 +7,7 @@ grid, independently of the stitcher and of the pre-flight checker.
 from __future__ import annotations
 
 import contextlib
+import functools
 import io
 import json
 import shutil
@@ -74,18 +75,25 @@ def mission_copy(tmp_path: Path, edit) -> Path:
     return path
 
 
+@functools.lru_cache(maxsize=4)
+def _source_interpolator(path: Path):
+    """scipy's bilinear interpolation of a geographic DEM file's pixel centres, in lat/lon."""
+    import rasterio
+    from scipy.interpolate import RegularGridInterpolator
+
+    with rasterio.open(path) as ds:
+        z = ds.read(1).astype(float)
+        t = ds.transform
+    lat = t.f + (np.arange(z.shape[0]) + 0.5) * t.e
+    lon = t.c + (np.arange(z.shape[1]) + 0.5) * t.a
+    return RegularGridInterpolator((lat[::-1], lon), z[::-1], bounds_error=False)
+
+
 def bilinear(terrain, x, y):
-    """Test-local bilinear height between cell centres of the raw grid (edges clamped)."""
-    t = terrain.transform
-    rows, cols = terrain.shape
-    fc = np.clip((x - t.c) / t.a - 0.5, 0, cols - 1)
-    fr = np.clip((t.f - y) / t.a - 0.5, 0, rows - 1)
-    c0 = np.minimum(fc.astype(int), cols - 2)
-    r0 = np.minimum(fr.astype(int), rows - 2)
-    u, v = fc - c0, fr - r0
-    e = terrain.elevation_m
-    return ((1 - u) * (1 - v) * e[r0, c0] + u * (1 - v) * e[r0, c0 + 1]
-            + (1 - u) * v * e[r0 + 1, c0] + u * v * e[r0 + 1, c0 + 1])
+    """Test-local ground height: the DEM file's own bilinear surface (between its pixel
+    centres, in its lat/lon grid), independent of the planner's resampled grid."""
+    lat, lon = terrain.to_latlon(np.atleast_1d(x), np.atleast_1d(y))
+    return _source_interpolator(terrain.path)(np.column_stack([lat, lon]))
 
 
 def flown_legs(items, terrain):
@@ -107,7 +115,7 @@ def flown_legs(items, terrain):
 
 
 def sample(legs, terrain):
-    """Points every quarter cell along each leg: (x, y, z, ground)."""
+    """Points every quarter cell along each leg: (x, y, z, ground under them)."""
     out = []
     for a, b in zip(legs[:-1], legs[1:]):
         n = max(2, int(np.ceil(np.hypot(*(b[:2] - a[:2])) / (terrain.cell_m / 4))) + 1)

@@ -179,8 +179,9 @@ def test_fingerprint_tracks_what_changes_distances() -> None:
 def test_shipped_dem_ceiling_blocks_the_ridges(repo_root: Path) -> None:
     t = load_terrain(repo_root / "dem" / "jacksboro.tif")
     space = build_space(t, safety_height_m=40, ceiling_amsl_m=1000)
-    expected = t.valid & (t.elevation_m + 40 > 1000)
+    expected = t.valid & (t.peak_m + 40 > 1000)  # the DEM's highest ground in each cell
     assert expected.any() and (space.above_ceiling == expected).all()
+    assert (space.above_ceiling >= (t.valid & (t.elevation_m + 40 > 1000))).all()
     rows, cols = space.shape
     g = space.graph
     assert g.shape == (rows * cols, rows * cols)

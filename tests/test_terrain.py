@@ -279,9 +279,10 @@ def test_coarse_grid_keeps_the_peak_its_centre_heights_miss(spike_dem) -> None:
     assert native.cell_m == 10 and native.peak_m is native.elevation_m
     coarse = load_terrain(path, resolution_m=50)
     assert coarse.shape == (12, 12) and coarse.transform.c == x0 and coarse.transform.f == y0
-    # Every centre samples the plain; h(x, y) stays that surface.
+    # Every centre samples the plain, and so does the grid's bilinear; h(x, y) is the DEM's.
     np.testing.assert_array_equal(coarse.elevation_m, 300.0)
-    assert coarse.height(x0 + 305.0, y0 - 275.0) == 300.0  # right over the spike
+    assert coarse.grid_height(x0 + 305.0, y0 - 275.0) == 300.0  # right over the spike
+    assert coarse.height(x0 + 305.0, y0 - 275.0) == pytest.approx(500.0)
     # The peaks do not miss it: its own cell holds it, the western neighbour the 400 m its
     # flank reaches on their shared edge (a centre-in-footprint maximum would miss that).
     expected = np.full((12, 12), 300.0)
@@ -310,11 +311,18 @@ def test_terrain_and_native_are_those_of_two_loads_from_one_reprojection_each(
     assert (planning is native) == (resolution is None)
 
 
-def test_grid_not_coarser_than_the_dem_has_no_separate_peaks(spike_dem) -> None:
-    path, _, _ = spike_dem
-    for resolution in (10.0, 5.0):
-        t = load_terrain(path, resolution_m=resolution)
-        assert t.peak_m is t.elevation_m
+def test_peaks_are_the_dems_highest_ground_in_each_cell_at_any_resolution(spike_dem) -> None:
+    path, x0, y0 = spike_dem
+    same = load_terrain(path, resolution_m=10.0)  # the DEM's own grid: its cells are the DEM
+    assert same.source is None and same.peak_m is same.elevation_m
+    fine = load_terrain(path, resolution_m=5.0)   # between its centres the DEM rises
+    assert fine.source is not None
+    r, c = fine.rowcol(x0 + 305.0, y0 - 275.0)    # a 5 m cell a quarter of the spike's cell off
+    assert fine.peak_m[r, c] == pytest.approx(500.0)
+    assert fine.elevation_m[r, c] < 500.0
+    plain = np.ones(fine.shape, dtype=bool)
+    plain[40:72, 48:76] = False
+    np.testing.assert_allclose(fine.peak_m[plain], 300.0)
     flat = np.full((2, 2), 7.0)
     t = Terrain.from_array(flat, x0_m=0, y0_m=0, cell_m=1, peak_m=flat.copy())
     assert t.peak_m is t.elevation_m
