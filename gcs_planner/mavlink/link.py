@@ -304,6 +304,13 @@ def wire_xy(item: MissionItem) -> tuple[int, int]:
     return one(item.lat_deg), one(item.lon_deg)
 
 
+def xy_from_wire(command: int, x: int, y: int) -> tuple[float, float]:
+    """``lat_deg``, ``lon_deg`` from MISSION_ITEM_INT's x and y (the inverse of
+    :func:`wire_xy`)."""
+    div = 1.0 if command in RAW_XY_COMMANDS else 1e7  # x / 1e7 rounds as files do
+    return tuple(math.nan if v == INT32_UNSET else v / div for v in (x, y))  # type: ignore
+
+
 def item_to_msg(item: MissionItem, target_system: int, target_component: int,
                 mission_type: int = 0) -> Any:
     """MISSION_ITEM_INT for ``item`` addressed to ``target_system``/``target_component``."""
@@ -317,8 +324,7 @@ def item_to_msg(item: MissionItem, target_system: int, target_component: int,
 def item_from_msg(msg: Any) -> MissionItem:
     """MissionItem from a MISSION_ITEM_INT or a legacy (float degrees) MISSION_ITEM."""
     if msg.get_type() == "MISSION_ITEM_INT":
-        div = 1.0 if msg.command in RAW_XY_COMMANDS else 1e7  # x / 1e7 rounds as files do
-        lat, lon = (math.nan if v == INT32_UNSET else v / div for v in (msg.x, msg.y))
+        lat, lon = xy_from_wire(msg.command, msg.x, msg.y)
     else:
         lat, lon = float(msg.x), float(msg.y)
     return MissionItem(

@@ -13,7 +13,7 @@ from typing import Any
 
 from ..errors import LinkError
 from ..items import MissionItem
-from .link import deg_to_e7
+from .link import wire_xy, xy_from_wire
 
 _QUIET = False  # MAVSDK's log output silenced in this process
 
@@ -128,15 +128,16 @@ def to_mavsdk(it: MissionItem) -> Any:
     """A MAVSDK ``mission_raw.MissionItem`` (MISSION_ITEM_INT fields)."""
     from mavsdk.plugins.mission_raw import MissionItem as RawItem
 
+    x, y = wire_xy(it)
     return RawItem(seq=it.seq, frame=it.frame, command=it.command, current=it.current,
                    autocontinue=it.autocontinue, param1=it.param1, param2=it.param2,
-                   param3=it.param3, param4=it.param4, x=deg_to_e7(it.lat_deg),
-                   y=deg_to_e7(it.lon_deg), z=it.alt_m, mission_type=0)
+                   param3=it.param3, param4=it.param4, x=x, y=y, z=it.alt_m, mission_type=0)
 
 
 def from_mavsdk(m: Any) -> MissionItem:
     """Our :class:`MissionItem` from a MAVSDK ``mission_raw.MissionItem``."""
-    return MissionItem(seq=m.seq, frame=m.frame, command=m.command, lat_deg=m.x / 1e7,
-                       lon_deg=m.y / 1e7, alt_m=float(m.z), param1=float(m.param1),
+    lat, lon = xy_from_wire(m.command, m.x, m.y)
+    return MissionItem(seq=m.seq, frame=m.frame, command=m.command, lat_deg=lat,
+                       lon_deg=lon, alt_m=float(m.z), param1=float(m.param1),
                        param2=float(m.param2), param3=float(m.param3),
                        param4=float(m.param4), current=m.current, autocontinue=m.autocontinue)
