@@ -367,9 +367,12 @@ def item_problem(item: MissionItem) -> tuple[str, str] | None:
         return "frame", f"{item.frame} is not a MAV_FRAME (0..255)"
     if not 0 <= item.command <= 65535:
         return "command", f"{item.command} is not a MAV_CMD (0..65535)"
-    for name in ("lat_deg", "lon_deg", "alt_m", "param1", "param2", "param3", "param4"):
-        if math.isinf(getattr(item, name)):
-            return name, f"{getattr(item, name)} is not a finite number"
+    # One sum on the common path: it is finite unless a value is infinite or NaN.
+    if not math.isfinite(item.lat_deg + item.lon_deg + item.alt_m + item.param1 + item.param2
+                         + item.param3 + item.param4):
+        for name in ("lat_deg", "lon_deg", "alt_m", "param1", "param2", "param3", "param4"):
+            if math.isinf(getattr(item, name)):
+                return name, f"{getattr(item, name)} is not a finite number"
     for name in ("current", "autocontinue"):
         if getattr(item, name) not in (0, 1):
             return name, f"{getattr(item, name)} must be 0 or 1"

@@ -313,8 +313,12 @@ def _read_item(r: _Reader, obj: Any, where: str, seq: int, warnings: list[str]
     frame = r.integer(obj, "frame", where)
     auto = r.get(obj, "autoContinue", where, bool)
     jump_id = r.integer(obj, "doJumpId", where, required=False)
-    values = {field: _number_or_null(r, v, f"{where}.params[{i}] ({_PARAM_NAMES[i]})")
-              for i, (field, v) in enumerate(zip(_PARAM_FIELDS, _params(r, obj, where)))}
+    values = {}
+    for i, (field, v) in enumerate(zip(_PARAM_FIELDS, _params(r, obj, where))):
+        # The common case first: the key named for a message only when one is needed.
+        kind = type(v)
+        values[field] = (float(v) if kind is float or kind is int else
+                         _number_or_null(r, v, f"{where}.params[{i}] ({_PARAM_NAMES[i]})"))
     item = MissionItem(seq=seq, frame=frame, command=command, autocontinue=int(auto), **values)
     problem = item_problem(item)
     if problem is not None:

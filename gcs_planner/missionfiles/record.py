@@ -134,9 +134,10 @@ def after_home(home: MissionItem, items: Sequence[MissionItem],
     default: the file numbers ``items`` from 1 (home at 0), as ``QGC WPL 110`` does.
     A target that maps to nothing is left as it is: the checker reports it.
     """
-    out = [replace(home, seq=0)]
+    out = [home if home.seq == 0 else replace(home, seq=0)]
     for i, it in enumerate(items):
-        it = replace(it, seq=i + 1)
+        if it.seq != i + 1:  # replace() costs: most files are numbered already
+            it = replace(it, seq=i + 1)
         if it.command == Command.DO_JUMP and math.isfinite(it.param1):
             target = int(it.param1)
             index = target - 1 if jump_targets is None else jump_targets.get(target)

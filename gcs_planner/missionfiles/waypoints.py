@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 import os
 import re
+from collections import Counter
 from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
@@ -182,7 +183,7 @@ def _param_value(text: str) -> float:
     compare equal to those written (NaN != NaN, but equality of dataclass fields and of
     containers takes an identical object as equal)."""
     value = float(text)
-    return math.nan if math.isnan(value) else value
+    return math.nan if value != value else value
 
 
 def _item(f: list[str]) -> MissionItem:
@@ -246,12 +247,13 @@ def read_waypoints(path: str | os.PathLike[str]) -> MissionFile:
         fields = line.split("\t")  # exactly as QGroundControl splits
         if len(fields) != len(_COLUMNS) and len(line.split()) == len(_COLUMNS):
             fields = line.split()  # as MAVProxy (pymavlink mavwp) splits
+            line = "\t".join(fields)
             spaced += 1
         if len(fields) != len(_COLUMNS):
             raise MissionFileError(f"{where}: {len(fields)} tab-separated fields, expected "
                                    f"{len(_COLUMNS)} (seq current frame command param1-4 lat "
                                    "lon alt autocontinue); the line is truncated or malformed")
-        if not _LINE_RE.fullmatch("\t".join(fields)):
+        if not _LINE_RE.fullmatch(line):
             fields = [raw.strip() for raw in fields]  # spaces around a field are harmless
             _check_fields(fields, where)
         item = _item(fields)
@@ -290,7 +292,7 @@ def _mission_file(p: Path, version: str, rows: list[tuple[int, MissionItem]],
                         "position, on the ground where the vehicle arms")
     # DO_JUMP targets name sequence numbers as the file writes them.
     by_seq: dict[int, int] = {}
-    repeated = {s for s in seqs if seqs.count(s) > 1}
+    repeated = {s for s, n in Counter(seqs).items() if n > 1}
     for i, s in enumerate(seqs):
         by_seq.setdefault(s, i)
     for lineno, it in rows:
