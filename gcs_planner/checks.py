@@ -927,12 +927,17 @@ def _separation(ctx: _Context, paths: list[FlownPath], vehicles: list[Vehicle],
     """Pairs of vehicles closer than both minima at the same time (common clock)."""
     if len(paths) < 2:
         return
+    from .mission import Mission
+
     mission = ctx.mission
-    if mission is None:
-        ctx.add("separation", "warn", None, "not checked: separation minima come from the "
-                "mission file (--mission)")
-        return
-    sep, vert = float(mission.min_separation_m), float(mission.min_vertical_m)
+    source = ""
+    if mission is None:  # the mission schema's defaults
+        fields = Mission.__dataclass_fields__
+        sep = float(fields["min_separation_m"].default)
+        vert = float(fields["min_vertical_m"].default)
+        source = " (the default minima without a mission file)"
+    else:
+        sep, vert = float(mission.min_separation_m), float(mission.min_vertical_m)
     conflicts = find_conflicts(paths, [float(v.start_delay_s) for v in vehicles],
                                min_separation_m=sep, min_vertical_m=vert, time_step_s=step_s)
     for c in conflicts:
@@ -946,4 +951,4 @@ def _separation(ctx: _Context, paths: list[FlownPath], vehicles: list[Vehicle],
     if not conflicts:
         ctx.add("separation", "pass", None,
                 f"{len(paths)} vehicles never closer than {sep:.0f} m horizontally while "
-                f"within {vert:.0f} m vertically", limit=sep)
+                f"within {vert:.0f} m vertically{source}", limit=sep)

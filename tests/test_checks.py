@@ -660,3 +660,12 @@ def test_px4_nan_yaw_is_a_valid_default_for_every_check():
     report = run_checks([VehicleMission("uav1", items)], t, mission_of())
     assert report.passed, report.to_text()
     assert [f.status for f in report.findings if f.check == "sanity"] == ["pass"]
+
+
+def test_separation_between_files_without_mission_or_dem_uses_the_default_minima():
+    t = terrain_of(flat())
+    a = mission_items(t, (100, 1000), [(1900, 1000, 40)])
+    b = mission_items(t, (1900, 1010), [(100, 1010, 40)])
+    report = run_checks([VehicleMission("a", a), VehicleMission("b", b)], None, None)
+    fails = report.failed("separation")
+    assert fails and all(f.limit == 30.0 and {f.vehicle, f.other} == {"a", "b"} for f in fails)
