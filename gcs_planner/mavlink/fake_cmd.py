@@ -22,6 +22,7 @@ import time
 from pathlib import Path
 
 from ..errors import GcsPlannerError
+from ..items import Firmware
 
 HELP = ("run a fake MAVLink autopilot that stores uploaded missions and flies them "
         "(ArduPilot or PX4 style)")
@@ -47,7 +48,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "udpout:HOST:PORT to send to a ground station first)")
     parser.add_argument("--sysid", type=int, default=1, help="system id (default 1)")
     parser.add_argument("--compid", type=int, default=1, help="component id (default 1)")
-    parser.add_argument("--firmware", choices=("ardupilot", "px4"), default="ardupilot",
+    parser.add_argument("--firmware", choices=Firmware.names(), default="ardupilot",
                         help="whose mission behaviour to copy (default ardupilot)")
     parser.add_argument("--type", dest="mav_type", type=int, default=2, metavar="MAV_TYPE",
                         help="MAV_TYPE in the heartbeat (2 quadrotor, 1 fixed wing; default 2)")
