@@ -15,8 +15,17 @@ Run from the project root::
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import platform
+import shutil
+import subprocess
 import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import rasterio
@@ -117,16 +126,224 @@ tasks: {{csv: {csv.name}}}
     return paths
 
 
+SECTION = "## Real-size terrain (issue 18)"
+# (mission, oracle option, label) of the plans run, in order; the exact rows are the reference.
+RUNS = (
+    ("k8-n200", "exact", "exact (every pair)"),
+    ("k8-n200", "auto", "auto (coarse)"),
+    ("k20-n2000", "auto", "auto (coarse)"),
+    ("k4-n40-corner", "auto", "auto (exact, window)"),
+)
+
+
+@dataclass
+class Run:
+    """One ``gcs-planner plan`` in its own process."""
+
+    mission: str
+    label: str
+    code: str
+    wall_s: float
+    peak_gb: float
+    J: float | None
+    timings: dict[str, float]
+    max_agl_m: float
+    min_clearance_m: float
+    grid: str
+
+
+def plan(mission: Path, out: Path, oracle: str, pythonpath: Path, cache: Path,
+         extra: Sequence[str] = ()) -> tuple[float, float, dict[str, Any] | None, str]:
+    """Run ``gcs-planner plan`` in a child process: (wall s, peak RSS GB, plan.json, log)."""
+    env = dict(os.environ, PYTHONPATH=str(pythonpath), GCS_PLANNER_CACHE=str(cache),
+               GCS_PLANNER_PROGRESS="0")
+    shutil.rmtree(cache, ignore_errors=True)
+    argv = ["gcs-planner", "plan", str(mission), "--out", str(out), "--force",
+            *(["--oracle", oracle] if oracle != "auto" else []), *extra]
+    # The child reports its own peak RSS as it exits (whatever the exit code).
+    runner = ("import resource, runpy, sys\n"
+              f"sys.argv = {argv!r}\n"
+              "try:\n    runpy.run_module('gcs_planner', run_name='__main__')\n"
+              "finally:\n    print('PEAK_RSS_KB', resource.getrusage(resource.RUSAGE_SELF)"
+              ".ru_maxrss, file=sys.stderr)\n")
+    t0 = time.perf_counter()
+    child = subprocess.run([sys.executable, "-c", runner], env=env, capture_output=True,
+                           text=True, check=False)
+    wall = time.perf_counter() - t0
+    log = child.stdout + child.stderr
+    peak = max((int(line.split()[1]) for line in log.splitlines()
+                if line.startswith("PEAK_RSS_KB")), default=0) / 1e6
+    doc = json.loads((out / "plan.json").read_text()) if (out / "plan.json").is_file() else None
+    return wall, peak, doc, log
+
+
+def source_extremes(out: Path, doc: dict[str, Any], tile: Path) -> tuple[float, float]:
+    """Max AGL and min clearance of every written leg over the source tile's own bilinear
+    ground (scipy, sampled every metre): the issue's independent sampler."""
+    from scipy.interpolate import RegularGridInterpolator
+
+    from gcs_planner.missionfiles import read_waypoints
+    from gcs_planner.terrain import WGS84, _transform, utm_crs
+
+    with rasterio.open(tile) as ds:
+        z = ds.read(1, masked=True).astype(float).filled(np.nan)
+        t = ds.transform
+    lat = t.f + (np.arange(z.shape[0]) + 0.5) * t.e
+    lon = t.c + (np.arange(z.shape[1]) + 0.5) * t.a
+    ground = RegularGridInterpolator((lat[::-1], lon), z[::-1], bounds_error=False)
+    utm = utm_crs(TILE_LAT + 0.5, TILE_LON + 0.5)
+    hi, lo = -np.inf, np.inf
+    for v in doc["vehicles"]:
+        items = read_waypoints(out / v["waypoints"]).items
+        home = items[0].alt_m
+        wps = [(it.lat_deg, it.lon_deg, it.alt_m + home) for it in items[1:]
+               if it.command == 16]
+        for (la0, lo0, z0), (la1, lo1, z1) in zip(wps[:-1], wps[1:]):
+            (x0, x1), (y0, y1) = _transform(WGS84, utm, np.array([lo0, lo1]),
+                                            np.array([la0, la1]))
+            s = np.linspace(0.0, 1.0, max(int(np.hypot(x1 - x0, y1 - y0)), 2) + 1)
+            lon_s, lat_s = _transform(utm, WGS84, x0 + s * (x1 - x0), y0 + s * (y1 - y0))
+            agl = z0 + s * (z1 - z0) - ground(np.column_stack([lat_s, lon_s]))
+            hi, lo = max(hi, float(np.nanmax(agl))), min(lo, float(np.nanmin(agl)))
+    return hi, lo
+
+
+def dask_scaling(mission_path: Path, workers: Sequence[int]) -> list[tuple[str, float]]:
+    """Seconds of the coarse oracle's searches of a mission: local threads, then a
+    LocalCluster (127.0.0.1, one thread per worker process) of each size; D compared."""
+    import distributed
+
+    from gcs_planner.area import AreaOfInterest
+    from gcs_planner.mission import load_mission, locate_points, no_fly_xy
+    from gcs_planner.oracle import compute_oracle
+    from gcs_planner.space import build_space
+    from gcs_planner.terrain import open_dem
+
+    mission = load_mission(mission_path)
+    terrain, _ = AreaOfInterest(open_dem(mission.dem_files), mission).read(None)
+    space = build_space(terrain, safety_height_m=mission.safety_height_m,
+                        no_fly=no_fly_xy(mission, terrain), ceiling_amsl_m=mission.ceiling_amsl_m)
+    pts, names = locate_points(mission, terrain, space)
+    compute_oracle(space, pts[:3], names[:3], cache=False, method="coarse", progress=False)
+    t0 = time.perf_counter()
+    local = compute_oracle(space, pts, names, cache=False, method="coarse", progress=False)
+    out = [(f"local threads ({os.cpu_count()})", time.perf_counter() - t0)]
+    for n in workers:
+        with distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                      host="127.0.0.1", dashboard_address=None) as cluster, \
+                distributed.Client(cluster) as client:
+            client.run(compute_oracle, space, pts[:3], names[:3], cache=False,
+                       method="coarse", progress=False)  # workers load the kernels first
+            t0 = time.perf_counter()
+            remote = compute_oracle(space, pts, names, cache=False, method="coarse",
+                                    progress=False, scheduler=client)
+            out.append((f"Dask, {n} worker{'s' if n > 1 else ''}", time.perf_counter() - t0))
+        assert np.array_equal(remote.dist, local.dist), "D differs on the cluster"
+    return out
+
+
+def table(runs: Sequence[Run], scaling: Sequence[tuple[str, float]], header: str) -> str:
+    lines = [header, "",
+             "| mission | oracle | code | window (cells) | plan wall [s] | peak RSS [GB] "
+             "| load / oracle / solve / stitch / checks [s] | J [m] | J vs exact "
+             "| max AGL / min clearance over the source [m] |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    ref = {r.mission: r.J for r in runs if r.label.startswith("exact") and r.code == "this"}
+    for r in runs:
+        t = r.timings
+        stages = " / ".join(f"{t.get(k, float('nan')):.1f}"
+                            for k in ("load", "oracle", "solve", "stitch", "checks"))
+        vs = (f"{r.J / ref[r.mission] - 1:+.3%}" if r.J and ref.get(r.mission) else "-")
+        lines.append(f"| {r.mission} | {r.label} | {r.code} | {r.grid} | {r.wall_s:.1f} | "
+                     f"{r.peak_gb:.2f} | {stages} | {r.J:.0f} | {vs} | "
+                     f"{r.max_agl_m:.2f} / {r.min_clearance_m:.2f} |")
+    if scaling:
+        lines += ["", "Coarse-oracle searches of k20-n2000 (2,019 searches; D identical, "
+                  "bit for bit, on the cluster):", "",
+                  "| where | seconds |", "|---|---|"]
+        lines += [f"| {name} | {sec:.1f} |" for name, sec in scaling]
+    return "\n".join(lines)
+
+
+def write_section(text: str) -> None:
+    """Replace (or append) the section of this benchmark in docs/benchmarks.md."""
+    from gcs_planner.atomic import write_text_atomic
+
+    doc = ROOT / "docs" / "benchmarks.md"
+    content = doc.read_text()
+    if SECTION not in content:
+        content = content.rstrip() + "\n\n" + SECTION + "\n"
+    start = content.index(SECTION) + len(SECTION)
+    end = content.find("\n## ", start)
+    end = len(content) if end < 0 else end
+    write_text_atomic(doc, content[:start] + "\n\n" + text.strip() + "\n" + content[end:])
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--dir", type=Path, default=Path("/tmp/gcs-bench-tile"),
                         help="scratch directory for the tile and missions")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--build-only", action="store_true")
+    parser.add_argument("--baseline", type=Path, default=None, metavar="DIR",
+                        help="a checkout of the code before issue 18 (git archive REV): its "
+                             "exact oracle and whole-tile read run too, as the issue measured")
+    parser.add_argument("--only", nargs="*", default=None, help="missions to run (default all)")
+    parser.add_argument("--no-dask", action="store_true", help="skip the Dask scaling runs")
+    parser.add_argument("--write", action="store_true", help="update docs/benchmarks.md")
     args = parser.parse_args(argv)
     tile = build_tile(args.dir / "N36W085.tif", args.seed)
     missions = build_missions(tile, args.dir, args.seed)
-    print(tile, *missions.values())
+    print(tile, *missions.values(), file=sys.stderr)
+    if args.build_only:
+        return 0
+    load0 = os.getloadavg()[0]
+    runs: list[Run] = []
+    todo = [(m, o, lab, "this", ROOT) for m, o, lab in RUNS]
+    if args.baseline is not None:
+        todo += [("k8-n200", "exact", "exact (every pair)", "before", args.baseline),
+                 ("k4-n40-corner", "exact", "exact (whole tile)", "before", args.baseline)]
+    # Warm the numba caches of both code trees (compiling is once per install, not per plan).
+    for code_dir in {c for *_, c in todo}:
+        plan(missions["k4-n40-corner"], args.dir / "warm", "auto", code_dir, args.dir / "cache")
+    for name, oracle, label, code, code_dir in todo:
+        if args.only and name not in args.only:
+            continue
+        out = args.dir / f"out-{name}-{oracle}-{code}"
+        wall, peak, doc, log = plan(missions[name], out, oracle, code_dir, args.dir / "cache")
+        if doc is None:
+            raise SystemExit(f"plan {name} --oracle {oracle} ({code}) failed:\n{log[-2000:]}")
+        hi, lo = source_extremes(out, doc, tile)
+        grid = next((line.split(" on Terrain(")[1].split(" cells")[0].split(", ")[-1]
+                     for line in log.splitlines() if " on Terrain(" in line), "?")
+        runs.append(Run(name, label, code, wall, peak, doc.get("J"), doc.get("timings_s", {}),
+                        hi, lo, grid))
+        print(runs[-1], file=sys.stderr)
+    scaling = [] if args.no_dask else dask_scaling(missions["k20-n2000"], (1, 2))
+    cmd = "python benchmarks/bench_tile.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    header = "\n".join([
+        f"`{cmd.strip()}` on {platform.machine()} with {os.cpu_count()} cores "
+        f"({time.strftime('%Y-%m-%d')}; load average {load0:.1f} at the start, "
+        f"{os.getloadavg()[0]:.1f} at the end: other sessions were working).",
+        "",
+        f"The test tile `N36W085.tif` ({SIZE} x {SIZE} cells of one arc-second, int16, three "
+        "nodata voids) is the shipped `dem/jacksboro.tif` mirrored over one degree, upsampled "
+        "by cubic splines and roughened by fractal noise (seed "
+        f"{args.seed}); it is built in the scratch directory, not committed.  Missions: "
+        "points uniform in latitude/longitude, H_safety 60 m, max AGL 120 m, ceiling "
+        "1120 m AMSL, vehicles at 20 m/s, plan's default planner; the 10 km corner mission "
+        "(k4-n40-corner) in the tile's south-west corner.  Each plan is one `gcs-planner "
+        "plan` process (wall time and peak RSS of that process, numba caches warm, oracle "
+        "cache empty).  J of a coarse-oracle plan is that of the exact fine-grid paths it "
+        "flies; 'J vs exact' compares it with the plan of the exact oracle in this run.  The "
+        "last column re-measures every written leg over the source tile's own bilinear "
+        "ground with scipy, every metre (limits 120 m / 59 m).  'before' rows: the code "
+        "before issue 18, in the same run.",
+    ])
+    text = table(runs, scaling, header)
+    print(text)
+    if args.write:
+        write_section(text)
     return 0
 
 

@@ -165,8 +165,9 @@ def resolve_methods(requested: Sequence[str] | None) -> list[str]:
     return list(dict.fromkeys(requested))
 
 
-def load_dataset(path: Path) -> Dataset:
-    """Load a mission and compute (or load from cache) its distance oracle.
+def load_dataset(path: Path, scheduler: str | None = None) -> Dataset:
+    """Load a mission and compute (or load from cache) its distance oracle (its searches on
+    the Dask cluster of ``scheduler`` when given).
 
     Raises
     ------
@@ -183,7 +184,7 @@ def load_dataset(path: Path) -> Dataset:
     space = build_space(terrain, safety_height_m=mission.safety_height_m,
                         no_fly=no_fly_xy(mission, terrain), ceiling_amsl_m=mission.ceiling_amsl_m)
     points_xy, names = locate_points(mission, terrain, space)
-    oracle = compute_oracle(space, points_xy, names, cache=True)
+    oracle = compute_oracle(space, points_xy, names, cache=True, scheduler=scheduler)
     return Dataset(path.stem, path, oracle.dist, len(mission.vehicles), mission.alpha,
                    mission.return_home, (mission, oracle))
 
@@ -266,14 +267,11 @@ def execute(datasets: Sequence[Dataset], jobs: Sequence[Job], *, workers: int = 
 
 def _execute_dask(address: str, by_name: dict[str, Dataset], jobs: Sequence[Job],
                   methods: Sequence[str], bar: Any) -> list[dict[str, Any]]:
-    try:
-        from distributed import Client, as_completed
-    except ImportError:
-        raise GcsPlannerError("--scheduler needs Dask: pip install 'gcs-planner[dask]'") from None
-    try:
-        client = Client(address, timeout="10s")
-    except (OSError, TimeoutError) as exc:
-        raise GcsPlannerError(f"--scheduler {address}: cannot connect ({exc}); is the scheduler running?") from None
+    from .cluster import connect
+
+    client = connect(address)
+    from distributed import as_completed
+
     with client:
         client.run(warm_up, methods)
         # each matrix travels to the cluster once, not once per job
@@ -388,7 +386,7 @@ def run(args: argparse.Namespace) -> int:
     threads = args.threads or max(1, usable_cores() // args.workers)
     paths = resolve_datasets(args.datasets)
     methods = resolve_methods(args.methods)
-    datasets = [load_dataset(p) for p in paths]
+    datasets = [load_dataset(p, args.scheduler) for p in paths]
     names = [ds.name for ds in datasets]
     routes_dataset = args.routes_dataset or names[0]
     if routes_dataset not in names:

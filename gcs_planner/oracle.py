@@ -32,6 +32,7 @@ from collections.abc import Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -395,7 +396,8 @@ def _workers() -> int:
 def compute_oracle(space: ConfigSpace, points_xy: np.ndarray, names: Sequence[str], *,
                    cache: bool = True, progress: bool | None = None,
                    workers: int | None = None, method: str = "auto",
-                   factor: int | None = None) -> DistanceOracle | CoarseOracle:
+                   factor: int | None = None, scheduler: Any = None,
+                   ) -> DistanceOracle | CoarseOracle:
     """Shortest paths between every pair of points (vehicle starts, then tasks).
 
     Parameters
@@ -421,6 +423,10 @@ def compute_oracle(space: ConfigSpace, points_xy: np.ndarray, names: Sequence[st
         (:func:`pick_method`), else coarse.
     factor : int, optional
         Cells per block side of the coarse grid (default :func:`pick_method`'s).
+    scheduler : str or distributed.Client, optional
+        Run the searches on this Dask cluster (the space sent once per worker); D is bit for
+        bit that of a local run.  The A* legs of a coarse oracle stay local (a few hundred
+        small searches: the whole fine grid would cost more to send than to search).
 
     Returns
     -------
@@ -453,7 +459,7 @@ def compute_oracle(space: ConfigSpace, points_xy: np.ndarray, names: Sequence[st
         chosen, auto_factor = pick_method(space, m)
         if method == "coarse" or chosen == "coarse" or factor is not None:
             return _coarse_oracle(space, points_xy, names, cells, points_z, legs,
-                                  factor or auto_factor, cache, progress, workers)
+                                  factor or auto_factor, cache, progress, workers, scheduler)
 
     cache_path = cache_dir() / f"oracle-{_cache_key(space, points_xy)}.npz" if cache else None
     if cache_path is not None:
@@ -471,7 +477,8 @@ def compute_oracle(space: ConfigSpace, points_xy: np.ndarray, names: Sequence[st
     lengths: list[np.ndarray] = [np.empty(0, dtype=np.int64)] * m
     # Submitted longest first, which also balances the threads.
     jobs = [(int(ranked_cells[q]), ranked_cells[q + 1:]) for q in range(m - 1)]
-    for q, (d, nodes, offsets) in _searches(space, jobs, progress, workers):
+    for q, (d, nodes, offsets) in _searches(space, jobs, progress, workers,
+                                            scheduler=scheduler):
         grid_dist[q, q + 1:] = d
         pieces[q] = nodes
         lengths[q] = np.diff(offsets)
@@ -494,12 +501,15 @@ def compute_oracle(space: ConfigSpace, points_xy: np.ndarray, names: Sequence[st
 
 def _searches(space: ConfigSpace, jobs: Sequence[tuple[int, np.ndarray]],
               progress: bool | None, workers: int | None, *, keep_paths: bool = True,
-              label: str = "oracle",
+              label: str = "oracle", scheduler: Any = None,
               ) -> Iterator[tuple[int, tuple[np.ndarray, np.ndarray, np.ndarray]]]:
-    """Run one :func:`_search` per ``(source cell, target cells)`` job on a thread pool.
+    """Run one :func:`_search` per ``(source cell, target cells)`` job on a thread pool, or
+    on the Dask cluster of ``scheduler`` (an address or a ``distributed.Client``).
 
     Yields ``(job index, (dist, nodes, offsets))`` as the searches finish, with a progress
-    bar of the jobs done.
+    bar of the jobs done.  On a cluster the space's arrays go to every worker once
+    (broadcast), the jobs carry only their cells; the kernel is the same, so the results
+    are bit for bit those of a local run.
     """
     move_mask = space.move_mask.ravel()
     step, horizontal_sq = space.move_steps
@@ -511,14 +521,48 @@ def _searches(space: ConfigSpace, jobs: Sequence[tuple[int, np.ndarray]],
     rise = float(free_alt.max() - free_alt.min()) if free_alt.size else 0.0
     n_buckets = 1 << (int(np.sqrt(horizontal_sq.max() + rise * rise) / width) + 2).bit_length()
     max_entries = int(np.bitwise_count(move_mask).sum()) + 1
-    with Progress(len(jobs), label, enabled=progress, log_every=0.1) as bar, \
-            ThreadPoolExecutor(max_workers=workers or _workers()) as pool:
-        futures = {pool.submit(_search, move_mask, step, horizontal_sq, altitude, width,
-                               n_buckets, max_entries, source, targets, keep_paths): q
+    kernel_args = (move_mask, step, horizontal_sq, altitude, width, n_buckets, max_entries)
+    with Progress(len(jobs), label, enabled=progress, log_every=0.1) as bar:
+        if scheduler is not None:
+            yield from _dask_searches(space, kernel_args, jobs, keep_paths, scheduler, bar)
+            return
+        with ThreadPoolExecutor(max_workers=workers or _workers()) as pool:
+            futures = {pool.submit(_search, *kernel_args, source, targets, keep_paths): q
+                       for q, (source, targets) in enumerate(jobs)}
+            for fut in as_completed(futures):
+                yield futures[fut], fut.result()
+                bar.update(1)
+
+
+def _search_job(kernel_args: tuple, source: int, targets: np.ndarray,
+                keep_paths: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One :func:`_search` on a Dask worker (``kernel_args``: the broadcast space)."""
+    return _search(*kernel_args, source, targets, keep_paths)
+
+
+def _dask_searches(space: ConfigSpace, kernel_args: tuple,
+                   jobs: Sequence[tuple[int, np.ndarray]], keep_paths: bool, scheduler: Any,
+                   bar: Progress) -> Iterator[tuple[int, tuple[np.ndarray, np.ndarray, np.ndarray]]]:
+    """The jobs of :func:`_searches` on a Dask cluster."""
+    from distributed import Client
+    from distributed import as_completed as completed
+
+    from .cluster import connect
+
+    client = connect(scheduler)
+    try:
+        # One key per space: a worker that already holds it (an earlier plan of the same
+        # area) is not sent it again.
+        key = f"gcs-planner-space-{space.fingerprint}"
+        arrays = client.scatter({key: kernel_args}, broadcast=True, hash=False)[key]
+        futures = {client.submit(_search_job, arrays, source, targets, keep_paths, pure=False): q
                    for q, (source, targets) in enumerate(jobs)}
-        for fut in as_completed(futures):
+        for fut in completed(futures):
             yield futures[fut], fut.result()
             bar.update(1)
+    finally:
+        if not isinstance(scheduler, Client):
+            client.close()
 
 
 def extend_oracle(base: DistanceOracle | CoarseOracle, points_xy: np.ndarray,
@@ -996,7 +1040,8 @@ def pick_method(space: ConfigSpace, n_points: int) -> tuple[str, int]:
 
 def _coarse_oracle(space: ConfigSpace, points_xy: np.ndarray, names: list[str],
                    cells: np.ndarray, points_z: np.ndarray, legs: np.ndarray, factor: int,
-                   cache: bool, progress: bool | None, workers: int | None) -> CoarseOracle:
+                   cache: bool, progress: bool | None, workers: int | None,
+                   scheduler: Any = None) -> CoarseOracle:
     """Build a :class:`CoarseOracle` (searches on the coarse grid; no exact pair yet)."""
     labels = _components(space)
     if len(np.unique(labels[cells])) > 1:
@@ -1017,7 +1062,7 @@ def _coarse_oracle(space: ConfigSpace, points_xy: np.ndarray, names: list[str],
     grid = np.zeros((m, m))
     jobs = [(int(ranked[q]), ranked[q + 1:]) for q in range(m - 1)]
     for q, (d, _, _) in _searches(coarse, jobs, progress, workers, keep_paths=False,
-                                  label="oracle coarse"):
+                                  label="oracle coarse", scheduler=scheduler):
         grid[order[q], order[q + 1:]] = d
     grid += grid.T  # each pair was searched once, from its lower-ranked point
     return _coarse_from_grid(space, points_xy, names, cells, points_z, legs, coarse, factor,

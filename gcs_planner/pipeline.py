@@ -122,7 +122,8 @@ def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | N
                  seed: int = 0, time_limit: float | None = None, frame: str = "relative",
                  end: str = "rtl", return_home: bool = False,
                  deconflict_mode: str | None = None, oracle_method: str = "auto",
-                 threads: int | None = None, progress: bool | None = None) -> PlanResult:
+                 threads: int | None = None, progress: bool | None = None,
+                 scheduler: str | None = None) -> PlanResult:
     """Run the planning chain on a mission file (nothing is written).
 
     Parameters
@@ -143,6 +144,8 @@ def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | N
     oracle_method : {"auto", "exact", "coarse"}
         As :func:`gcs_planner.oracle.compute_oracle`; with estimated distances the legs
         flown get exact paths and J is recomputed on them.
+    scheduler : str, optional
+        A Dask scheduler address: the oracle's searches run on that cluster (the same D).
 
     Returns
     -------
@@ -221,7 +224,7 @@ def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | N
             f"{terrain}")
         try:
             oracle = compute_oracle(space, points_xy, labels, method=oracle_method,
-                                    workers=threads)
+                                    workers=threads, scheduler=scheduler)
         except UnreachableError:
             if not area.widen(terrain):
                 raise

@@ -59,6 +59,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="distance oracle: exact shortest paths between every pair, or "
                              "estimates from a coarse grid with exact paths for the legs "
                              "flown (default auto: exact while it is cheap)")
+    parser.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                        help="run the distance oracle's searches on this Dask distributed "
+                             "scheduler (pip install 'gcs-planner[dask]'; the same plan)")
     parser.add_argument("--force", action="store_true",
                         help="write the plan even if a pre-flight check fails (exit 1)")
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -117,7 +120,8 @@ def run(args: argparse.Namespace) -> int:
     result = plan_mission(mission, method=args.method, alpha=args.alpha, seed=args.seed,
                           time_limit=args.time_limit, frame=args.frame, end=args.end,
                           return_home=args.return_home, deconflict_mode=args.deconflict,
-                          oracle_method=args.oracle, threads=args.threads)
+                          oracle_method=args.oracle, threads=args.threads,
+                          scheduler=args.scheduler)
     passed = result.report.passed
     record = result.record(out, forced=args.force and not passed)
     if not passed and not args.force:

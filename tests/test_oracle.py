@@ -501,3 +501,29 @@ def test_extended_coarse_oracle_equals_one_computed_for_all_points() -> None:
     exact = compute_oracle(space, pts, names(14), method="exact", cache=False)
     assert ext.dist[3, 12] == pytest.approx(exact.dist[3, 12], rel=1e-12)
     assert_flyable_path(ext, 12, 3)
+
+
+@pytest.mark.slow
+def test_searches_on_a_dask_cluster_give_the_local_oracle_bit_for_bit() -> None:
+    distributed = pytest.importorskip("distributed")
+    space = big_rugged_space()
+    pts = free_points(space, 12, seed=6)
+    local = compute_oracle(space, pts, names(12), method="exact", cache=False)
+    local_coarse = compute_oracle(space, pts, names(12), method="coarse", factor=4, cache=False)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  host="127.0.0.1", protocol="tcp://", scheduler_port=0,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        remote = compute_oracle(space, pts, names(12), method="exact", cache=False,
+                                scheduler=cluster.scheduler_address)
+        remote_coarse = compute_oracle(space, pts, names(12), method="coarse", factor=4,
+                                       cache=False, scheduler=client)
+        # The (coarse) space went to each worker once, under one key; no job carried it.
+        held = client.run(lambda dask_worker: sorted(
+            k for k in dask_worker.data if str(k).startswith("gcs-planner-space-")))
+        assert len(held) == 2 and all(keys == [f"gcs-planner-space-{remote_coarse.coarse.fingerprint}"]
+                                      for keys in held.values())
+    np.testing.assert_array_equal(remote.dist, local.dist)
+    np.testing.assert_array_equal(remote.pair_nodes, local.pair_nodes)
+    np.testing.assert_array_equal(remote_coarse.coarse_grid, local_coarse.coarse_grid)
+    np.testing.assert_array_equal(remote_coarse.dist, local_coarse.dist)
