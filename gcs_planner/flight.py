@@ -57,7 +57,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -74,6 +74,7 @@ __all__ = [
     "FlownPath",
     "GOTO_COMMANDS",
     "Resume",
+    "Segment",
     "VehicleMission",
     "flight_model_of",
     "fly_mission",
@@ -267,12 +268,32 @@ def flight_model_of(mav_type: int | None) -> str | None:
     return None
 
 
-class _Flight:
-    """The state of one vehicle flying its items: where it is, how high, and the segments.
+class Segment(NamedTuple):
+    """One piece of a flight, from where the vehicle is to where the item sends it.
 
-    Segment table rows: kind, from seq, to seq, x0, y0, x1, y1, a0, a1, terrain_ref, z0, z1,
-    speed, hold, extra (see :func:`_sample`).
+    The flight model appends them in flying order; :func:`_sample` samples them all at once
+    (as one table: a segment is a row, a field a column).
     """
+
+    kind: int               # CRUISE, CLIMB, DESCENT or HOLD
+    from_seq: int           # the item flown from (-1: the resume point)
+    to_seq: int             # the item flown to
+    x0_m: float             # metric ends (the terrain's CRS)
+    y0_m: float
+    x1_m: float
+    y1_m: float
+    a0_m: float             # altitude at both ends in its reference: AMSL, or above the
+    a1_m: float             # ground when terrain_ref (linear in that reference between them)
+    terrain_ref: bool       # a terrain-frame leg: the vehicle follows the DEM
+    z0_m: float             # AMSL at both ends (exact, terrain-frame ends computed there)
+    z1_m: float
+    speed_mps: float        # the speed setting it is flown at
+    hold_s: float           # seconds held where it is (HOLD)
+    extra_m: float          # flown but not drawn: loiter turns after the first
+
+
+class _Flight:
+    """The state of one vehicle flying its items: where it is, how high, and the segments."""
 
     def __init__(self, terrain: Terrain, home_xy: tuple[float, float], home_amsl: float,
                  speed: float, climb_rate: float, model: str) -> None:
@@ -285,7 +306,7 @@ class _Flight:
         self.seq = 0
         self.speed = speed
         self.airborne = False
-        self.segs: list[tuple] = []
+        self.segs: list[Segment] = []
         self.notes: list[str] = []
 
     @property
@@ -310,8 +331,8 @@ class _Flight:
         """A segment from where the vehicle is to (x1, y1, z1 AMSL); ``a`` the altitudes in
         the terrain reference at both ends when ``terrain_ref``."""
         a0, a1 = a if a is not None else (self.z, z1)
-        self.segs.append((kind, self.seq, to_seq, self.x, self.y, x1, y1, a0, a1, terrain_ref,
-                          self.z, z1, self.speed, hold, extra))
+        self.segs.append(Segment(kind, self.seq, to_seq, self.x, self.y, x1, y1, a0, a1,
+                                 terrain_ref, self.z, z1, self.speed, hold, extra))
         if (x1, y1) != (self.x, self.y):
             self.prev_xy = (self.x, self.y)
         self.x, self.y, self.z, self.seq = x1, y1, z1, to_seq
@@ -723,17 +744,19 @@ def _sorted_unique(seg: np.ndarray, frac: np.ndarray) -> tuple[np.ndarray, np.nd
     return seg[keep], frac[keep]
 
 
-def _sample(name: str, segs: list[tuple], terrain: Terrain, step_m: float, climb_mps: float,
+def _sample(name: str, segs: list[Segment], terrain: Terrain, step_m: float, climb_mps: float,
             home_amsl: float, end_airborne: bool, notes: tuple[str, ...],
             home_xy: tuple[float, float], starts_airborne: bool = False) -> FlownPath:
     """Sample the segment table (vectorised over segments) and put it on the clock."""
     flown = bool(segs)
     if not flown:  # nothing flown: the vehicle sits at home
-        segs = [(HOLD, 0, 0, *home_xy, *home_xy, home_amsl, home_amsl, False, home_amsl,
-                 home_amsl, 1.0, 0.0, 0.0)]
-    tab = np.array(segs, dtype=np.float64)
-    kind, src, dst = tab[:, 0].astype(np.int64), tab[:, 1].astype(np.int64), tab[:, 2].astype(np.int64)
-    x0, y0, x1, y1, a0, a1, tref, z0, z1, speed, hold, extra = tab[:, 3:].T
+        segs = [Segment(HOLD, 0, 0, *home_xy, *home_xy, home_amsl, home_amsl, False, home_amsl,
+                        home_amsl, 1.0, 0.0, 0.0)]
+    col = Segment(*np.array(segs, dtype=np.float64).T)   # one array per field
+    kind, src, dst = (c.astype(np.int64) for c in (col.kind, col.from_seq, col.to_seq))
+    x0, y0, x1, y1 = col.x0_m, col.y0_m, col.x1_m, col.y1_m
+    a0, a1, tref, z0, z1 = col.a0_m, col.a1_m, col.terrain_ref, col.z0_m, col.z1_m
+    speed, hold, extra = col.speed_mps, col.hold_s, col.extra_m
     # Every segment with a horizontal extent is sampled densely (a plane's climb-out and
     # approach too); vertical ones and holds keep their two ends.
     seg, frac = _leg_fractions(terrain, kind != HOLD, x0, y0, x1, y1, step_m)
