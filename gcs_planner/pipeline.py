@@ -296,14 +296,14 @@ def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | N
     layers: dict[str, float] = {}
     if deconflict_mode is not None and report.failed("separation"):
         log(f"separation conflicts: deconflicting by {deconflict_mode}")
-        resolved, delays = deconflict(missions, native, mission, deconflict_mode)
-        if deconflict_mode == "layers":
+        resolved = deconflict(missions, native, mission, deconflict_mode)
+        delays, layers = resolved.delays_s, resolved.layers_m
+        if layers:
             # A layer shifts every altitude, which may break max_agl_m where the route was
             # already high over a valley: re-stitch those vehicles on their layer instead.
-            layers = layer_offsets(missions, resolved)
             routes, missions = stitched(layers)
         else:
-            missions = resolved
+            missions = resolved.missions
         report = run_checks(missions, native, mission)
     lap("checks")
     return PlanResult(mission=mission, terrain=native, space=space, oracle=oracle,
@@ -336,29 +336,6 @@ def _cap_over_endurance(report: CheckReport, mission: Mission, lengths: Sequence
                 caps[k] = cap
                 lowered = True
     return lowered
-
-
-def layer_offsets(before: Sequence[VehicleMission],
-                  after: Sequence[VehicleMission]) -> dict[str, float]:
-    """Altitude layer (m) that :func:`gcs_planner.checks.deconflict` gave each vehicle.
-
-    Read from the first go-to item (take-off or waypoint) after home, which ``layers``
-    raises like every flown altitude.
-    """
-    from . import items as mi
-
-    def first_alt(vm: VehicleMission) -> float | None:
-        for it in vm.items[1:]:
-            if it.command in (mi.Command.NAV_TAKEOFF, mi.Command.NAV_WAYPOINT):
-                return float(it.alt_m)
-        return None
-
-    out = {}
-    for old, new in zip(before, after):
-        a, b = first_alt(old), first_alt(new)
-        if a is not None and b is not None and abs(b - a) > 1e-3:
-            out[new.name] = round(b - a, 3)
-    return out
 
 
 def _num(v: float) -> float | None:

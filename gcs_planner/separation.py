@@ -25,7 +25,7 @@ if TYPE_CHECKING:
     from .mission import Mission
     from .terrain import Terrain
 
-__all__ = ["Conflict", "deconflict", "find_conflicts"]
+__all__ = ["Conflict", "Deconfliction", "deconflict", "find_conflicts"]
 
 
 # -- separation on a common clock -------------------------------------------------------------
@@ -190,10 +190,30 @@ def _colour(n: int, edges: set[tuple[int, int]]) -> list[int]:
     return colours
 
 
+@dataclass(frozen=True)
+class Deconfliction:
+    """What :func:`deconflict` decided, as the missions to fly and the reasons for them.
+
+    Attributes
+    ----------
+    missions : list of VehicleMission
+        The missions, with their vehicles resolved: for ``layers`` every flown altitude of a
+        raised vehicle raised by its layer, for ``delay`` ``vehicle.start_delay_s`` set.
+    delays_s : dict of str to float
+        The start delay of every vehicle by name (its own, or the one ``delay`` gave it).
+    layers_m : dict of str to float
+        The altitude layer of each vehicle ``layers`` raised (metres above its planned
+        altitudes); empty for ``delay``, or when nothing conflicted.
+    """
+
+    missions: list[VehicleMission]
+    delays_s: dict[str, float]
+    layers_m: dict[str, float]
+
+
 def deconflict(missions: Sequence[VehicleMission], terrain: Terrain, mission: Mission,
                mode: str = "layers", spacing_m: float | None = None, *,
-               delay_step_s: float = 10.0, time_step_s: float = 0.5,
-               ) -> tuple[list[VehicleMission], dict[str, float]]:
+               delay_step_s: float = 10.0, time_step_s: float = 0.5) -> Deconfliction:
     """Remove separation conflicts by altitude layers or staggered start times, and re-check.
 
     ``layers`` gives vehicles that meet distinct altitude layers, every flown altitude raised
@@ -221,9 +241,8 @@ def deconflict(missions: Sequence[VehicleMission], terrain: Terrain, mission: Mi
 
     Returns
     -------
-    (missions, delays)
-        The missions (with their vehicles resolved; for ``delay`` their
-        ``vehicle.start_delay_s`` set) and the start delay of each vehicle by name.
+    Deconfliction
+        The missions to fly, every vehicle's start delay and the layers given.
 
     Raises
     ------
@@ -238,19 +257,23 @@ def deconflict(missions: Sequence[VehicleMission], terrain: Terrain, mission: Mi
     paths = [fly_mission(vm, terrain, vm.vehicle, model=vm.model or "copter") for vm in vms]
     conflicts = find_conflicts(paths, delays, min_separation_m=sep, min_vertical_m=vert,
                                time_step_s=time_step_s)
+    layers: dict[str, float] = {}
     if conflicts and mode == "layers":
-        vms = _layers(vms, paths, delays, conflicts, terrain, sep, vert, time_step_s,
-                      spacing_m if spacing_m is not None else vert + LAYER_MARGIN_M)
+        vms, layers = _layers(vms, paths, delays, conflicts, terrain, sep, vert, time_step_s,
+                              spacing_m if spacing_m is not None else vert + LAYER_MARGIN_M)
     elif conflicts:
         delays = _delays(vms, paths, delays, sep, vert, time_step_s, delay_step_s)
         vms = [replace(vm, vehicle=replace(vm.vehicle, start_delay_s=d))
                for vm, d in zip(vms, delays)]
-    return vms, {vm.name: d for vm, d in zip(vms, delays)}
+    return Deconfliction(missions=vms, delays_s={vm.name: d for vm, d in zip(vms, delays)},
+                         layers_m=layers)
 
 
 def _layers(vms: list[VehicleMission], paths: list[FlownPath], delays: list[float],
             conflicts: list[Conflict], terrain: Terrain, sep: float, vert: float,
-            step_s: float, spacing_m: float) -> list[VehicleMission]:
+            step_s: float, spacing_m: float
+            ) -> tuple[list[VehicleMission], dict[str, float]]:
+    """The missions on their layers and the layer (m) of each raised vehicle."""
     index = {vm.name: i for i, vm in enumerate(vms)}
     edges: set[tuple[int, int]] = set()
     for _ in range(len(vms)):
@@ -265,7 +288,7 @@ def _layers(vms: list[VehicleMission], paths: list[FlownPath], delays: list[floa
         conflicts = find_conflicts(paths, delays, min_separation_m=sep, min_vertical_m=vert,
                                    time_step_s=step_s)
         if not conflicts:
-            return layered
+            return layered, {vm.name: c * spacing_m for vm, c in zip(vms, colours) if c > 0}
     c = conflicts[0]
     raise PlanningError(
         f"vehicles {c.a} and {c.b} still come within {c.horizontal_m:.0f} m horizontally and "

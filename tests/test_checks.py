@@ -534,16 +534,18 @@ def test_fast_crossing_between_grid_times_is_not_stepped_over():
 def test_deconflict_clears_the_crossing(mode):
     t = terrain_of(flat())
     m = mission_of(vehicles=(Vehicle("a", 0, 0), Vehicle("b", 0, 0)))
-    fixed, delays = deconflict(crossing(t), t, m, mode=mode)
+    result = deconflict(crossing(t), t, m, mode=mode)
+    fixed, delays = result.missions, result.delays_s
     report = run_checks(fixed, t, m)
     assert report.passed, report.to_text()
     if mode == "layers":
         assert delays == {"a": 0.0, "b": 0.0}
         lift = [it.alt_m for it in fixed[1].items[1:3]]
         assert lift == [60.0, 60.0]                       # 40 + (15 + 5) m
+        assert result.layers_m == {"b": 20.0}             # the layer it was raised by
         assert fixed[0].items == crossing(t)[0].items     # the first keeps its layer
     else:
-        assert delays["a"] == 0.0 and delays["b"] > 0
+        assert delays["a"] == 0.0 and delays["b"] > 0 and result.layers_m == {}
         assert fixed[1].vehicle.start_delay_s == delays["b"]
 
 
@@ -570,9 +572,9 @@ def test_side_by_side_takeoff_needs_a_delay_not_a_layer():
     assert fails and fails[0].time_s < 1.0          # both climbing side by side at t = 0
     with pytest.raises(PlanningError, match="deconflict delay"):
         deconflict(missions, t, m, mode="layers")
-    fixed, delays = deconflict(missions, t, m, mode="delay")
-    assert delays == {"a": 0.0, "b": 10.0}
-    assert run_checks(fixed, t, m).passed
+    result = deconflict(missions, t, m, mode="delay")
+    assert result.delays_s == {"a": 0.0, "b": 10.0}
+    assert run_checks(result.missions, t, m).passed
 
 
 def test_a_parked_vehicle_is_no_traffic():

@@ -441,17 +441,6 @@ def test_deconflict_layers_restitches_the_raised_vehicle(tmp_path, mission):
         assert main(["check", str(out), "--no-plots"]) == 0
 
 
-def test_layer_offsets_are_read_from_the_raised_items():
-    from gcs_planner.checks import VehicleMission
-    from gcs_planner.pipeline import layer_offsets
-
-    def vm(name, alt):
-        return VehicleMission(name, [mi.MissionItem(0, 0, mi.Command.NAV_WAYPOINT, 36.6, -84.2, 500),
-                                     mi.MissionItem(1, 3, mi.Command.NAV_TAKEOFF, 36.6, -84.2, alt)])
-
-    assert layer_offsets([vm("a", 40), vm("b", 40)], [vm("a", 40), vm("b", 60)]) == {"b": 20.0}
-
-
 def test_files_load_in_mavproxy_and_mavsdk_as_planned(demo, mavsdk_plan_importer):
     from pymavlink import mavwp
 
