@@ -28,7 +28,8 @@ from .errors import MissionError, MissionFileError
 if TYPE_CHECKING:
     from .checks import CheckReport
     from .mission import Mission
-    from .flight import FlownPath, VehicleMission
+    from .flight import FlownPath, Resume, VehicleMission
+    from .plan_record import TaskRecord
     from .terrain import Terrain
 
 HELP = "pre-flight checks of planned or foreign missions (.waypoints / .plan) over a DEM"
@@ -78,23 +79,31 @@ def run(args: argparse.Namespace) -> int:
                                "of metres (seconds for --time-step)")
     targets = [Path(t) for t in args.targets]
     if len(targets) == 1 and targets[0].is_dir():
-        # plan.json carries the start delays of `plan --deconflict delay`.
-        files, dem, mission_path, delays = _read_plan_json(targets[0])
+        # plan.json carries the start delays of `plan --deconflict delay`; a re-plan's, the
+        # tasks left to visit and where each vehicle picks its new mission up in the air.
+        files, dem, mission_path, delays, resumes, tasks = _read_plan_json(targets[0])
     else:
         for t in targets:
             if t.is_dir():
                 raise MissionFileError(f"{t}: a directory among several targets; give one "
                                        "output directory, or mission files only")
-        files, dem, mission_path, delays = [(t.stem, t) for t in targets], None, None, {}
+        files, dem, mission_path = [(t.stem, t) for t in targets], None, None
+        delays, resumes, tasks = {}, {}, None
     mission_path = args.mission or mission_path
     mission = load_mission(mission_path) if mission_path is not None else None
+    if mission is not None and tasks is not None:
+        from dataclasses import replace
+
+        from .mission import Task
+
+        mission = replace(mission, tasks=tuple(Task(t.name, t.lat, t.lon) for t in tasks))
     dem = args.dem or dem or (mission.dem_files if mission is not None else None)
     if args.vehicle is not None:
         if len(files) != 1:
             raise MissionError("--vehicle names the vehicle of a single mission file; "
                                f"{len(files)} were given")
         files = [(args.vehicle, files[0][1])]
-    missions = _read_missions(files, mission, delays, args.vehicle_type)
+    missions = _read_missions(files, mission, delays, args.vehicle_type, resumes)
     terrain = _flown_area(dem, missions, mission) if dem is not None else None
     report = run_checks(missions, terrain, mission, min_clearance_m=args.min_clearance,
                         tolerance_m=args.tolerance, task_radius_m=args.task_radius,
@@ -126,8 +135,10 @@ def _flown_area(dem: Path | list[Path] | tuple[Path, ...], missions: list[Vehicl
 
 
 def _read_plan_json(out_dir: Path) -> tuple[list[tuple[str, Path]], Path | list[Path] | None,
-                                             Path | None, dict[str, float]]:
-    """(vehicle, file) pairs, DEM (a list: its tiles), mission and start delays named by
+                                             Path | None, dict[str, float],
+                                             dict[str, Resume], tuple[TaskRecord, ...] | None]:
+    """(vehicle, file) pairs, DEM (a list: its tiles), mission, start delays, resume points
+    and tasks (a re-plan's: those it visits; None: the mission's) named by
     ``out_dir/plan.json``."""
     from .plan_record import PLAN_JSON, PlanRecord
 
@@ -138,12 +149,15 @@ def _read_plan_json(out_dir: Path) -> tuple[list[tuple[str, Path]], Path | list[
     files = [(v.name, record.mission_file(v)) for v in record.vehicles]
     delays = {v.name: float(v.start_delay_s) for v in record.vehicles
               if v.start_delay_s is not None}
+    resumes = {v.name: v.resume for v in record.vehicles if v.resume is not None}
     dem = record.dem_paths
-    return files, dem[0] if len(dem) == 1 else dem or None, record.mission_path, delays
+    return (files, dem[0] if len(dem) == 1 else dem or None, record.mission_path, delays,
+            resumes, record.tasks)
 
 
 def _read_missions(files: list[tuple[str, Path]], mission: Mission | None,
-                   delays: dict[str, float], model: str | None = None) -> list[VehicleMission]:
+                   delays: dict[str, float], model: str | None = None,
+                   resumes: dict[str, Resume] | None = None) -> list[VehicleMission]:
     from dataclasses import replace
 
     from .missionfiles import read_mission_file
@@ -162,7 +176,8 @@ def _read_missions(files: list[tuple[str, Path]], mission: Mission | None,
         read = read_mission_file(path)
         missions.append(VehicleMission(name, read.items, vehicle=vehicle, source=path,
                                        fence=read.fence, warnings=read.warnings,
-                                       model=model or flight_model_of(read.vehicle_type)))
+                                       model=model or flight_model_of(read.vehicle_type),
+                                       resume=(resumes or {}).get(name)))
     return missions
 
 

@@ -476,9 +476,11 @@ def _home(ctx: _Context, vm: VehicleMission, path: FlownPath) -> None:
     relative-frame item will be flown that much lower than the file (and the other checks)
     assume: a failure.  Below the ground it will be flown higher: a warning (ceiling, max AGL).
     """
-    ground = path.ground_m[0]
     home = vm.items[0]
     where = (home.lat_deg, home.lon_deg)
+    # The path starts at home, unless the mission is picked up in the air (a re-plan).
+    ground = path.ground_m[0] if vm.resume is None else float(ctx.terrain.height(
+        *ctx.terrain.to_xy(np.array([home.lat_deg]), np.array([home.lon_deg])))[0])
     if not math.isfinite(ground):
         return  # coverage reports the hole under home
     diff = path.home_amsl_m - ground

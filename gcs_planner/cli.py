@@ -24,6 +24,8 @@ COMMANDS: tuple[tuple[str, str], ...] = (
     ("check", "gcs_planner.check_cmd"),
     ("upload", "gcs_planner.mavlink.upload_cmd"),
     ("fake-autopilot", "gcs_planner.mavlink.fake_cmd"),
+    ("monitor", "gcs_planner.fleet.monitor_cmd"),
+    ("replan", "gcs_planner.fleet.replan_cmd"),
     ("bench", "gcs_planner.bench"),
 )
 

@@ -52,8 +52,8 @@ if TYPE_CHECKING:
     from .terrain import Terrain
 
 __all__ = [
-    "Mission", "NoFlyZone", "Task", "Vehicle", "load_mission", "locate_points", "no_fly_xy",
-    "read_task_file",
+    "Mission", "NoFlyZone", "Task", "Vehicle", "load_mission", "load_tasks", "locate_points",
+    "no_fly_xy", "read_task_file",
 ]
 
 
@@ -333,6 +333,51 @@ def _show(raw: Any) -> str:
 
 # -- loading ---------------------------------------------------------------------------------
 
+def _read_yaml(path: Path, what: str) -> Any:
+    """A YAML file's content; MissionError naming the file (and the line) otherwise."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise MissionError(f"{path}: {what} not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise MissionError(f"{path}: cannot read the {what} ({exc})") from None
+    try:
+        return yaml.load(text, Loader=_Loader)  # noqa: S506 - a SafeLoader subclass
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        line = f"line {mark.line + 1}: " if mark is not None else ""
+        problem = " ".join(str(exc.problem or exc.context or "invalid YAML").split())
+        ctx = exc.context_mark
+        if exc.problem and exc.context and ctx is not None and mark is not None and ctx.line != mark.line:
+            problem += f" ({' '.join(exc.context.split())} on line {ctx.line + 1})"
+        raise MissionError(f"{path}: {line}YAML syntax error: {problem}") from None
+    except yaml.YAMLError as exc:
+        raise MissionError(f"{path}: YAML syntax error: {' '.join(str(exc).split())}") from None
+
+
+def load_tasks(path: str | os.PathLike[str]) -> list[Task]:
+    """Tasks from a file of their own (``gcs-planner replan --add-tasks``).
+
+    A YAML file holds a ``tasks:`` section in any form a mission file takes (a list of
+    ``{name, lat, lon}``, file references, ``{csv: ...}``), or is that list itself; any other
+    file is read as :func:`read_task_file` reads GIS files (GeoJSON, KML/KMZ, Shapefile,
+    GeoPackage, CSV).
+
+    Raises
+    ------
+    MissionError
+        One line naming the file and the field.
+    """
+    path = Path(path)
+    if path.suffix.lower() not in (".yaml", ".yml"):
+        return read_task_file(path)
+    raw = _read_yaml(path, "task file")
+    if isinstance(raw, dict):
+        _Checker(path).unknown_keys(raw, ["tasks"], "")
+        raw = raw.get("tasks")
+    return _tasks(_Checker(path), raw, path.parent)
+
+
 def load_mission(path: str | os.PathLike[str]) -> Mission:
     """Read and validate a mission file (schema only; the DEM is not opened).
 
@@ -356,24 +401,7 @@ def load_mission(path: str | os.PathLike[str]) -> Mission:
     """
     path = Path(path)
     check = _Checker(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise MissionError(f"{path}: mission file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise MissionError(f"{path}: cannot read the mission file ({exc})") from None
-    try:
-        raw = yaml.load(text, Loader=_Loader)  # noqa: S506 - a SafeLoader subclass
-    except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark or exc.context_mark
-        line = f"line {mark.line + 1}: " if mark is not None else ""
-        problem = " ".join(str(exc.problem or exc.context or "invalid YAML").split())
-        ctx = exc.context_mark
-        if exc.problem and exc.context and ctx is not None and mark is not None and ctx.line != mark.line:
-            problem += f" ({' '.join(exc.context.split())} on line {ctx.line + 1})"
-        raise MissionError(f"{path}: {line}YAML syntax error: {problem}") from None
-    except yaml.YAMLError as exc:
-        raise MissionError(f"{path}: YAML syntax error: {' '.join(str(exc).split())}") from None
+    raw = _read_yaml(path, "mission file")
     if raw is None:
         raise check.fail("", "the file is empty; see README.md, 'Mission file', for the format")
     if not isinstance(raw, dict):

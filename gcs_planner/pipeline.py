@@ -25,14 +25,17 @@ import math
 import os
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from .errors import MissionError
 
 if TYPE_CHECKING:
+    import numpy as np
+
+    from .area import AreaOfInterest
     from .checks import CheckReport, VehicleMission
     from .mission import Mission
     from .oracle import DistanceOracle
@@ -67,6 +70,7 @@ class PlanResult:
     seed: int                       # what was asked for (the method is the solution's)
     frame: str
     end: str
+    time_limit_s: float | None = None
 
     def record(self, out: Path, *, forced: bool = False) -> PlanRecord:
         """The plan.json record of this plan written into ``out`` (paths relative to it).
@@ -110,7 +114,7 @@ class PlanResult:
             total_m=round(sol.total, 3), makespan_m=round(sol.makespan, 3),
             checks=ChecksRecord(passed=self.report.passed, forced=forced),
             timings_s={k: round(t, 3) for k, t in self.timings_s.items()},
-            vehicles=tuple(vehicles))
+            time_limit_s=self.time_limit_s, vehicles=tuple(vehicles))
 
 
 def log(message: str) -> None:
@@ -161,11 +165,9 @@ def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | N
     """
     from .checks import VehicleMission, deconflict, run_checks
     from .missionfiles import route_items
-    from .mission import locate_points, no_fly_xy
-    from .oracle import UnreachableError, compute_oracle, flown_pairs
+    from .oracle import compute_oracle, flown_pairs
     from .planners import prepare_in_background, solve, takes_length_limits
     from .planners.objective import evaluate
-    from .space import build_space
     from .stitch import stitch_routes
     from .area import AreaOfInterest
     from .terrain import open_dem
@@ -194,8 +196,7 @@ def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | N
                            "rejects terrain-frame mission items; use --frame relative or amsl")
     alpha = mission.alpha if alpha is None else float(alpha)
     prepare_in_background(method)   # the planner's kernels load while the terrain does
-    labels = ([f"start of vehicle {v.name}" for v in mission.vehicles]
-              + [f"task {t.name}" for t in mission.tasks])
+    labels = _labels(mission)
     closed = bool(return_home or mission.return_home)
     # RTL flies straight home at the current altitude, over whatever lies between: a mission
     # ending in RTL gets the terrain-safe home leg as waypoints even when the routes were
@@ -212,26 +213,12 @@ def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | N
     # Only the mission's area of the DEM is read (gcs_planner.area), larger if a path needs.
     area = AreaOfInterest(open_dem(mission.dem_files), mission)
     while True:
-        # Legs are checked against the DEM at its native resolution, as `check` does; a
-        # coarser planning grid is derived from the same read (its peaks from that grid).
-        terrain, native = area.read(mission.resolution_m)
-        space = build_space(terrain, safety_height_m=mission.safety_height_m,
-                            no_fly=no_fly_xy(mission, terrain),
-                            ceiling_amsl_m=mission.ceiling_amsl_m)
-        points_xy, _ = locate_points(mission, terrain, space)
-        lap("load")
-        log(f"{mission.name}: {len(mission.vehicles)} vehicles, {len(mission.tasks)} tasks on "
-            f"{terrain}")
-        try:
-            oracle = compute_oracle(space, points_xy, labels, method=oracle_method,
-                                    workers=threads, scheduler=scheduler)
-        except UnreachableError:
-            if not area.widen(terrain):
-                raise
-            log("points are not joined in the area read: reading a larger one")
+        terrain, native, space, points_xy = _area_space(area, mission, lap, log)
+        oracle = _searched(area, terrain, lap, log, lambda: compute_oracle(
+            space, points_xy, labels, method=oracle_method, workers=threads,
+            scheduler=scheduler))
+        if oracle is None:
             continue
-        finally:
-            lap("oracle")
         if area.fits(terrain, oracle.reach_m()):
             solution = solve(oracle.dist, len(mission.vehicles), alpha=alpha, method=method,
                              seed=seed, time_limit=time_limit, closed=closed,
@@ -310,7 +297,84 @@ def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | N
                       solution=solution, routes=routes,
                       missions=missions, delays_s=delays, layers_m=layers, report=report,
                       closed=closed, fly_home=fly_home, timings_s=timings, seed=seed,
-                      frame=frame, end=end)
+                      frame=frame, end=end, time_limit_s=time_limit)
+
+
+def _labels(mission: Mission) -> list[str]:
+    """The oracle's names of a mission's points (starts, then tasks), for its messages."""
+    return ([f"start of vehicle {v.name}" for v in mission.vehicles]
+            + [f"task {t.name}" for t in mission.tasks])
+
+
+def _area_space(area: AreaOfInterest, mission: Mission, lap: Callable[[str], None],
+                log: Callable[[str], None],
+                ) -> tuple[Terrain, Terrain, ConfigSpace, np.ndarray]:
+    """Read the area's window: planning grid, native DEM, space and the mission's points."""
+    from .mission import locate_points, no_fly_xy
+    from .space import build_space
+
+    # Legs are checked against the DEM at its native resolution, as `check` does; a coarser
+    # planning grid is derived from the same read (its peaks from that grid).
+    terrain, native = area.read(mission.resolution_m)
+    space = build_space(terrain, safety_height_m=mission.safety_height_m,
+                        no_fly=no_fly_xy(mission, terrain), ceiling_amsl_m=mission.ceiling_amsl_m)
+    points_xy, _ = locate_points(mission, terrain, space)
+    lap("load")
+    log(f"{mission.name}: {len(mission.vehicles)} vehicles, {len(mission.tasks)} tasks on "
+        f"{terrain}")
+    return terrain, native, space, points_xy
+
+
+def _searched(area: AreaOfInterest, terrain: Terrain, lap: Callable[[str], None],
+              log: Callable[[str], None], search: Callable[[], Any]) -> Any | None:
+    """``search()``'s oracle for the area read; None when its points are not joined in it
+    and the area was widened (read it again)."""
+    from .oracle import UnreachableError
+
+    try:
+        return search()
+    except UnreachableError:
+        if not area.widen(terrain):
+            raise
+        log("points are not joined in the area read: reading a larger one")
+        return None
+    finally:
+        lap("oracle")
+
+
+def mission_space(mission: Mission, *, extend: Callable[[Any, Terrain, ConfigSpace], Any],
+                  method: str = "auto", lap: Callable[[str], None] = lambda stage: None,
+                  log: Callable[[str], None] = log) -> tuple[Terrain, Terrain, ConfigSpace, Any]:
+    """Planning grid, native DEM, space and oracle of a mission, with points added to it.
+
+    What a re-plan (``gcs_planner.fleet``) plans on: the area of the DEM ``plan`` read for
+    the mission (:mod:`gcs_planner.area`; the same windows, so the mission's own oracle comes
+    from the disk cache), the oracle of its points extended by ``extend(oracle, terrain,
+    space)`` (where the vehicles are now, added tasks), the area grown while points are not
+    joined in it or a shortest path reaches its edge.  ``lap(stage)`` is called after the
+    "load" and "oracle" stages; ``log`` gets the progress lines.
+
+    Raises
+    ------
+    MissionError
+        A point outside the DEM, on nodata or blocked.
+    PlanningError
+        Points no path joins in the whole DEM.
+    """
+    from .area import AreaOfInterest
+    from .oracle import compute_oracle
+    from .terrain import open_dem
+
+    area = AreaOfInterest(open_dem(mission.dem_files), mission)
+    while True:
+        terrain, native, space, points_xy = _area_space(area, mission, lap, log)
+        oracle = _searched(area, terrain, lap, log, lambda: extend(
+            compute_oracle(space, points_xy, _labels(mission), method=method), terrain, space))
+        if oracle is None:
+            continue
+        if area.fits(terrain, oracle.reach_m()):
+            return terrain, native, space, oracle
+        log("a shortest path reaches the edge of the area read: reading a larger one")
 
 
 #: Re-plans at most for vehicles over their endurance, and the share of the length that
@@ -368,4 +432,4 @@ def write_plan_dir(result: PlanResult, out: Path, record: PlanRecord) -> None:
                               f"({record.method}, alpha {record.alpha:g})")
 
 
-__all__ = ["PlanResult", "log", "plan_mission", "write_plan_dir"]
+__all__ = ["PlanResult", "log", "mission_space", "plan_mission", "write_plan_dir"]

@@ -14,6 +14,14 @@ The document (``version`` 1)::
      "plan", "tasks", "length_m", "planned_length_m", "waypoint_count", "item_count",
      "min_clearance_m", "max_agl_m", "flight_time_s", "start_delay_s", "layer_m"}, ...]}
 
+A re-plan (``gcs-planner replan``, :mod:`gcs_planner.fleet`) adds ``time_limit_s`` (the
+planner's, as asked), ``parent`` (the plan directory it was made from), ``tasks`` (the tasks
+it visits, ``[{"name", "lat", "lon"}]``, when they are not the mission file's: what is left,
+added ones included) and per vehicle ``changed`` (its mission differs from the parent's),
+``set_current`` (the item made current after the upload, home at 0) and ``resume`` (where it
+picks the mission up in the air, :class:`gcs_planner.flight.Resume`); they are written
+only when set, so a plan's ``plan.json`` is as before.
+
 Paths are relative to the directory holding ``plan.json`` (absolute ones are kept).  A
 reader needs ``format``, ``version`` and each vehicle's ``name``; every other key may be
 missing (a plan.json from before it was recorded, e.g. ``firmware``) and is then None.
@@ -30,9 +38,10 @@ from pathlib import Path
 from typing import Any
 
 from .errors import MissionFileError
+from .flight import Resume
 
 __all__ = ["PLAN_FORMAT", "PLAN_JSON", "PLAN_VERSION", "ChecksRecord", "PlanRecord",
-           "VehicleRecord"]
+           "TaskRecord", "VehicleRecord"]
 
 PLAN_JSON = "plan.json"
 PLAN_FORMAT = "gcs-planner-plan"
@@ -41,6 +50,8 @@ PLAN_VERSION = 1
 #: Mission file suffixes a vehicle's file is looked for with, in order of preference.
 MISSION_SUFFIXES = (".waypoints", ".plan")
 _RERUN = "re-run gcs-planner plan"
+#: Vehicle keys only a re-plan writes: left out of the JSON when None.
+_OPTIONAL = frozenset({"changed", "set_current", "resume"})
 
 
 @dataclass(frozen=True)
@@ -51,6 +62,15 @@ class ChecksRecord:
     forced: bool = False
     report: str = "checks.txt"
     json: str = "checks.json"
+
+
+@dataclass(frozen=True)
+class TaskRecord:
+    """A task a plan visits (``tasks``: a re-plan's own list)."""
+
+    name: str
+    lat: float
+    lon: float
 
 
 @dataclass(frozen=True)
@@ -72,11 +92,20 @@ class VehicleRecord:
     flight_time_s: float | None = None   # the checker's flight model, without start delay
     start_delay_s: float | None = None   # --deconflict delay; None: the mission's
     layer_m: float | None = None         # the altitude layer of --deconflict layers
+    changed: bool | None = None          # a re-plan's: its mission differs from the parent's
+    set_current: int | None = None       # a re-plan's: made current after the upload
+    resume: Resume | None = None         # a re-plan's: picked up in the air there
 
     def to_dict(self) -> dict[str, Any]:
-        """The JSON object: every field, in the order declared."""
-        return {f.name: list(self.tasks) if f.name == "tasks" else getattr(self, f.name)
-                for f in fields(self)}
+        """The JSON object: every field, in the order declared (a re-plan's only when set)."""
+        out: dict[str, Any] = {}
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name in _OPTIONAL and value is None:
+                continue
+            out[f.name] = (list(value) if f.name == "tasks" else
+                           value.to_json() if f.name == "resume" else value)
+        return out
 
 
 @dataclass(frozen=True)
@@ -103,6 +132,9 @@ class PlanRecord:
     makespan_m: float | None = None
     checks: ChecksRecord | None = None
     timings_s: Mapping[str, float] = field(default_factory=dict)
+    time_limit_s: float | None = None    # the planner's time limit, as asked
+    parent: str | None = None            # a re-plan's: the plan it was made from
+    tasks: tuple[TaskRecord, ...] | None = None  # a re-plan's: the tasks it visits
     version: int = PLAN_VERSION
     source: Path | None = field(default=None, compare=False, repr=False)
 
@@ -121,6 +153,9 @@ class PlanRecord:
             "makespan_m": self.makespan_m,
             "checks": None if self.checks is None else asdict(self.checks),
             "timings_s": dict(self.timings_s),
+            **({} if self.time_limit_s is None else {"time_limit_s": self.time_limit_s}),
+            **({} if self.parent is None else {"parent": self.parent}),
+            **({} if self.tasks is None else {"tasks": [asdict(t) for t in self.tasks]}),
             "vehicles": [v.to_dict() for v in self.vehicles],
         }
 
@@ -183,13 +218,19 @@ class PlanRecord:
                 isinstance(v, (int, float)) and not isinstance(v, bool) for v in timings.values()):
             raise MissionFileError(f"{source}: 'timings_s' is {timings!r}, expected seconds "
                                    f"by stage; {_RERUN}")
+        tasks = doc.get("tasks")
+        if tasks is not None:
+            if not isinstance(tasks, list):
+                raise get._fail("tasks", tasks, "a list of {name, lat, lon}")
+            tasks = tuple(_task(t, f"{source}: tasks[{i}]") for i, t in enumerate(tasks))
         return cls(vehicles=vehicles, name=get.str("name"), mission=get.str("mission"),
                    dem=dems, method=get.str("method"), alpha=get.num("alpha"),
                    seed=get.int("seed"), closed=get.bool("closed"),
                    home_leg=get.str("home_leg"), frame=get.str("frame"), end=get.str("end"),
                    J=get.num("J"), total_m=get.num("total_m"),
                    makespan_m=get.num("makespan_m"), checks=checks, timings_s=timings,
-                   version=version, source=source)
+                   time_limit_s=get.num("time_limit_s"), parent=get.str("parent"),
+                   tasks=tasks, version=version, source=source)
 
     @classmethod
     def read(cls, directory: Path | str) -> PlanRecord:
@@ -321,4 +362,16 @@ def _vehicle(entry: Any, where: str) -> VehicleRecord:
         waypoint_count=get.int("waypoint_count"), item_count=get.int("item_count"),
         min_clearance_m=get.num("min_clearance_m"), max_agl_m=get.num("max_agl_m"),
         flight_time_s=get.num("flight_time_s"),
-        start_delay_s=get.num("start_delay_s", minimum=0.0), layer_m=get.num("layer_m"))
+        start_delay_s=get.num("start_delay_s", minimum=0.0), layer_m=get.num("layer_m"),
+        changed=get.bool("changed"), set_current=get.int("set_current"),
+        resume=None if entry.get("resume") is None
+        else Resume.from_json(entry["resume"], f"{where}.resume"))
+
+
+def _task(entry: Any, where: str) -> TaskRecord:
+    """One ``tasks[i]`` object of a re-plan."""
+    get = _Fields(entry, f"{where}.")
+    name, lat, lon = get.str("name"), get.num("lat"), get.num("lon")
+    if not name or lat is None or lon is None:
+        raise MissionFileError(f"{where} needs name, lat and lon; re-run gcs-planner replan")
+    return TaskRecord(name, lat, lon)

@@ -149,3 +149,26 @@ def srtm_tiles(tmp_path_factory):
                        transform=from_origin(-85 - d / 2, 37 + d / 2, d, d)) as ds:
         ds.write(z, 1)
     return folder, surface
+
+
+@pytest.fixture(scope="session")
+def demo_variant(repo_root):
+    """``demo_variant(directory, vehicles=2, tasks=None, max_flight_time_s=None)``: the demo
+    mission with its first ``vehicles``, the named ``tasks`` (default all), another endurance,
+    written into ``directory`` (its DEM named by absolute path); returns the file."""
+    import yaml
+
+    def make(directory: Path, vehicles: int, tasks=None, max_flight_time_s=None) -> Path:
+        doc = yaml.safe_load((repo_root / "missions/jacksboro_demo.yaml").read_text())
+        doc["vehicles"] = doc["vehicles"][:vehicles]
+        if tasks is not None:
+            doc["tasks"] = [t for t in doc["tasks"] if t["name"] in tasks]
+        if max_flight_time_s is not None:
+            for v in doc["vehicles"]:
+                v["max_flight_time_s"] = max_flight_time_s
+        doc["dem"] = str((repo_root / "dem/jacksboro.tif").resolve())
+        path = Path(directory) / f"demo{vehicles}.yaml"
+        path.write_text(yaml.safe_dump(doc))
+        return path
+
+    return make

@@ -444,6 +444,8 @@ def test_resumed_mission_starts_in_the_air_where_the_vehicle_is():
     assert 2 not in set(path.seg_item)
     report = run_checks([resumed], t, mission_of(vehicles=(v,)))
     assert report.passed
+    home = [f for f in report.findings if f.check == "home"]
+    assert home[0].value == pytest.approx(0.0)  # the ground at home, not at the resume point
     low = replace(resumed, resume=Resume(3, lat, lon, GROUND + 5.0))
     fails = run_checks([low], t, mission_of(vehicles=(v,))).failed("clearance")
     assert fails and "leg from the resume point to item 3" in fails[0].message

@@ -378,3 +378,38 @@ def test_cli_flies_logs_and_loses_its_radio(capsys):
                  "item 3", "landed", "mission complete"):
         assert line in err, line
     assert re.search(r"fault: radio silent after (\d+) s of flight", err)
+
+
+def test_mavsdk_arms_starts_and_follows_the_flight():
+    """MAVSDK (an independent client) arms, starts the mission and reads the flight back:
+    flight mode, in-air, mission progress, position, battery."""
+    pytest.importorskip("mavsdk.plugins.mission_raw")
+    from mavsdk.plugins.action import Action
+    from mavsdk.plugins.telemetry import FlightMode, Telemetry
+
+    from gcs_planner.mavlink.mavsdk_ref import MavsdkClient
+
+    # MAVSDK's start_mission switches to AUTO only: ArduCopter then waits for the throttle
+    # unless AUTO_OPTIONS lets it take off without (bit 1), as on a vehicle flown this way.
+    with FakeAutopilot(home=HOME, flight=FlightOptions(
+            speedup=50.0, speed_mps=SPEED, climb_rate_mps=CLIMB,
+            auto_options=AUTO_ALLOW_TAKEOFF)) as v, MavsdkClient(v.gcs_url) as sdk:
+        items = square()
+        sdk.upload(items)
+        action, tel = Action(sdk._system), Telemetry(sdk._system)
+        action.arm()
+        sdk.mission_raw.start_mission()
+        seen, end = [], time.monotonic() + 15.0
+        while time.monotonic() < end:
+            progress = sdk.mission_raw.mission_progress()
+            seen.append((tel.flight_mode(), tel.in_air(), progress.current,
+                         tel.position().relative_altitude_m, tel.battery().remaining_percent))
+            if seen[-1][2] == progress.total and not seen[-1][1]:
+                break
+            time.sleep(0.1)
+    flying = [s for s in seen if s[1]]
+    assert flying and all(s[0] == FlightMode.MISSION for s in flying)
+    assert max(s[3] for s in flying) == pytest.approx(40.0, abs=0.1)
+    currents = [s[2] for s in seen]
+    assert currents == sorted(currents) and currents[-1] == len(items)   # finished
+    assert flying[-1][4] < flying[0][4] <= 100

@@ -48,6 +48,29 @@ def test_a_full_record_round_trips_through_its_json():
                                       "vehicles"]
 
 
+def test_a_replans_keys_round_trip_and_are_written_only_when_set():
+    from gcs_planner.plan_record import TaskRecord
+    from gcs_planner.flight import Resume
+
+    v = VehicleRecord("uav1", tasks=("t2",), changed=True, set_current=2,
+                      resume=Resume(2, 33.1, -98.2, 400.0, 12.0))
+    record = PlanRecord(vehicles=(v, VehicleRecord("uav2", changed=False)), mission="../m.yaml",
+                        time_limit_s=2.0, parent="../out", tasks=(TaskRecord("t2", 33.2, -98.1),))
+    text = record.to_json()
+    assert PlanRecord.from_json(text, "r1/plan.json") == record
+    d = json.loads(text)
+    assert (d["parent"], d["tasks"], d["time_limit_s"]) == (
+        "../out", [{"name": "t2", "lat": 33.2, "lon": -98.1}], 2.0)
+    assert "resume" not in d["vehicles"][1] and "set_current" not in d["vehicles"][1]
+    plain = json.loads(PlanRecord(vehicles=(VehicleRecord("uav1"),)).to_json())
+    assert not {"parent", "tasks", "time_limit_s"} & set(plain)
+    assert not {"changed", "set_current", "resume"} & set(plain["vehicles"][0])
+    with pytest.raises(MissionFileError, match=r"vehicles\[0\].resume: needs seq"):
+        parse(doc(vehicles=[{"name": "uav1", "resume": {"seq": 4}}]))
+    with pytest.raises(MissionFileError, match=r"tasks\[0\] needs name, lat and lon"):
+        parse(doc(tasks=[{"name": "t1"}]))
+
+
 def test_paths_resolve_against_the_plan_directory(tmp_path):
     out = tmp_path / "out"
     out.mkdir()
@@ -66,8 +89,9 @@ def test_paths_resolve_against_the_plan_directory(tmp_path):
 
 
 def test_keys_added_later_may_be_missing_and_unknown_ones_are_ignored():
-    record = parse(doc(vehicles=[{"name": "uav1", "sysid": 3, "resume": {"seq": 4}}],
-                       parent="../out", checks=None))
+    # ("resume" and "parent" were such keys until the re-plan's record named them.)
+    record = parse(doc(vehicles=[{"name": "uav1", "sysid": 3, "later": {"seq": 4}}],
+                       lineage="../out", checks=None))
     v = record.vehicles[0]
     assert (v.sysid, v.firmware, v.start_delay_s, v.tasks) == (3, None, None, ())
     assert record.checks is None and record.J is None

@@ -25,7 +25,7 @@ following ArduPilot's ``MissionItemProtocol`` rather than the idealised protocol
   MAV_CMD_MISSION_START, RTL / LAND, the mission flown by the checker's flight model at
   ``FlightOptions.speedup``, a battery, flight faults.  HEARTBEAT (mode, armed), SYS_STATUS
   (battery), EXTENDED_SYS_STATE and MISSION_CURRENT at 1 Hz, GLOBAL_POSITION_INT once per
-  vehicle second (4..50 Hz), MISSION_ITEM_REACHED and STATUSTEXT as things happen.
+  vehicle second (4..100 Hz), MISSION_ITEM_REACHED and STATUSTEXT as things happen.
 * ``outputs``: more links the vehicle serves at once, as ArduPilot serves a GCS on each of
   its telemetry ports (SITL ``--out``): telemetry and replies go out on every link, requests
   are taken from any.

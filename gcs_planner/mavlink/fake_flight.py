@@ -73,7 +73,7 @@ BATTERY_FAIL_DRAIN = 3.0
 #: LiPo cell voltage full and empty (linear in between: enough for a ground station).
 CELL_FULL_V, CELL_EMPTY_V = 4.2, 3.5
 #: GLOBAL_POSITION_INT: one per second of vehicle time, between these wall-clock rates.
-POSITION_MIN_HZ, POSITION_MAX_HZ = 4.0, 50.0
+POSITION_MIN_HZ, POSITION_MAX_HZ = 4.0, 100.0
 FAILSAFE_ACTIONS = ("none", "land", "rtl")
 _ON_GROUND, _IN_AIR = mavlink.MAV_LANDED_STATE_ON_GROUND, mavlink.MAV_LANDED_STATE_IN_AIR
 
@@ -257,7 +257,7 @@ class FakeFlight:
         return float(lat[0]), float(lon[0])
 
     def position_period_s(self) -> float:
-        """Wall seconds between GLOBAL_POSITION_INT: one per vehicle second, 4..50 Hz."""
+        """Wall seconds between GLOBAL_POSITION_INT: one per vehicle second, 4..100 Hz."""
         return 1.0 / min(max(self.speedup, POSITION_MIN_HZ), POSITION_MAX_HZ)
 
     def heartbeat(self, mav_type: int, autopilot: int) -> Any:

@@ -134,6 +134,9 @@ class UploadJob:
     "px4"), None when unknown (no cross-check against the vehicle's HEARTBEAT).  ``fence``
     and ``rally`` are FENCE and RALLY items (``missionfiles.fence_items`` / ``rally_items``,
     seq 0..n-1), uploaded after the mission with those mission types and verified alike.
+    ``set_current`` is the item (numbered as ``items``, home at 0) made current once the
+    mission is verified, overriding :attr:`UploadOptions.set_current`: a mission uploaded to
+    a vehicle in flight carries on there (a re-plan).
     """
 
     vehicle: str
@@ -143,6 +146,7 @@ class UploadJob:
     planned_firmware: str | None = None
     fence: tuple[MissionItem, ...] = ()
     rally: tuple[MissionItem, ...] = ()
+    set_current: int | None = None
 
     def __post_init__(self) -> None:
         if self.planned_firmware is not None and self.planned_firmware not in Firmware.names():
@@ -702,7 +706,7 @@ class VehicleSession:
 
     def run(self, items: Sequence[MissionItem], log: Callable[[str], None],
             planned_firmware: str | None = None, fence: Sequence[MissionItem] = (),
-            rally: Sequence[MissionItem] = ()) -> UploadResult:
+            rally: Sequence[MissionItem] = (), set_current: int | None = None) -> UploadResult:
         """Heartbeat, firmware check, clear, upload (with whole retries), verify (with whole
         re-downloads), then the fence and the rally points likewise, set current."""
         t0 = time.monotonic()
@@ -729,7 +733,10 @@ class VehicleSession:
                 if self.opt.verify or not extra_acked:
                     self._verify_whole(list(extra), mission_type, extra_acked, log)
         t_end = time.monotonic()
-        if self.opt.set_current:
+        if set_current is not None:  # numbered as the items: shifted without a home item
+            self.set_current(set_current if self.firmware == "ardupilot"
+                             else max(set_current - 1, 0))
+        elif self.opt.set_current:
             self.set_current(0)
         return UploadResult(
             vehicle=self.name, link=self.shared.device, sysid=self.sysid, ok=True,
@@ -804,7 +811,7 @@ def upload_all(jobs: Sequence[UploadJob], options: UploadOptions = UploadOptions
                     raise shared
                 session = VehicleSession(shared, job.sysid, job.vehicle, options, group)
                 results[i] = session.run(job.items, say, job.planned_firmware, job.fence,
-                                         job.rally)
+                                         job.rally, job.set_current)
             except GcsPlannerError as exc:
                 group.fail(job.vehicle)
                 results[i] = UploadResult(

@@ -1,0 +1,319 @@
+"""Fleet operations end to end on loopback: three fake vehicles fly the demo at x50 (x100).
+
+Real UDP on 127.0.0.1: the vehicles are :class:`FakeAutopilot` threads of this process,
+``gcs-planner monitor`` and ``gcs-planner replan`` run as the operator runs them (their own
+processes, talking to the same vehicles at the same time), and an observer of the test's own
+reads every position the vehicles report, to judge the outcome independently of the tools:
+every task reached by some vehicle (a reported position within 10 m of it: one report per
+vehicle second at 15 m/s), no two vehicles closer than the mission's separation minima.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from gcs_planner.mavlink import FakeAutopilot, UploadJob, upload_all
+from gcs_planner.mavlink.fake_flight import Battery, FlightFaults, FlightOptions
+from gcs_planner.mavlink.link import Link, mavlink
+from gcs_planner.mavlink.modes import mode_named
+from gcs_planner.mission import load_mission
+from gcs_planner.missionfiles import read_mission_file
+from gcs_planner.terrain import load_terrain
+
+pytestmark = pytest.mark.slow
+
+SPEEDUP = 50.0           # the lost-vehicle test; the added-tasks one flies at twice that
+LOST_AFTER_S = 2.0
+REACHED_M = 10.0
+
+
+@pytest.fixture(scope="module")
+def demo3(tmp_path_factory, repo_root, demo_variant):
+    """The demo's tasks for its first three vehicles (endurance raised to 2 h), planned."""
+    from gcs_planner.cli import main
+
+    tmp = tmp_path_factory.mktemp("demo3")
+    path = demo_variant(tmp, 3, max_flight_time_s=7200)
+    out = tmp / "out"
+    assert main(["plan", str(path), "--out", str(out)]) == 0
+    return path, out, load_terrain(repo_root / "dem/jacksboro.tif")
+
+
+class Observer:
+    """A ground station of the test's own: every GLOBAL_POSITION_INT, by vehicle."""
+
+    def __init__(self, vehicles: dict[str, FakeAutopilot]) -> None:
+        self.links = {n: Link(v.gcs_url, source_system=250, source_component=190)
+                      for n, v in vehicles.items()}
+        self.positions: dict[str, list[tuple[float, float, float, float, float]]] = {
+            n: [] for n in vehicles}
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        beat = mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3)
+        next_beat = 0.0
+        while not self._stop.is_set():
+            now = time.monotonic()
+            if now >= next_beat:
+                for link in self.links.values():
+                    link.send(beat)
+                next_beat = now + 1.0
+            for name, link in self.links.items():
+                for m in link.read(0.005):
+                    if m.get_type() == "GLOBAL_POSITION_INT":
+                        self.positions[name].append((time.monotonic(), m.lat / 1e7,
+                                                     m.lon / 1e7, m.alt / 1e3,
+                                                     m.relative_alt / 1e3))
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=5)
+        for link in self.links.values():
+            link.close()
+
+
+class Fleet:
+    """Three fake vehicles at the starts of a plan, its missions uploaded, a monitor, an
+    observer."""
+
+    def __init__(self, mission_path: Path, plan: Path, terrain, tmp: Path,
+                 faults: dict[str, FlightFaults], speedup: float) -> None:
+        self.tmp, self.plan, self.terrain, self.speedup = tmp, plan, terrain, speedup
+        self.mission = load_mission(mission_path)
+        self.vehicles: dict[str, FakeAutopilot] = {}
+        for v in self.mission.vehicles:
+            x, y = terrain.to_xy(np.array([v.lat_deg]), np.array([v.lon_deg]))
+            ground = float(terrain.height(x, y)[0])
+            self.vehicles[v.name] = FakeAutopilot(
+                sysid=v.sysid, home=(v.lat_deg, v.lon_deg, ground),
+                flight=FlightOptions(speedup=speedup, terrain=terrain, speed_mps=v.speed_mps,
+                                     climb_rate_mps=v.climb_rate_mps,
+                                     battery=Battery(endurance_s=v.max_flight_time_s),
+                                     faults=faults.get(v.name, FlightFaults()))).start()
+        jobs = [UploadJob(n, f.gcs_url, f.sysid,
+                          tuple(read_mission_file(plan / f"{n}.waypoints").items))
+                for n, f in self.vehicles.items()]
+        assert all(r.ok for r in upload_all(jobs))
+        self.observer = Observer(self.vehicles)
+        self.events_path = tmp / "monitor.jsonl"
+        self.monitor = self.cli(["monitor", str(plan), *self.links(), "--json", "--until-done",
+                                 "--lost-after", str(LOST_AFTER_S), "--duration", "300"],
+                                stdout=self.events_path.open("w"), wait=False)
+        end = time.monotonic() + 30
+        while {e["vehicle"] for e in self.events() if e["kind"] == "heard"} != set(
+                self.vehicles) and time.monotonic() < end:
+            time.sleep(0.05)
+
+    def links(self, names=None) -> list[str]:
+        return [f"--link={n}={f.gcs_url}" for n, f in self.vehicles.items()
+                if names is None or n in names]
+
+    def cli(self, argv: list[str], *, stdout=subprocess.PIPE, wait: bool = True):
+        env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+        cmd = [sys.executable, "-m", "gcs_planner", *argv]
+        if wait:
+            return subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=120)
+        return subprocess.Popen(cmd, stdout=stdout, stderr=(self.tmp / "monitor.err").open("w"),
+                                env=env)
+
+    def start(self) -> None:
+        """QGroundControl's "Start Mission": GUIDED, arm, MAV_CMD_MISSION_START."""
+        guided = mode_named("ardupilot", "GUIDED").custom_mode
+        for f in self.vehicles.values():
+            with Link(f.gcs_url, source_system=255, source_component=190) as gcs:
+                gcs.send(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3))
+                gcs.send(mavlink.MAVLink_set_mode_message(f.sysid, 1, guided))
+                for cmd, p1 in ((mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1),
+                                (mavlink.MAV_CMD_MISSION_START, 0)):
+                    gcs.send(mavlink.MAVLink_command_long_message(f.sysid, 1, cmd, 0, p1,
+                                                                  0, 0, 0, 0, 0, 0))
+                gcs.read(0.2)
+        assert all(f.state()["airborne"] for f in self.vehicles.values())
+
+    def events(self) -> list[dict]:
+        return [json.loads(line) for line in self.events_path.read_text().splitlines()
+                if line.strip()]
+
+    def wait_event(self, kind: str, timeout_s: float) -> dict:
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            found = [e for e in self.events() if e["kind"] == kind and e.get("alarm", True)]
+            if found:
+                return found[0]
+            time.sleep(0.05)
+        raise AssertionError(f"no {kind} event within {timeout_s} s")
+
+    def finish(self, timeout_s: float = 240.0) -> int:
+        rc = self.monitor.wait(timeout=timeout_s)
+        self.observer.close()
+        return rc
+
+    def close(self) -> None:
+        if self.monitor.poll() is None:
+            self.monitor.kill()
+            self.monitor.wait()
+        self.observer.close()
+        for f in self.vehicles.values():
+            f.stop()
+
+    # -- judged from the observer's positions --------------------------------------------
+
+    def unreached(self, tasks) -> list[str]:
+        lat = np.concatenate([np.array([p[1] for p in ps]) for ps in
+                              self.observer.positions.values() if ps])
+        lon = np.concatenate([np.array([p[2] for p in ps]) for ps in
+                              self.observer.positions.values() if ps])
+        x, y = self.terrain.to_xy(lat, lon)
+        out = []
+        for t in tasks:
+            (tx,), (ty,) = self.terrain.to_xy(np.array([t.lat_deg]), np.array([t.lon_deg]))
+            if np.hypot(x - tx, y - ty).min() > REACHED_M:
+                out.append(t.name)
+        return out
+
+    def closest_approach(self) -> tuple[float, float]:
+        """(horizontal, vertical) metres of the closest pair while both are in the air,
+        positions interpolated on a common wall-clock grid."""
+        tracks = {}
+        for name, ps in self.observer.positions.items():
+            a = np.array(ps)
+            x, y = self.terrain.to_xy(a[:, 1], a[:, 2])
+            tracks[name] = (a[:, 0], x, y, a[:, 3], a[:, 4])
+        t0 = max(t[0][0] for t in tracks.values())
+        t1 = min(t[0][-1] for t in tracks.values())
+        grid = np.arange(t0, t1, 0.01)
+        best = (np.inf, np.inf)
+        names = list(tracks)
+        for i, a in enumerate(names):
+            for b in names[i + 1:]:
+                ta, tb = tracks[a], tracks[b]
+                # Both in the air, and both reporting (a lost vehicle's track ends).
+                live = (grid <= min(ta[0][-1], tb[0][-1]))
+                up = (np.interp(grid, ta[0], ta[4]) > 2) & (np.interp(grid, tb[0], tb[4]) > 2)
+                h = np.hypot(np.interp(grid, ta[0], ta[1]) - np.interp(grid, tb[0], tb[1]),
+                             np.interp(grid, ta[0], ta[2]) - np.interp(grid, tb[0], tb[2]))
+                v = np.abs(np.interp(grid, ta[0], ta[3]) - np.interp(grid, tb[0], tb[3]))
+                mask = live & up
+                if mask.any():
+                    k = np.argmin(np.where(mask, h, np.inf))
+                    if h[k] < best[0]:
+                        best = (float(h[k]), float(v[k]))
+        return best
+
+
+@pytest.fixture
+def fleet(demo3, tmp_path):
+    made = []
+
+    def make(faults=None, speedup: float = SPEEDUP) -> Fleet:
+        path, out, terrain = demo3
+        plan = tmp_path / "out"
+        shutil.copytree(out, plan)
+        shutil.copy(path, tmp_path / path.name)  # plan.json names it relative to the plan
+        f = Fleet(path, plan, terrain, tmp_path, faults or {}, speedup)
+        made.append(f)
+        return f
+
+    yield make
+    for f in made:
+        f.close()
+
+
+def _flight_times(plan: Path) -> dict[str, float]:
+    doc = json.loads((plan / "plan.json").read_text())
+    return {v["name"]: v["flight_time_s"] for v in doc["vehicles"]}
+
+
+def test_a_vehicle_lost_halfway_is_dropped_and_its_tasks_flown_by_the_others(fleet, demo3):
+    from gcs_planner.fleet.plandir import load_plan_dir
+
+    # uav3 goes silent halfway through its flight (and flies on, as ArduPilot does).
+    halfway = _flight_times(demo3[1])["uav3"] / 2
+    f = fleet(faults={"uav3": FlightFaults(lost_at_s=halfway)})
+    plan = load_plan_dir(f.plan)
+    f.start()
+    lost = f.vehicles["uav3"]
+    while not lost.state()["lost"]:
+        time.sleep(0.02)
+    t_lost = time.time()
+    event = f.wait_event("lost", 2 * LOST_AFTER_S + 3)
+    assert event["vehicle"] == "uav3"
+    assert event["time_unix"] - t_lost <= LOST_AFTER_S + 1.5
+    # The operator re-plans while the others fly: uav3 dropped, the others uploaded.
+    r = f.cli(["replan", str(f.plan), "--out", str(f.tmp / "out-r1"), "--drop", "uav3",
+               *f.links(["uav1", "uav2"]), "--upload"])
+    assert r.returncode == 0, r.stdout + r.stderr
+    doc = json.loads((f.tmp / "out-r1" / "plan.json").read_text())
+    done = json.loads((f.tmp / "out-r1" / "replan.json").read_text())
+    assert doc["parent"] == "../out" and done["dropped"] == {"uav3": "dropped (--drop)"}
+    assert {v["name"] for v in doc["vehicles"]} == {"uav1", "uav2"}
+    uploaded = json.loads((f.tmp / "out-r1" / "upload.json").read_text())
+    assert sorted(v["vehicle"] for v in uploaded["vehicles"] if v["ok"]) == sorted(
+        done["changed"])
+    lost_tasks = [t for t in plan.vehicle("uav3").tasks if t in done["remaining"]]
+    assert lost_tasks, "uav3 had tasks left when it was lost"
+    given = {t for v in doc["vehicles"] for t in v["tasks"]}
+    assert set(lost_tasks) <= given
+    assert (f.tmp / "out-r1" / "replan.png").stat().st_size > 10_000
+    # The others fly it all; the monitor follows their new missions to the end.
+    assert f.finish() == 0, (f.tmp / "monitor.err").read_text()
+    events = f.events()
+    assert {e["vehicle"] for e in events if e["kind"] == "mission_changed"} == set(
+        done["changed"])
+    assert not [e for e in events if e["kind"].startswith("conflict")]
+    assert f.unreached(plan.tasks) == []
+    horizontal, vertical = f.closest_approach()
+    m = plan.mission
+    assert horizontal >= m.min_separation_m or vertical >= m.min_vertical_m
+    assert lost.heard_while_lost == 0          # nothing was sent to the lost vehicle
+    progress = json.loads((f.plan / "progress.json").read_text())
+    assert progress["tasks"]["unvisited"] == [] and progress["tasks"]["total"] == 40
+    assert {v["name"]: v["state"] for v in progress["vehicles"]}["uav3"] == "lost"
+
+
+def test_five_tasks_added_mid_flight_are_flown_too(fleet):
+    from gcs_planner.fleet.plandir import load_plan_dir
+
+    f = fleet(speedup=2 * SPEEDUP)
+    plan = load_plan_dir(f.plan)
+    tasks = {t.name: t for t in plan.tasks}
+    # Five new points in the valleys, a few hundred metres off existing tasks.
+    added = [{"name": f"n{k}", "lat": round(tasks[t].lat_deg + dlat, 6),
+              "lon": round(tasks[t].lon_deg + dlon, 6)}
+             for k, (t, dlat, dlon) in enumerate([("t04", 0.002, 0.0), ("t13", -0.002, 0.001),
+                                                  ("t22", 0.002, -0.002), ("t29", -0.002, 0.0),
+                                                  ("t37", 0.002, 0.002)], start=1)]
+    new_file = f.tmp / "new.yaml"
+    new_file.write_text(yaml.safe_dump({"tasks": added}))
+    f.start()
+    time.sleep(0.4 * max(_flight_times(f.plan).values()) / f.speedup)
+    r = f.cli(["replan", str(f.plan), "--out", str(f.tmp / "out-r1"), "--add-tasks",
+               str(new_file), *f.links(), "--upload"])
+    assert r.returncode == 0, r.stdout + r.stderr
+    doc = json.loads((f.tmp / "out-r1" / "plan.json").read_text())
+    done = json.loads((f.tmp / "out-r1" / "replan.json").read_text())
+    assert [t["name"] for t in done["added"]] == [t["name"] for t in added]
+    given = {t for v in doc["vehicles"] for t in v["tasks"]}
+    assert {t["name"] for t in added} <= given
+    assert f.finish() == 0, (f.tmp / "monitor.err").read_text()
+    new = load_plan_dir(f.tmp / "out-r1")
+    assert len(new.tasks) == 45
+    assert f.unreached(new.tasks) == []
+    assert not [e for e in f.events() if e["kind"].startswith("conflict")]
+    horizontal, vertical = f.closest_approach()
+    assert horizontal >= plan.mission.min_separation_m or vertical >= plan.mission.min_vertical_m
+    progress = json.loads((f.plan / "progress.json").read_text())
+    assert progress["tasks"]["total"] == 45 and progress["tasks"]["unvisited"] == []
