@@ -147,14 +147,16 @@ class Fleet:
         return [json.loads(line) for line in self.events_path.read_text().splitlines()
                 if line.strip()]
 
-    def wait_event(self, kind: str, timeout_s: float) -> dict:
+    def wait_event(self, kind: str, timeout_s: float, vehicle: str | None = None) -> dict:
         end = time.monotonic() + timeout_s
         while time.monotonic() < end:
-            found = [e for e in self.events() if e["kind"] == kind and e.get("alarm", True)]
+            found = [e for e in self.events() if e["kind"] == kind and e.get("alarm", True)
+                     and vehicle in (None, e["vehicle"])]
             if found:
                 return found[0]
             time.sleep(0.05)
-        raise AssertionError(f"no {kind} event within {timeout_s} s")
+        raise AssertionError(f"no {kind} event{'' if vehicle is None else ' of ' + vehicle} "
+                             f"within {timeout_s} s; events: {self.events()}")
 
     def finish(self, timeout_s: float = 240.0) -> int:
         rc = self.monitor.wait(timeout=timeout_s)
@@ -249,9 +251,9 @@ def test_a_vehicle_lost_halfway_is_dropped_and_its_tasks_flown_by_the_others(fle
     while not lost.state()["lost"]:
         time.sleep(0.02)
     t_lost = time.time()
-    event = f.wait_event("lost", 2 * LOST_AFTER_S + 3)
-    assert event["vehicle"] == "uav3"
-    assert event["time_unix"] - t_lost <= LOST_AFTER_S + 1.5
+    event = f.wait_event("lost", 2 * LOST_AFTER_S + 3, vehicle="uav3")
+    assert event["time_unix"] - t_lost <= LOST_AFTER_S + 1.5, (
+        f"uav3 reported lost {event['time_unix'] - t_lost:.2f} s after it went silent")
     # The operator re-plans while the others fly: uav3 dropped, the others uploaded.
     r = f.cli(["replan", str(f.plan), "--out", str(f.tmp / "out-r1"), "--drop", "uav3",
                *f.links(["uav1", "uav2"]), "--upload"])
@@ -273,7 +275,10 @@ def test_a_vehicle_lost_halfway_is_dropped_and_its_tasks_flown_by_the_others(fle
     events = f.events()
     assert {e["vehicle"] for e in events if e["kind"] == "mission_changed"} == set(
         done["changed"])
-    assert not [e for e in events if e["kind"].startswith("conflict")]
+    assert not [e for e in events if e["kind"].startswith("conflict")], events
+    # No false alarm: only uav3 was ever reported lost.
+    assert {e["vehicle"] for e in events if e["kind"] == "lost" and e.get("alarm", True)} == {
+        "uav3"}, [e for e in events if e["kind"] == "lost"]
     assert f.unreached(plan.tasks) == []
     horizontal, vertical = f.closest_approach()
     m = plan.mission
