@@ -499,6 +499,22 @@ def test_replan_command_from_progress_json(small, plan_copy, capsys, tmp_path):
     assert not (tmp_path / "r2").exists()
 
 
+def test_a_vehicle_short_of_battery_is_planned_again_with_a_shorter_route(small, plan_copy,
+                                                                          capsys):
+    # As `plan` does for endurance: its route capped at what its battery has left.
+    _, _, terrain = small
+    plan = load_plan_dir(plan_copy)
+    states = _alt(plan, terrain, mid_flight(plan))
+    states["uav1"].battery_pct = 40.0
+    result = replan(plan, states)
+    assert result.report.passed
+    assert "endurance: planning again with the route length of uav1 at most" in (
+        capsys.readouterr().err)
+    before = {v.name: v.remaining_before for v in result.vehicles}
+    after = {v.name: v.tasks for v in result.vehicles}
+    assert len(after["uav1"]) < len(before["uav1"]) and len(after["uav2"]) > len(before["uav2"])
+
+
 def test_replan_command_writes_nothing_when_a_check_fails(small, plan_copy, capsys, tmp_path):
     _, _, terrain = small
     plan = load_plan_dir(plan_copy)

@@ -14,7 +14,9 @@ settings as the plan (its ``plan.json``):
    one exact search from each vehicle's position and each added task
    (:func:`gcs_planner.oracle.extend_oracle`); homes stay the routes' ends.
 4. **Allocation**: open routes from the current positions over every task left
-   (``planners.solve``), or routes back home when the plan is closed.
+   (``planners.solve``), or routes back home when the plan is closed; as ``plan`` does, a
+   vehicle whose new mission fails its endurance check (here against what its battery has
+   left) is planned again with its route capped at the share of it that fits.
 5. **Stitch and check**: each changed route becomes terrain-safe waypoints, with the
    vehicle's position as its first waypoint (it turns back there, a few metres at real
    speed, and flies on along checked legs); the checks fly every vehicle as it will fly,
@@ -287,12 +289,10 @@ def replan(plan: PlanDir, states: dict[str, VehicleNow], changes: Changes = Chan
         A position or added task the vehicles cannot reach.
     """
     from ..checks import run_checks
-    from ..missionfiles import route_items
     from ..mission import locate_points
     from ..oracle import extend_oracle
-    from ..pipeline import mission_space
-    from ..planners import solve
-    from ..stitch import Waypoint, stitch_routes
+    from ..pipeline import ENDURANCE_ROUNDS, _cap_over_endurance, mission_space
+    from ..planners import solve, takes_length_limits
 
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
@@ -385,38 +385,82 @@ def replan(plan: PlanDir, states: dict[str, VehicleNow], changes: Changes = Chan
     sel = np.array(starts + [node_of_task[t.name] for t in remaining] + homes, dtype=np.int64)
     view = _View(oracle, sel)
 
-    # Allocation with the plan's planner and objective.
+    # Allocation with the plan's planner and objective; stitched and checked.  As `plan`
+    # does, a vehicle whose new mission fails its endurance check (here: what its battery
+    # has left) is planned again with its route capped at the share of it that fits.
     closed = bool(record.closed)
-    dist = view.dist[:K + N, :K + N].copy()
-    if closed:  # a closed route ends at home, not at the position it starts from
-        dist[K:, :K] = view.dist[K:K + N, K + N:]
-    if N and K:
-        solution = solve(dist, K, alpha=mission.alpha if record.alpha is None else record.alpha,
-                         method=record.method or "exchange", seed=record.seed or 0,
-                         time_limit=record.time_limit_s, closed=closed)
-        routes = solution.routes
-        objective = {"J": solution.objective, "total_m": solution.total,
-                     "makespan_m": solution.makespan}
-    else:
-        routes = [[] for _ in range(K)]
-        objective = {"J": 0.0, "total_m": 0.0, "makespan_m": 0.0}
-    lap("solve")
-    if not getattr(oracle, "exact", True):
-        # A coarse oracle's D holds estimates: the legs flown get exact paths (as in plan).
-        fly_home = closed or (record.end or "rtl") == "rtl"
-        legs = []
-        for k, r in enumerate(routes):
-            nodes = [starts[k], *(int(sel[t]) for t in r),
-                     *([homes[k]] if fly_home else [])]
-            legs += list(zip(nodes[:-1], nodes[1:]))
-        oracle.make_exact(legs, progress=progress)
-        view = _View(oracle, sel)
-        lap("oracle")
-
-    # Stitch, items and what each vehicle will fly.
+    method = record.method or "exchange"
     remaining_names = [t.name for t in remaining]
     replanned_mission = replace(mission, vehicles=tuple(v for _, _, v, _ in flyers),
                                 tasks=tuple(remaining))
+    dist = view.dist[:K + N, :K + N].copy()
+    if closed:  # a closed route ends at home, not at the position it starts from
+        dist[K:, :K] = view.dist[K:K + N, K + N:]
+    caps = [math.inf] * K
+    rounds = ENDURANCE_ROUNDS if N and K and takes_length_limits(method) else 0
+    for round_ in range(rounds + 1):
+        if N and K:
+            solution = solve(dist, K,
+                             alpha=mission.alpha if record.alpha is None else record.alpha,
+                             method=method, seed=record.seed or 0,
+                             time_limit=record.time_limit_s, closed=closed,
+                             max_lengths=caps if round_ else None)
+            routes, lengths = solution.routes, solution.lengths
+            objective = {"J": solution.objective, "total_m": solution.total,
+                         "makespan_m": solution.makespan}
+        else:
+            routes, lengths = [[] for _ in range(K)], [0.0] * K
+            objective = {"J": 0.0, "total_m": 0.0, "makespan_m": 0.0}
+        lap("solve")
+        if not getattr(oracle, "exact", True):
+            view = _exact_legs(oracle, sel, routes, starts, homes,
+                               closed or (record.end or "rtl") == "rtl", progress)
+            lap("oracle")
+        out = _missions(view, space, native, routes, flyers, replanned_mission, record,
+                        remaining_names, visited, K, N)
+        lap("stitch")
+        report = run_checks([VehicleMission(v.name, v.items, vehicle=v.vehicle,
+                                            resume=v.resume) for v in out],
+                            native, replanned_mission)
+        lap("checks")
+        if round_ == rounds or not _cap_over_endurance(report, replanned_mission, lengths,
+                                                       caps):
+            break
+        print("gcs-planner replan: endurance: planning again with the route length of "
+              + ", ".join(f"{v.name} at most {c / 1000:.2f} km"
+                          for v, c in zip(replanned_mission.vehicles, caps) if math.isfinite(c)),
+              file=sys.stderr, flush=True)
+    return ReplanResult(plan=plan, mission=replanned_mission, terrain=native, space=space,
+                        oracle=oracle, vehicles=out, dropped=dropped,
+                        last_seen={n: (states[n].lat_deg, states[n].lon_deg) for n in dropped
+                                   if n in states and states[n].lat_deg is not None},
+                        visited=sorted(visited & {t.name for t in all_tasks}),
+                        remaining=remaining_names, tasks=all_tasks, changes=changes,
+                        objective=objective, report=report, timings_s=timings)
+
+
+def _exact_legs(oracle: Any, sel: np.ndarray, routes: list[list[int]], starts: list[int],
+                homes: list[int], fly_home: bool, progress: bool | None) -> _View:
+    """Exact paths for the legs ``routes`` fly (a coarse oracle's D holds estimates, as in
+    ``plan``), and the view of the oracle again."""
+    legs = []
+    for k, r in enumerate(routes):
+        nodes = [starts[k], *(int(sel[t]) for t in r), *([homes[k]] if fly_home else [])]
+        legs += list(zip(nodes[:-1], nodes[1:]))
+    oracle.make_exact(legs, progress=progress)
+    return _View(oracle, sel)
+
+
+def _missions(view: _View, space: ConfigSpace, native: Terrain, routes: list[list[int]],
+              flyers: list[tuple[PlanVehicle, VehicleNow, Vehicle, float | None]],
+              replanned_mission: Mission, record: PlanRecord, remaining_names: list[str],
+              visited: set[str], K: int, N: int) -> list[ReplannedVehicle]:
+    """Stitch the routes and make each vehicle's items: what it will fly from where it is
+    (a vehicle whose tasks left come out unchanged keeps its mission)."""
+    from ..missionfiles import route_items
+    from ..stitch import Waypoint, stitch_routes
+
+    closed = bool(record.closed)
     frame, end = record.frame or "relative", record.end or "rtl"
     fly_home = closed or end == "rtl"
     layers = {v.name: v.layer_m or 0.0 for v in record.vehicles}
@@ -450,7 +494,7 @@ def replan(plan: PlanDir, states: dict[str, VehicleNow], changes: Changes = Chan
         items = route_items(wps, home_lat_deg=hlat, home_lon_deg=hlon, home_amsl_m=halt,
                             frame=frame, end=end, speed_mps=vehicle.speed_mps,
                             firmware=vehicle.firmware,
-                            takeoff_alt_m=_takeoff_alt(pv, mission.safety_height_m))
+                            takeoff_alt_m=_takeoff_alt(pv, replanned_mission.safety_height_m))
         first = next(i for i, it in enumerate(items) if i > 1
                      and it.command in (mi.Command.DO_CHANGE_SPEED, mi.Command.NAV_WAYPOINT,
                                         mi.Command.NAV_RETURN_TO_LAUNCH, mi.Command.NAV_LAND))
@@ -459,18 +503,7 @@ def replan(plan: PlanDir, states: dict[str, VehicleNow], changes: Changes = Chan
             resume = replace(resume, seq=first)
         out.append(ReplannedVehicle(pv.name, vehicle, pv, now, after, before, items, True,
                                     set_current, resume, route, left_s, note))
-    lap("stitch")
-    missions = [VehicleMission(v.name, v.items, vehicle=v.vehicle, resume=v.resume)
-                for v in out]
-    report = run_checks(missions, native, replanned_mission)
-    lap("checks")
-    return ReplanResult(plan=plan, mission=replanned_mission, terrain=native, space=space,
-                        oracle=oracle, vehicles=out, dropped=dropped,
-                        last_seen={n: (states[n].lat_deg, states[n].lon_deg) for n in dropped
-                                   if n in states and states[n].lat_deg is not None},
-                        visited=sorted(visited & {t.name for t in all_tasks}),
-                        remaining=remaining_names, tasks=all_tasks, changes=changes,
-                        objective=objective, report=report, timings_s=timings)
+    return out
 
 
 @dataclass
