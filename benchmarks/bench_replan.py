@@ -2,7 +2,7 @@
 
 The demo is planned once (its oracle lands in the disk cache); then each vehicle is put in
 the air where the checker's flight model has it halfway through its flight (current item,
-tasks behind it visited, the battery that flight has used), uav4 is dropped, and
+tasks behind it visited, the battery that flight has used), uav1 is dropped, and
 :func:`gcs_planner.fleet.replan.replan` re-allocates the rest from those positions.  Side by side, in the same run:
 
 * ``replan``: the oracle from the cache, extended by the searches from the vehicles' positions;
@@ -72,7 +72,7 @@ def main() -> None:
         plan = load_plan_dir(out)
         terrain = load_terrain(mission.dem_files)
         states = states_at(plan, terrain, 0.5)
-        changes = Changes(drop=("uav4",))
+        changes = Changes(drop=("uav1",))
         warm = replan(plan, states, changes)   # compile and load once before timing
         times: dict[str, list[float]] = {"replan": [], "replan, cold": [], "plan": []}
         stages: list[dict[str, float]] = []
@@ -97,7 +97,7 @@ def main() -> None:
         write_replan_dir(warm, work / "r1")
         write_s = time.perf_counter() - t0
         print(f"demo: {len(plan.vehicles)} vehicles, {len(plan.tasks)} tasks; re-plan at 50 % "
-              f"of the flight, uav4 dropped: {len(warm.visited)} visited, "
+              f"of the flight, uav1 dropped: {len(warm.visited)} visited, "
               f"{len(warm.remaining)} re-allocated to {len(warm.vehicles)} vehicles "
               f"({len(warm.changed)} changed), checks {'passed' if warm.report.passed else 'FAILED'}")
         print(f"{'':<14} {'median s':>9} {'min s':>7} {'max s':>7}   (of {args.repeats} runs)")

@@ -252,17 +252,21 @@ class DistanceOracle(_Oracle):
         src = ", from the cache" if self.from_cache else ""
         return f"DistanceOracle({len(self.names)} points on {self.space!r}{src})"
 
-    def reach_m(self) -> tuple[float, float, float, float]:
+    def reach_m(self, among: Sequence[int] | None = None) -> tuple[float, float, float, float]:
         """(xmin, ymin, xmax, ymax) that any path as short as a computed one stays within.
 
         Every move costs at least its horizontal length, so a path from cell centre ``a`` to
         ``b`` through a point ``p`` is at least ``|a - p| + |p - b|`` long: paths of length
         ``d`` lie in the ellipse with foci ``a``, ``b`` and that sum ``d``.  The union of the
         pairs' ellipses is where a shorter path than a computed one could go; a grid that
-        holds that area gives the same distances as any larger grid.
+        holds that area gives the same distances as any larger grid.  ``among``: only the
+        pairs of these points (a re-plan flies between a few of an extended oracle's points).
         """
-        return reach_bounds(self.space, self.cells, self.dist - self.legs_m[:, None]
-                            - self.legs_m[None, :])
+        grid = self.dist - self.legs_m[:, None] - self.legs_m[None, :]
+        if among is None:
+            return reach_bounds(self.space, self.cells, grid)
+        sel = np.asarray(among, dtype=np.int64)
+        return reach_bounds(self.space, self.cells[sel], grid[np.ix_(sel, sel)])
 
     def cell_path(self, i: int, j: int) -> np.ndarray:
         """Graph nodes from point ``i``'s cell to point ``j``'s cell, both included."""
@@ -1001,17 +1005,21 @@ class CoarseOracle(_Oracle):
             nodes = self._paths[(a, b)]
         return nodes if i < j else nodes[::-1]
 
-    def reach_m(self) -> tuple[float, float, float, float]:
+    def reach_m(self, among: Sequence[int] | None = None) -> tuple[float, float, float, float]:
         """As :meth:`DistanceOracle.reach_m`, for the coarse paths (on the coarse grid) and
-        the exact ones."""
-        boxes = [reach_bounds(self.coarse, self.coarse_cells, self.coarse_grid)]
+        the exact ones (``among``: only the pairs of these points)."""
+        sel = (np.arange(len(self.names)) if among is None
+               else np.asarray(among, dtype=np.int64))
+        boxes = [reach_bounds(self.coarse, self.coarse_cells[sel],
+                              self.coarse_grid[np.ix_(sel, sel)])]
         if self._paths or self._near:
             grid = np.full((len(self.names),) * 2, np.inf)
             for i, j in self._paths:
                 grid[i, j] = self.dist[i, j] - self.legs_m[i] - self.legs_m[j]
             for (i, j), (d, _) in self._near.items():
                 grid[i, j] = d  # an upper bound of the shortest: its ellipse holds that one
-            boxes.append(reach_bounds(self.space, self.cells, grid))
+            grid = np.fmin(grid, grid.T)[np.ix_(sel, sel)]  # upper triangle of the selection
+            boxes.append(reach_bounds(self.space, self.cells[sel], grid))
         return (min(b[0] for b in boxes), min(b[1] for b in boxes),
                 max(b[2] for b in boxes), max(b[3] for b in boxes))
 

@@ -343,7 +343,8 @@ def _searched(area: AreaOfInterest, terrain: Terrain, lap: Callable[[str], None]
 
 
 def mission_space(mission: Mission, *, extend: Callable[[Any, Terrain, ConfigSpace], Any],
-                  method: str = "auto", lap: Callable[[str], None] = lambda stage: None,
+                  among: Sequence[int] | None = None, method: str = "auto",
+                  lap: Callable[[str], None] = lambda stage: None,
                   log: Callable[[str], None] = log) -> tuple[Terrain, Terrain, ConfigSpace, Any]:
     """Planning grid, native DEM, space and oracle of a mission, with points added to it.
 
@@ -351,7 +352,9 @@ def mission_space(mission: Mission, *, extend: Callable[[Any, Terrain, ConfigSpa
     the mission (:mod:`gcs_planner.area`; the same windows, so the mission's own oracle comes
     from the disk cache), the oracle of its points extended by ``extend(oracle, terrain,
     space)`` (where the vehicles are now, added tasks), the area grown while points are not
-    joined in it or a shortest path reaches its edge.  ``lap(stage)`` is called after the
+    joined in it or a shortest path reaches its edge: one between the mission's points (so
+    that the area is ``plan``'s), or one between points ``among`` of the extended oracle
+    (those a re-plan flies between; default all).  ``lap(stage)`` is called after the
     "load" and "oracle" stages; ``log`` gets the progress lines.
 
     Raises
@@ -372,7 +375,7 @@ def mission_space(mission: Mission, *, extend: Callable[[Any, Terrain, ConfigSpa
             compute_oracle(space, points_xy, _labels(mission), method=method), terrain, space))
         if oracle is None:
             continue
-        if area.fits(terrain, oracle.reach_m()):
+        if area.fits(terrain, _reach(oracle, len(points_xy), among)):
             return terrain, native, space, oracle
         log("a shortest path reaches the edge of the area read: reading a larger one")
 
@@ -381,6 +384,17 @@ def mission_space(mission: Mission, *, extend: Callable[[Any, Terrain, ConfigSpa
 #: fits kept for each (a margin for what does not scale with it: the climb, the home leg).
 ENDURANCE_ROUNDS = 3
 ENDURANCE_MARGIN = 0.99
+
+
+def _reach(oracle: Any, base: int, among: Sequence[int] | None
+           ) -> tuple[float, float, float, float]:
+    """Where the paths between the first ``base`` points and those between ``among`` (all
+    the points when None) may go (``reach_m``)."""
+    if among is None:
+        return oracle.reach_m()
+    boxes = [oracle.reach_m(range(base)), oracle.reach_m(among)]
+    return (min(b[0] for b in boxes), min(b[1] for b in boxes),
+            max(b[2] for b in boxes), max(b[3] for b in boxes))
 
 
 def _cap_over_endurance(report: CheckReport, mission: Mission, lengths: Sequence[float],

@@ -43,7 +43,8 @@ def use_file_backend() -> None:
 def draw_routes(ax: Axes, terrain: Terrain, routes: Sequence[Any], mission: Mission | None = None,
                 *, no_fly_xy: Sequence[tuple[str, ZoneShape]] | None = None,
                 closed_mask: np.ndarray | None = None,
-                label_tasks: bool = True, legend: bool = True, title: str | None = None) -> None:
+                label_tasks: bool = True, legend: bool = True, title: str | None = None,
+                palette: Sequence[Any] | None = None) -> None:
     """Draw routes over a hillshade of ``terrain`` on ``ax``.
 
     Parameters
@@ -65,6 +66,9 @@ def draw_routes(ax: Axes, terrain: Terrain, routes: Sequence[Any], mission: Miss
         Write each task's name beside it.
     legend, title
         Legend of the vehicles; axes title.
+    palette : sequence of colours, optional
+        One per route (default :func:`colours`), e.g. to keep a vehicle's colour across
+        figures of different teams.
     """
     import matplotlib
     from matplotlib.colors import LightSource
@@ -123,8 +127,7 @@ def draw_routes(ax: Axes, terrain: Terrain, routes: Sequence[Any], mission: Miss
         ax.annotate(name, (px.mean(), py.mean()), color="darkred", fontsize=7, ha="center",
                     va="center", weight="bold")
 
-    palette = colours(len(routes))
-    for colour, route in zip(palette, routes):
+    for colour, route in zip(colours(len(routes)) if palette is None else palette, routes):
         if isinstance(route, tuple):
             name, xy = route
             rx, ry = km(xy[:, 0], xy[:, 1])

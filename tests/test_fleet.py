@@ -515,6 +515,47 @@ def test_a_vehicle_short_of_battery_is_planned_again_with_a_shorter_route(small,
     assert len(after["uav1"]) < len(before["uav1"]) and len(after["uav2"]) > len(before["uav2"])
 
 
+def test_a_leg_the_stitcher_cannot_fly_is_planned_around(small, plan_copy, monkeypatch,
+                                                         capsys):
+    # The planning grid may join two points through a gap the stitcher finds no safe leg
+    # in; the re-plan then allocates again without that leg (here: uav1's way home from
+    # the last task it was given).
+    import gcs_planner.stitch as stitch
+    from gcs_planner.errors import PlanningError
+    from gcs_planner.fleet.replan import _penalised
+
+    _, _, terrain = small
+    plan = load_plan_dir(plan_copy)
+    states = _alt(plan, terrain, mid_flight(plan))
+    first = replan(plan, states, Changes(drop=("uav2",)))
+    last = first.vehicles[0].tasks[-1]
+    home = next(v for v in plan.mission.vehicles if v.name == "uav1")
+    real = stitch.stitch_routes
+
+    def refusing(oracle, space, solution, mission, **kw):
+        for k, route in enumerate(solution.routes):
+            nodes = [k, *route, kw["ends"][k]]
+            for a, b in zip(nodes[:-1], nodes[1:]):
+                if (oracle.names[a] == f"task {last}"
+                        and oracle.names[b] == f"start of vehicle {home.name}"):
+                    raise PlanningError("vehicle 'uav1': no safe straight leg near ...")
+        return real(oracle, space, solution, mission, **kw)
+
+    monkeypatch.setattr(stitch, "stitch_routes", refusing)
+    again = replan(plan, states, Changes(drop=("uav2",)))
+    assert f"no safe straight legs along {last} -> home of uav1: planning again without " \
+           "them" in capsys.readouterr().err
+    assert again.vehicles[0].tasks[-1] != last and again.report.passed
+    assert sorted(again.vehicles[0].tasks) == sorted(first.vehicles[0].tasks)
+    # How: open routes' legs home count nowhere, so a forbidden one makes a closed problem
+    # whose other legs home are free.
+    d = np.arange(16.0).reshape(4, 4)
+    p = _penalised(d, {(2, 1 + 4)}, K=2, closed=False)
+    assert p[2, 1] >= 1e3 * d.max() and p[3, 0] == p[3, 1] == p[2, 0] == 0.0
+    assert (p[:, 2:] == d[:, 2:]).all() and _penalised(d, set(), 2, False) is d
+    assert _penalised(d, {(0, 3)}, 2, False)[0, 3] >= 1e3 * d.max()
+
+
 def test_replan_command_writes_nothing_when_a_check_fails(small, plan_copy, capsys, tmp_path):
     _, _, terrain = small
     plan = load_plan_dir(plan_copy)

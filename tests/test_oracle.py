@@ -232,6 +232,30 @@ def test_extended_oracle_equals_one_computed_for_all_points(connectivity: int) -
             assert np.array_equal(ext.path(i, j), base.path(i, j))
 
 
+def test_reach_among_some_points_is_that_of_their_pairs() -> None:
+    # A re-plan flies between a few of an extended oracle's points: only their paths need
+    # to fit the area read (pipeline.mission_space).
+    from gcs_planner.oracle import reach_bounds
+
+    space = big_rugged_space()
+    pts = free_points(space, 12, seed=3)
+    for orc in (compute_oracle(space, pts, names(len(pts)), cache=False),
+                compute_oracle(space, pts, names(len(pts)), method="coarse", factor=4,
+                               cache=False)):
+        assert orc.reach_m(range(len(pts))) == orc.reach_m()
+        among = [7, 2, 9]
+        some, every = orc.reach_m(among), orc.reach_m()
+        assert every[0] <= some[0] and every[1] <= some[1]
+        assert some[2] <= every[2] and some[3] <= every[3]
+        if orc.exact:
+            grid = orc.dist - orc.legs_m[:, None] - orc.legs_m[None, :]
+            sel = np.array(among)
+            assert some == reach_bounds(space, orc.cells[sel], grid[np.ix_(sel, sel)])
+        else:
+            orc.make_exact([(2, 7)])
+            assert orc.reach_m([7, 2]) == orc.reach_m([2, 7])   # either order of the pair
+
+
 def test_extending_with_a_blocked_or_enclosed_point_names_it() -> None:
     space = rugged_space()
     base = compute_oracle(space, free_points(space, 4, seed=1), names(4))

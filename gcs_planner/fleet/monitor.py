@@ -16,8 +16,8 @@ against the mission it flies (:mod:`~gcs_planner.fleet.plandir`) and turns it in
   (cross-track error from the leg being flown over ``max_cross_track_m``; the leg starts at
   the previous waypoint, or where the vehicle was when its current item changed otherwise),
   ``battery`` (what is left, less the vehicle's reserve, will not fly the rest of the
-  mission: at the planned rate, ``max_flight_time_s`` per 100 %, or at the rate measured over
-  the last kilometres if that is higher), ``conflict`` (two airborne vehicles closer than
+  mission: at the planned rate, ``max_flight_time_s`` per 100 %, or at the rate measured
+  since the end of the take-off climb if that is higher), ``conflict`` (two airborne vehicles closer than
   the mission's ``min_separation_m`` horizontally while closer than ``min_vertical_m``
   vertically) and ``conflict_ahead`` (the same within ``conflict_horizon_s`` at their
   present velocities).
@@ -60,9 +60,10 @@ ALARMS = ("lost", "stuck", "off_route", "battery", "conflict", "conflict_ahead")
 _STUCK_VERTICAL_M = 5.0
 #: Consecutive evaluations a battery or predicted-conflict condition must hold (noise).
 _DEBOUNCE = 2
-#: Battery drain is measured since take-off, once this much has been flown and used (the
-#: percentage is reported in whole units).
-_DRAIN_MIN_M, _DRAIN_MIN_PCT = 2000.0, 5.0
+#: Battery drain is measured from the end of the take-off climb, once this much has been
+#: flown and used; the percentage comes in whole units, so a point less is counted (the
+#: rate is then a lower bound: ten points used, it is within a tenth of the true one).
+_DRAIN_MIN_M, _DRAIN_MIN_PCT = 2000.0, 10.0
 #: A battery alarm clears once the margin over the reserve is back above this (points).
 _BATTERY_HYSTERESIS_PCT = 2.0
 #: A vehicle whose mission is not the one tracked: re-plans are looked for this often, and
@@ -159,6 +160,8 @@ class _Track:
         """Track this mission from now on (the plan's, or a re-plan's after its upload)."""
         self.plan, self.pv = plan, pv
         items = pv.items
+        self.takeoff_seq = next((it.seq for it in items if it.command in (
+            mi.Command.NAV_TAKEOFF, mi.Command.NAV_VTOL_TAKEOFF)), 0)
         lat = np.array([it.lat_deg if it.has_position else np.nan for it in items])
         lon = np.array([it.lon_deg if it.has_position else np.nan for it in items])
         x, y = self.terrain.to_xy(np.nan_to_num(lat, nan=items[0].lat_deg),
@@ -522,14 +525,17 @@ class Monitor:
             track.pending["battery"] = 0
             return
         metres, seconds = togo
-        if track.drain_ref is None or left > track.drain_ref[0]:  # take-off, or a new pack
+        # The rate is measured from the end of the take-off climb (which burns more than
+        # cruise: measured from the ground, it would call a good battery short), or a new pack.
+        climbing = tel.current is not None and tel.current <= track.takeoff_seq
+        if track.drain_ref is None or left > track.drain_ref[0] or climbing:
             track.drain_ref = (left, track.flown_m)
         need = []
         if v.max_flight_time_s:
             need.append(100.0 * seconds / v.max_flight_time_s)
         used, flown = track.drain_ref[0] - left, track.flown_m - track.drain_ref[1]
         if used >= _DRAIN_MIN_PCT and flown >= _DRAIN_MIN_M:
-            need.append(metres * used / flown)
+            need.append(metres * (used - 1.0) / flown)
         if not need:
             return
         needed, reserve = max(need), 100.0 * v.reserve

@@ -44,7 +44,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .. import items as mi
-from ..errors import MissionError
+from ..errors import MissionError, PlanningError
 from ..mission import Task
 from ..flight import Resume, VehicleMission
 from .plandir import REPLAN_JSON, UPLOAD_JSON, PlanDir, PlanVehicle
@@ -65,6 +65,8 @@ __all__ = ["Changes", "ReplanResult", "ReplannedVehicle", "VehicleNow", "replan"
            "upload_changed", "write_replan_dir"]
 
 REPLAN_PNG = "replan.png"
+#: Times the allocation is run again without legs the stitcher cannot fly.
+_REPAIRS = 3
 #: A vehicle this far below its reserve cannot be given more to do.
 _MIN_LEFT_S = 1.0
 #: A vehicle on the ground this close to its start is at its start.
@@ -372,9 +374,9 @@ def replan(plan: PlanDir, states: dict[str, VehicleNow], changes: Changes = Chan
                              [f"position of vehicle {name}" for name, _ in moved]
                              + [f"task {t.name}" for t in extra], progress=progress)
 
-    grid, native, space, oracle = mission_space(
-        mission, lap=lap, extend=extend,
-        log=lambda text: print(f"gcs-planner replan: {text}", file=sys.stderr, flush=True))
+    # The extended oracle's points the re-plan flies between: the vehicles' starts (where
+    # they are), the tasks left, their homes.  Only their paths must fit the area read, so
+    # that the plan's area (and its cached oracle) does for the positions on its routes.
     m = len(mission.vehicles) + len(mission.tasks)
     node_of_task = dict(base_tasks)
     node_of_task.update({t.name: m + len(moved) + j for j, t in enumerate(extra)})
@@ -383,6 +385,9 @@ def replan(plan: PlanDir, states: dict[str, VehicleNow], changes: Changes = Chan
     K, N = len(flyers), len(remaining)
     homes = [start_of[pv.name] for pv, *_ in flyers]
     sel = np.array(starts + [node_of_task[t.name] for t in remaining] + homes, dtype=np.int64)
+    grid, native, space, oracle = mission_space(
+        mission, lap=lap, extend=extend, among=np.unique(sel),
+        log=lambda text: print(f"gcs-planner replan: {text}", file=sys.stderr, flush=True))
     view = _View(oracle, sel)
 
     # Allocation with the plan's planner and objective; stitched and checked.  As `plan`
@@ -393,17 +398,22 @@ def replan(plan: PlanDir, states: dict[str, VehicleNow], changes: Changes = Chan
     remaining_names = [t.name for t in remaining]
     replanned_mission = replace(mission, vehicles=tuple(v for _, _, v, _ in flyers),
                                 tasks=tuple(remaining))
+    fly_home = closed or (record.end or "rtl") == "rtl"
     dist = view.dist[:K + N, :K + N].copy()
     if closed:  # a closed route ends at home, not at the position it starts from
         dist[K:, :K] = view.dist[K:K + N, K + N:]
+    # Legs the stitcher found no safe way to fly (see _unflyable), kept out of the routes.
+    forbidden: set[tuple[int, int]] = set()
     caps = [math.inf] * K
     rounds = ENDURANCE_ROUNDS if N and K and takes_length_limits(method) else 0
-    for round_ in range(rounds + 1):
+    round_ = repairs = 0
+    while True:
         if N and K:
-            solution = solve(dist, K,
+            solution = solve(_penalised(dist, forbidden, K, closed), K,
                              alpha=mission.alpha if record.alpha is None else record.alpha,
                              method=method, seed=record.seed or 0,
-                             time_limit=record.time_limit_s, closed=closed,
+                             time_limit=record.time_limit_s,
+                             closed=closed or any(b >= K + N for _, b in forbidden),
                              max_lengths=caps if round_ else None)
             routes, lengths = solution.routes, solution.lengths
             objective = {"J": solution.objective, "total_m": solution.total,
@@ -413,11 +423,25 @@ def replan(plan: PlanDir, states: dict[str, VehicleNow], changes: Changes = Chan
             objective = {"J": 0.0, "total_m": 0.0, "makespan_m": 0.0}
         lap("solve")
         if not getattr(oracle, "exact", True):
-            view = _exact_legs(oracle, sel, routes, starts, homes,
-                               closed or (record.end or "rtl") == "rtl", progress)
+            view = _exact_legs(oracle, sel, routes, starts, homes, fly_home, progress)
             lap("oracle")
-        out = _missions(view, space, native, routes, flyers, replanned_mission, record,
-                        remaining_names, visited, K, N)
+        try:
+            out = _missions(view, space, native, routes, flyers, replanned_mission, record,
+                            remaining_names, visited, K, N)
+        except PlanningError:
+            bad = _unflyable(view, space, native, routes, replanned_mission, record, K, N,
+                             fly_home) - forbidden
+            if not bad or repairs == _REPAIRS:
+                raise
+            repairs += 1
+            forbidden |= bad
+            names = [*(f"position of {v.name}" for v in replanned_mission.vehicles),
+                     *remaining_names, *(f"home of {v.name}" for v in replanned_mission.vehicles)]
+            print("gcs-planner replan: no safe straight legs along "
+                  + ", ".join(f"{names[a]} -> {names[b]}" for a, b in sorted(bad))
+                  + ": planning again without them", file=sys.stderr, flush=True)
+            lap("stitch")
+            continue
         lap("stitch")
         report = run_checks([VehicleMission(v.name, v.items, vehicle=v.vehicle,
                                             resume=v.resume) for v in out],
@@ -426,6 +450,7 @@ def replan(plan: PlanDir, states: dict[str, VehicleNow], changes: Changes = Chan
         if round_ == rounds or not _cap_over_endurance(report, replanned_mission, lengths,
                                                        caps):
             break
+        round_ += 1
         print("gcs-planner replan: endurance: planning again with the route length of "
               + ", ".join(f"{v.name} at most {c / 1000:.2f} km"
                           for v, c in zip(replanned_mission.vehicles, caps) if math.isfinite(c)),
@@ -437,6 +462,57 @@ def replan(plan: PlanDir, states: dict[str, VehicleNow], changes: Changes = Chan
                         visited=sorted(visited & {t.name for t in all_tasks}),
                         remaining=remaining_names, tasks=all_tasks, changes=changes,
                         objective=objective, report=report, timings_s=timings)
+
+
+def _penalised(dist: np.ndarray, forbidden: set[tuple[int, int]], K: int,
+               closed: bool) -> np.ndarray:
+    """``dist`` with the forbidden legs made too long to take.
+
+    A leg home (node ``K + N + k``: vehicle k's home) of an open route counts nowhere in
+    the objective; it is forbidden through a closed problem whose legs home are free but
+    for the forbidden ones (the same objective otherwise).
+    """
+    if not forbidden:
+        return dist
+    out = dist.copy()
+    n = dist.shape[0]
+    big = 1e3 * max(float(dist.max()), 1.0)
+    if not closed and any(b >= n for _, b in forbidden):
+        out[K:, :K] = 0.0
+    for a, b in forbidden:
+        if b >= n:          # home of vehicle b - n
+            out[a, b - n] = out[a, b - n] + big
+        else:
+            out[a, b] += big
+    return out
+
+
+def _unflyable(view: _View, space: ConfigSpace, native: Terrain, routes: list[list[int]],
+               mission: Mission, record: PlanRecord, K: int, N: int,
+               fly_home: bool) -> set[tuple[int, int]]:
+    """The legs (view nodes; ``K + N + k``: vehicle k's home) of the routes that stitching
+    finds no safe straight leg for, each tried on its own.
+
+    The planning grid may join two points through a gap the stitcher cannot fly (a shortest
+    path squeezing past a peak at the ceiling, say): ``plan`` meets it only if its routes
+    use that pair; a re-plan, with new pairs from where the vehicles are, may.
+    """
+    from ..stitch import stitch_routes
+
+    frame = record.frame or "relative"
+    layers = {v.name: v.layer_m or 0.0 for v in record.vehicles}
+    bad = set()
+    for k, vehicle in enumerate(mission.vehicles):
+        nodes = [k, *routes[k], *([K + N + k] if fly_home else [])]
+        one = replace(mission, vehicles=(vehicle,), tasks=())
+        for a, b in zip(nodes[:-1], nodes[1:]):
+            try:  # the leg as a route of its own: from a to b as its home
+                stitch_routes(_View(view.oracle, view.sel[[a, b]]), space, _Routes([[]]), one,
+                              closed=True, terrain=native, follow_terrain=frame == "terrain",
+                              layers_m=layers, ends=[1])
+            except PlanningError:
+                bad.add((a, b))
+    return bad
 
 
 def _exact_legs(oracle: Any, sel: np.ndarray, routes: list[list[int]], starts: list[int],
@@ -629,6 +705,8 @@ def save_replan_png(path: Path, result: ReplanResult) -> Path:
     new = [v.route if v.changed else as_route(v.name, v.items, v.plan_vehicle.task_at, v.now)
            for v in result.vehicles if v.route is not None]
     rows, cols = terrain.shape
+    # Each vehicle keeps its colour in both panels (the re-plan has fewer vehicles).
+    palette = dict(zip([v.name for v in plan.vehicles], colours(len(plan.vehicles))))
     fig, axes = plt.subplots(1, 2, figsize=(16.0, 8.0 * rows / cols + 0.8))
     try:
         draw_routes(axes[0], terrain, old, result.mission,
@@ -636,8 +714,9 @@ def save_replan_png(path: Path, result: ReplanResult) -> Path:
         draw_routes(axes[1], terrain, new, result.mission,
                     title=f"re-plan: {result.changes.describe()}; "
                           f"{len(result.remaining)} tasks left, {len(result.changed)} missions "
-                          "changed")
-        palette = dict(zip([v.name for v in plan.vehicles], colours(len(plan.vehicles))))
+                          "changed",
+                    palette=[palette[r.vehicle if isinstance(r.vehicle, str) else r.vehicle.name]
+                             for r in new])
         for v in result.vehicles:
             if v.now.lat_deg is not None:
                 x, y = terrain.to_xy(np.array([v.now.lat_deg]), np.array([v.now.lon_deg]))
