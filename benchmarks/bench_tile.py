@@ -127,13 +127,20 @@ tasks: {{csv: {csv.name}}}
 
 
 SECTION = "## Real-size terrain (issue 18)"
-# (mission, oracle option, label) of the plans run, in order; the exact rows are the reference.
+# (mission, --oracle, planner, label) of the plans run, in order; the exact rows are the
+# reference of J.  Planner "default": plan's default search (issue 17: Algorithm 1, then an
+# iteration-budget ILS); "alg1": --time-limit 0, the paper's Algorithm 1 alone (plan's
+# default when issue 18 was measured).
 RUNS = (
-    ("k8-n200", "exact", "exact (every pair)"),
-    ("k8-n200", "auto", "auto (coarse)"),
-    ("k20-n2000", "auto", "auto (coarse)"),
-    ("k4-n40-corner", "auto", "auto (exact, window)"),
+    ("k8-n200", "exact", "alg1", "exact (every pair)"),
+    ("k8-n200", "auto", "alg1", "auto (coarse)"),
+    ("k8-n200", "exact", "default", "exact (every pair)"),
+    ("k8-n200", "auto", "default", "auto (coarse)"),
+    ("k20-n2000", "auto", "alg1", "auto (coarse)"),
+    ("k20-n2000", "auto", "default", "auto (coarse)"),
+    ("k4-n40-corner", "auto", "alg1", "auto (exact, window)"),
 )
+PLANNER_ARGS = {"default": (), "alg1": ("--time-limit", "0"), "before": ()}
 
 
 @dataclass
@@ -142,6 +149,7 @@ class Run:
 
     mission: str
     label: str
+    planner: str
     code: str
     wall_s: float
     peak_gb: float
@@ -152,14 +160,14 @@ class Run:
     grid: str
 
 
-def plan(mission: Path, out: Path, oracle: str, pythonpath: Path, cache: Path,
+def plan(mission: Path, out: Path, oracle: str | None, pythonpath: Path, cache: Path,
          extra: Sequence[str] = ()) -> tuple[float, float, dict[str, Any] | None, str]:
     """Run ``gcs-planner plan`` in a child process: (wall s, peak RSS GB, plan.json, log)."""
     env = dict(os.environ, PYTHONPATH=str(pythonpath), GCS_PLANNER_CACHE=str(cache),
                GCS_PLANNER_PROGRESS="0")
     shutil.rmtree(cache, ignore_errors=True)
     argv = ["gcs-planner", "plan", str(mission), "--out", str(out), "--force",
-            *(["--oracle", oracle] if oracle != "auto" else []), *extra]
+            *(["--oracle", oracle] if oracle else []), *extra]
     # The child reports its own peak RSS as it exits (whatever the exit code).
     runner = ("import resource, runpy, sys\n"
               f"sys.argv = {argv!r}\n"
@@ -244,17 +252,21 @@ def dask_scaling(mission_path: Path, workers: Sequence[int]) -> list[tuple[str, 
 
 def table(runs: Sequence[Run], scaling: Sequence[tuple[str, float]], header: str) -> str:
     lines = [header, "",
-             "| mission | oracle | code | window (cells) | plan wall [s] | peak RSS [GB] "
-             "| load / oracle / solve / stitch / checks [s] | J [m] | J vs exact "
-             "| max AGL / min clearance over the source [m] |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
-    ref = {r.mission: r.J for r in runs if r.label.startswith("exact") and r.code == "this"}
+             "| mission | oracle | planner | code | window (cells) | plan wall [s] "
+             "| peak RSS [GB] | load / oracle / solve / stitch / checks [s] | J [m] "
+             "| J vs exact | max AGL / min clearance over the source [m] |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    ref = {(r.mission, r.planner): r.J for r in runs
+           if r.label.startswith("exact") and r.code == "this"}
+    ref.update({(r.mission, "before"): ref.get((r.mission, "alg1")) for r in runs})
     for r in runs:
         t = r.timings
         stages = " / ".join(f"{t.get(k, float('nan')):.1f}"
                             for k in ("load", "oracle", "solve", "stitch", "checks"))
-        vs = (f"{r.J / ref[r.mission] - 1:+.3%}" if r.J and ref.get(r.mission) else "-")
-        lines.append(f"| {r.mission} | {r.label} | {r.code} | {r.grid} | {r.wall_s:.1f} | "
+        base = ref.get((r.mission, r.planner))
+        vs = f"{r.J / base - 1:+.3%}" if r.J and base else "-"
+        lines.append(f"| {r.mission} | {r.label} | {r.planner} | {r.code} | {r.grid} | "
+                     f"{r.wall_s:.1f} | "
                      f"{r.peak_gb:.2f} | {stages} | {r.J:.0f} | {vs} | "
                      f"{r.max_agl_m:.2f} / {r.min_clearance_m:.2f} |")
     if scaling:
@@ -299,25 +311,28 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     load0 = os.getloadavg()[0]
     runs: list[Run] = []
-    todo = [(m, o, lab, "this", ROOT) for m, o, lab in RUNS]
+    todo = [(m, o, p, lab, "this", ROOT) for m, o, p, lab in RUNS]
     if args.baseline is not None:
-        todo += [("k8-n200", "exact", "exact (every pair)", "before", args.baseline),
-                 ("k4-n40-corner", "exact", "exact (whole tile)", "before", args.baseline)]
-    # Warm the numba caches of both code trees (compiling is once per install, not per plan).
+        todo += [("k8-n200", None, "before", "exact (every pair)", "before", args.baseline),
+                 ("k4-n40-corner", None, "before", "exact (whole tile)", "before", args.baseline)]
+    # Warm the numba caches of both code trees (compiling is once per install, not per plan),
+    # this code's coarse-oracle and A* kernels too.
     for code_dir in {c for *_, c in todo}:
-        plan(missions["k4-n40-corner"], args.dir / "warm", "auto", code_dir, args.dir / "cache")
-    for name, oracle, label, code, code_dir in todo:
+        plan(missions["k4-n40-corner"], args.dir / "warm", None, code_dir, args.dir / "cache")
+    plan(missions["k4-n40-corner"], args.dir / "warm", "coarse", ROOT, args.dir / "cache")
+    for name, oracle, planner, label, code, code_dir in todo:
         if args.only and name not in args.only:
             continue
-        out = args.dir / f"out-{name}-{oracle}-{code}"
-        wall, peak, doc, log = plan(missions[name], out, oracle, code_dir, args.dir / "cache")
+        out = args.dir / f"out-{name}-{oracle}-{planner}-{code}"
+        wall, peak, doc, log = plan(missions[name], out, oracle, code_dir, args.dir / "cache",
+                                    PLANNER_ARGS[planner])
         if doc is None:
             raise SystemExit(f"plan {name} --oracle {oracle} ({code}) failed:\n{log[-2000:]}")
         hi, lo = source_extremes(out, doc, tile)
         grid = next((line.split(" on Terrain(")[1].split(" cells")[0].split(", ")[-1]
                      for line in log.splitlines() if " on Terrain(" in line), "?")
-        runs.append(Run(name, label, code, wall, peak, doc.get("J"), doc.get("timings_s", {}),
-                        hi, lo, grid))
+        runs.append(Run(name, label, planner, code, wall, peak, doc.get("J"),
+                        doc.get("timings_s", {}), hi, lo, grid))
         print(runs[-1], file=sys.stderr)
     scaling = [] if args.no_dask else dask_scaling(missions["k20-n2000"], (1, 2))
     cmd = "python benchmarks/bench_tile.py " + " ".join(argv if argv is not None else sys.argv[1:])
@@ -331,7 +346,9 @@ def main(argv: list[str] | None = None) -> int:
         "by cubic splines and roughened by fractal noise (seed "
         f"{args.seed}); it is built in the scratch directory, not committed.  Missions: "
         "points uniform in latitude/longitude, H_safety 60 m, max AGL 120 m, ceiling "
-        "1120 m AMSL, vehicles at 20 m/s, plan's default planner; the 10 km corner mission "
+        "1120 m AMSL, vehicles at 20 m/s; planner 'default' is plan's default search, 'alg1' "
+        "`--time-limit 0` (the paper's Algorithm 1 alone, plan's default when the issue was "
+        "measured; 'before' rows ran that too); the 10 km corner mission "
         "(k4-n40-corner) in the tile's south-west corner.  Each plan is one `gcs-planner "
         "plan` process (wall time and peak RSS of that process, numba caches warm, oracle "
         "cache empty).  J of a coarse-oracle plan is that of the exact fine-grid paths it "

@@ -1,4 +1,4 @@
-"""The distance oracle D: exact shortest 3D paths between all vehicle starts and tasks.
+"""The distance oracle D: shortest 3D paths between all vehicle starts and tasks.
 
 The paper (Section III) computes ``D(., .)`` with A* over the terrain-aware configuration
 space.  A*'s heuristic only pays off for one pair at a time; here every point needs its
@@ -6,13 +6,22 @@ distance to every other one, so each point runs one Dijkstra search (Dijkstra 19
 with an O(1) bucket queue, see :func:`_search`) over the move graph that stops as soon as
 all of its targets are settled.  Because the graph is symmetric, a search only targets the
 points after its own in the search order (:func:`search_order`), and the path ``j -> i`` is
-the path ``i -> j`` reversed: each pair is searched once and the last searches stop early.  The searches are compiled with
-numba, release the GIL and run on a thread per core.
+the path ``i -> j`` reversed: each pair is searched once and the last searches stop early.
+The searches are compiled with numba, release the GIL and run on a thread per core.
 
 Each exact point snaps to the cell that contains it; ``D[i, j]`` is the 3D leg from point
 ``i`` to its cell centre, plus the grid path between the centres, plus the leg from the last
 centre to point ``j``.  It is exactly the length of the polyline :meth:`DistanceOracle.path`
 returns, so what the stitcher flies is what the planner optimised.
+
+**Grids too large for every pair** (a whole one-arc-second tile, 13 M cells, with hundreds of
+points: the exact oracle's M searches each cover most of it) get a :class:`CoarseOracle`
+(issue 18): the same searches on blocks of cells give an estimate of D for the planner, and
+only the legs the plan flies get exact fine-grid paths, by A* (Hart, Nilsson and Raphael
+1968) with a consistent 3D lower bound (:func:`_astar`); J is then recomputed on them.
+``compute_oracle(method="auto")`` picks by the work (:func:`pick_method`); both oracles keep
+one protocol (``dist``, ``path``, ``reach_m``, ``make_exact``, ``exact``).  Their searches can
+run on a Dask cluster (``scheduler``), bit for bit as locally.
 
 Results are cached on disk (``$GCS_PLANNER_CACHE``, default ``~/.cache/gcs-planner``) under a
 digest of the configuration space and the points, so re-planning the same mission is a load.
