@@ -337,9 +337,8 @@ def test_default_search_gives_the_same_plan_whatever_the_threads_and_batches(mon
     big = ex._search(*args)
     monkeypatch.setattr(ex, "BATCH_S", 1e-9)
     small = ex._search(*args)
-    improvements = [[(i, J) for i, _, J in c] for c in big.stats["trace"]]
-    assert small.routes == big.routes
-    assert [[(i, J) for i, _, J in c] for c in small.stats["trace"]] == improvements
+    assert small.routes == big.routes and small.stats["chain_J"] == big.stats["chain_J"]
+    assert small.stats["ils_accepted"] == big.stats["ils_accepted"]
 
 
 def test_the_clock_starts_after_the_kernels_are_ready(monkeypatch):

@@ -42,7 +42,7 @@ import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numba import njit
@@ -51,9 +51,9 @@ from ..errors import PlanningError
 from ..progress import Progress
 from . import PACKAGE_DIR, PlannerResult, register
 from .kernel_cache import cache_lock
-from .moves import (NONE, PENALTY, RouteState, _best_insertion, _insert, _nn_order, _two_opt_nodes,
-                    better, descent, hot_njit, load_routes, make_state, neighbour_lists,
-                    rebuild, refresh, score, snapshot, state_routes, zero_diagonal)
+from .moves import (NONE, PENALTY, RouteState, best_insertion, better, descent, hot_njit,
+                    insert_task, load_routes, make_state, neighbour_lists, nn_order, rebuild,
+                    refresh, score, snapshot, state_routes, two_opt_nodes, zero_diagonal)
 
 #: Sweeps of the five neighbourhoods at most (I_max of Algorithm 1).
 MAX_SWEEPS = 1000
@@ -61,10 +61,12 @@ MAX_SWEEPS = 1000
 NEIGHBOURS = 20
 #: Transfers in one Kernighan-Lin chain.
 KL_DEPTH = 6
+# The values of the search's constants below, and what each was measured against, are in
+# docs/benchmarks.md ("Constants of the search").
 #: Initial SA temperature of the ILS, as a multiple of J / N (the mean J per task).
 TEMPERATURE = 10.0
 #: The ILS runs the exchange descent on candidates within this factor of the best J
-#: (0: only on candidates that match or beat the best, which measured best at 2 s and 10 s).
+#: (0: only on candidates that match or beat the best).
 POLISH = 0.0
 #: Length of one annealing cycle of the ILS, seconds (see _iterated_local_search).
 CYCLE_S = 2.0
@@ -81,11 +83,10 @@ MAX_STRING = 10
 #: Probability that the recreate skips a position ("blinks" of SISR).
 BLINK = 0.01
 #: Share of the ILS iterations that split the longest routes into unused vehicles (see
-#: _split_routes), each followed by the exchange descent (~3 ms at N = 150, so kept rare).
+#: _split_routes), each followed by the exchange descent.
 SPLIT = 0.0003
 #: Share of the ILS iterations that are cyclic transfers (see _cyclic_transfer), each
-#: followed by the exchange descent: r12 went from 5 of 6 runs above +0.5 % of its best
-#: known to 1 of 10 at 0.002 (at 0.006 the descents cost too many iterations elsewhere).
+#: followed by the exchange descent.
 CYCLIC = 0.002
 #: ILS chains of a search counted in iterations (the default search), whatever the number
 #: of threads they run on (a time-limited search runs one per thread).  Even chains anneal
@@ -169,8 +170,8 @@ def _stage_ab(D: np.ndarray, K: int, alpha: float, closed: bool) -> list[list[in
     routes = []
     for k in range(K):
         nodes = np.concatenate(([k], np.flatnonzero(assign == k) + K)).astype(np.int64)
-        _nn_order(D, nodes)
-        _two_opt_nodes(D, nodes, closed)
+        nn_order(D, nodes)
+        two_opt_nodes(D, nodes, closed)
         routes.append([int(v) for v in nodes[1:]])
     return routes
 
@@ -178,6 +179,76 @@ def _stage_ab(D: np.ndarray, K: int, alpha: float, closed: bool) -> list[list[in
 # --------------------------------------------------------------------------------------
 # Iterated local search
 # --------------------------------------------------------------------------------------
+
+class SearchParams(NamedTuple):
+    """The settings of one ILS chain, one record for the compiled kernels (numba takes
+    NamedTuples, as :class:`.moves.RouteState`); built by :func:`search_params`."""
+
+    max_sweeps: int       # I_max of every exchange descent
+    kl_depth: int         # transfers per Kernighan-Lin chain
+    polish: float         # descent on candidates within (1 + polish) of the best J
+    max_remove: int       # tasks one ruin removes at most
+    max_string: int       # length of one removed string at most (block moves: 3x)
+    split_p: float        # shares of the iterations, in the order _ruin_recreate draws them
+    cyclic_p: float
+    block_p: float
+    swap_p: float
+    route_ruin_p: float   # share of the ruins that empty a whole route
+    soft: bool            # accept on the soft makespan (_soft_J) instead of J
+
+
+def search_params(n_tasks: int, max_sweeps: int, kl_depth: int, soft: bool) -> SearchParams:
+    """The chain settings of the module constants for ``n_tasks`` tasks."""
+    return SearchParams(
+        max_sweeps=int(max_sweeps), kl_depth=int(kl_depth), polish=float(POLISH),
+        max_remove=int(min(n_tasks, max(5, min(MAX_REMOVE, n_tasks // 3)))),
+        max_string=int(MAX_STRING), split_p=float(SPLIT), cyclic_p=float(CYCLIC),
+        block_p=float(BLOCK_MOVE), swap_p=float(ROUTE_SWAP), route_ruin_p=float(ROUTE_RUIN),
+        soft=bool(soft))
+
+
+class Plan(NamedTuple):
+    """A plan as the ILS keeps it beside the route state (the current one, the best one)."""
+
+    R: np.ndarray         # (K, N + 2) int64, as RouteState.R
+    n: np.ndarray         # (K,) int64
+    obj: np.ndarray       # (4,) float64, as RouteState.obj
+
+    @staticmethod
+    def of(st: RouteState) -> Plan:
+        """A copy of the plan the state holds."""
+        return Plan(st.R.copy(), st.n.copy(), st.obj.copy())
+
+
+class Schedule(NamedTuple):
+    """The annealing temperature of one batch of iterations: ``temp`` throughout when
+    ``cycle_len`` is 0 (a time-limited search sets it per batch), else iteration
+    ``it0 + i`` of a cycle of ``cycle_len`` gets ``t_hot * exp(log_ratio * (it0 + i) /
+    cycle_len)``."""
+
+    temp: float
+    t_hot: float
+    log_ratio: float
+    it0: int
+    cycle_len: int
+
+
+class Work(NamedTuple):
+    """Scratch arrays of ruin-and-recreate, allocated once per chain."""
+
+    removed: np.ndarray   # (M,) int64: the removed tasks (and the tasks other moves carry)
+    mark: np.ndarray      # (M,) int64: 1 while a task is out of every route (all 0 between)
+    ruined: np.ndarray    # (K,) int64: 1 for the routes a ruin has cut
+    far: np.ndarray       # (M,) float64: distance of each removed task to its nearest start
+    owner: np.ndarray     # (M,) int64: the route a cyclic transfer gives each task to
+    cyc: np.ndarray       # (3, K) int64: a cyclic transfer's routes, cuts and lengths
+
+    @staticmethod
+    def new(M: int, K: int) -> Work:
+        """Scratch for K vehicles over M nodes."""
+        return Work(np.empty(M, np.int64), np.zeros(M, np.int64), np.zeros(K, np.int64),
+                    np.empty(M), np.empty(M, np.int64), np.empty((3, K), np.int64))
+
 
 @njit(cache=True)
 def _seed(seed):
@@ -464,23 +535,22 @@ def _cyclic_transfer(D, st, closed, alpha, max_string, buf, owner, cyc):
     for c in range(cnt):
         t = buf[c]
         k = owner[c]
-        q = st.pos[_best_insertion(D, st.R, st.n, k, t, closed)[1]] + 1
-        _insert(st, k, q, t)
+        q = st.pos[best_insertion(D, st.R, st.n, k, t, closed)[1]] + 1
+        insert_task(st, k, q, t)
         rebuild(D, st, k, closed, q)
     refresh(st, alpha)
     return True
 
 
 @hot_njit
-def _ruin_recreate(D, st, nl, closed, alpha, max_remove, max_string, block_p, swap_p,
-                   route_p, removed, mark, ruined, far, split_p, cyc_p, owner, cyc):
+def _ruin_recreate(D, st, nl, closed, alpha, prm, work):
     """Remove strings of tasks around a random task, reinsert them greedily by J.
 
-    With probability ``split_p`` the iteration is a :func:`_split_routes` instead, with
-    ``cyc_p`` a :func:`_cyclic_transfer` (returns True for both: the caller polishes the
-    plan), with ``block_p`` a :func:`_block_move`, with
-    ``swap_p`` a :func:`_route_swap`; with ``route_p`` the ruin empties a whole route
-    (:func:`_ruin_route`).
+    With probability ``prm.split_p`` (a :class:`SearchParams`) the iteration is a
+    :func:`_split_routes` instead, with ``prm.cyclic_p`` a :func:`_cyclic_transfer` (returns
+    True for both: the caller polishes the plan), with ``prm.block_p`` a :func:`_block_move`,
+    with ``prm.swap_p`` a :func:`_route_swap`; with ``prm.route_ruin_p`` the ruin empties a
+    whole route (:func:`_ruin_route`).  ``work``: a :class:`Work`.
 
     Up to ``max_remove`` tasks are removed as strings of at most ``max_string`` consecutive
     tasks, at most one string per route, taken around the random task and its nearest
@@ -492,25 +562,28 @@ def _ruin_recreate(D, st, nl, closed, alpha, max_remove, max_string, block_p, sw
     """
     K = st.L.shape[0]
     M = D.shape[0]
-    target = np.random.randint(1, max_remove + 1)
+    removed, mark, ruined, far = work.removed, work.mark, work.ruined, work.far
+    max_string = prm.max_string
+    target = np.random.randint(1, prm.max_remove + 1)
     t0 = np.random.randint(K, M)
     ruined[:] = 0
     cnt = 0
     roll = np.random.random()
-    if roll < split_p and _split_routes(D, st, closed, alpha, removed):
+    if roll < prm.split_p and _split_routes(D, st, closed, alpha, removed):
         return True
-    roll -= split_p
-    if 0.0 <= roll < cyc_p and _cyclic_transfer(D, st, closed, alpha, max_string, removed,
-                                                owner, cyc):
+    roll -= prm.split_p
+    if 0.0 <= roll < prm.cyclic_p and _cyclic_transfer(D, st, closed, alpha, max_string,
+                                                       removed, work.owner, work.cyc):
         return True
-    roll -= cyc_p
-    if 0.0 <= roll < block_p and _block_move(D, st, closed, alpha, 3 * max_string, removed):
+    roll -= prm.cyclic_p
+    if 0.0 <= roll < prm.block_p and _block_move(D, st, closed, alpha, 3 * max_string,
+                                                 removed):
         return False
-    roll -= block_p
-    if 0.0 <= roll < swap_p and _route_swap(D, st, closed, alpha, removed):
+    roll -= prm.block_p
+    if 0.0 <= roll < prm.swap_p and _route_swap(D, st, closed, alpha, removed):
         return False
-    roll -= swap_p
-    if 0.0 <= roll < route_p:
+    roll -= prm.swap_p
+    if 0.0 <= roll < prm.route_ruin_p:
         cnt = _ruin_route(D, st, closed, removed, mark)
     if cnt == 0:
         for h in range(-1, nl.shape[1]):
@@ -579,7 +652,7 @@ def _ruin_recreate(D, st, nl, closed, alpha, max_remove, max_string, block_p, sw
             J, ms, tt = score(sc, st.L, st.cap, k, st.L[k] + c, NONE, 0.0)
             if bk < 0 or better(J, ms, tt, bJ, bm, bt):
                 bk, bq, bJ, bm, bt = k, q, J, ms, tt
-        _insert(st, bk, bq + 1, t)
+        insert_task(st, bk, bq + 1, t)
         mark[t] = 0
         rebuild(D, st, bk, closed, bq + 1)
         refresh(st, alpha)
@@ -732,19 +805,14 @@ def _feed_idle_vehicles(D: np.ndarray, st: RouteState, nl: np.ndarray, alpha: fl
 
 
 @njit(cache=True, nogil=True)
-def _ils_batch(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts, n_iter, temp,
-               t_hot, log_ratio, it0, cycle_len, polish, max_remove, max_string, block_p,
-               swap_p, route_p, cur_R, cur_n, cur_obj, best_R, best_n, best_obj, split_p,
-               soft, cyc_p):
-    """``n_iter`` iterations of ruin-and-recreate with SA acceptance (on J, or with ``soft``
-    on :func:`_soft_J`; the best plan is always the one of least J).
-
-    The temperature is ``temp`` throughout when ``cycle_len`` is 0 (a time-limited search
-    sets it per batch), else iteration ``it0 + i`` of an annealing cycle of ``cycle_len``
-    iterations gets ``t_hot * exp(log_ratio * (it0 + i) / cycle_len)``: a function of the
-    iteration alone, so that a search counted in iterations gives the same plan however
-    its iterations are cut into batches.  The state holds the current plan at the start of
-    every iteration.
+def _ils_batch(D, st, nl, closed, alpha, prm, sched, n_iter, cur, best, work, counts):
+    """``n_iter`` iterations of ruin-and-recreate with SA acceptance at the temperatures of
+    ``sched`` (a :class:`Schedule`: a function of the iteration alone, so that a search
+    counted in iterations gives the same plan however its iterations are cut into
+    batches), on J or with ``prm.soft`` on :func:`_soft_J`; ``prm``: a
+    :class:`SearchParams`.  ``cur`` and ``best`` (:class:`Plan`) are the current plan, which
+    the state holds at the start of every iteration, and the best one (always the one of
+    least J); ``counts`` (5,) accumulates the descent's moves.  Returns the accepted count.
 
     The exchange descent (the costly part) polishes only the promising candidates: those
     within a factor ``1 + polish`` of the best J, and every route split and cyclic
@@ -752,37 +820,28 @@ def _ils_batch(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts, n_iter, t
     iterations cost one ruin-and-recreate and the search can afford tens of thousands of
     them.
     """
-    K = st.L.shape[0]
-    M = D.shape[0]
-    removed = np.empty(M, np.int64)
-    mark = np.zeros(M, np.int64)
-    ruined = np.zeros(K, np.int64)
-    far = np.empty(M)
-    owner = np.empty(M, np.int64)
-    cyc = np.empty((3, K), np.int64)
     accepted = 0
+    temp = sched.temp
     for i in range(n_iter):
-        if cycle_len > 0:
-            temp = t_hot * np.exp(log_ratio * ((it0 + i) / cycle_len))
-        cs = _soft_J(st.L, st.cap, alpha, temp) if soft else 0.0
-        split = _ruin_recreate(D, st, nl, closed, alpha, max_remove, max_string, block_p,
-                               swap_p, route_p, removed, mark, ruined, far, split_p, cyc_p,
-                               owner, cyc)
-        if split or st.obj[0] <= best_obj[0] * (1.0 + polish):
-            descent(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts)
+        if sched.cycle_len > 0:
+            temp = sched.t_hot * np.exp(sched.log_ratio * ((sched.it0 + i) / sched.cycle_len))
+        cs = _soft_J(st.L, st.cap, alpha, temp) if prm.soft else 0.0
+        split = _ruin_recreate(D, st, nl, closed, alpha, prm, work)
+        if split or st.obj[0] <= best.obj[0] * (1.0 + prm.polish):
+            descent(D, st, nl, closed, alpha, prm.max_sweeps, prm.kl_depth, counts)
         o = st.obj
-        if soft:
+        if prm.soft:
             acc = _soft_J(st.L, st.cap, alpha, temp) < cs - temp * np.log(np.random.random())
         else:
-            acc = (better(o[0], o[1], o[2], cur_obj[0], cur_obj[1], cur_obj[2])
-                   or o[0] < cur_obj[0] - temp * np.log(np.random.random()))
-        _sync_changed(D, st, closed, alpha, cur_R, cur_n, acc)
+            acc = (better(o[0], o[1], o[2], cur.obj[0], cur.obj[1], cur.obj[2])
+                   or o[0] < cur.obj[0] - temp * np.log(np.random.random()))
+        _sync_changed(D, st, closed, alpha, cur.R, cur.n, acc)
         if acc:
             accepted += 1
-            cur_obj[:] = o
-            if better(o[0], o[1], o[2], best_obj[0], best_obj[1], best_obj[2]):
-                _copy_routes(st.R, st.n, best_R, best_n)
-                best_obj[:] = o
+            cur.obj[:] = o
+            if better(o[0], o[1], o[2], best.obj[0], best.obj[1], best.obj[2]):
+                _copy_routes(st.R, st.n, best.R, best.n)
+                best.obj[:] = o
     return accepted
 
 
@@ -840,13 +899,13 @@ def _iterated_local_search(D: np.ndarray, st: RouteState, nl: np.ndarray, alpha:
     K = st.L.shape[0]
     N = D.shape[0] - K
     _seed(seed)
-    cur_R, cur_n, cur_obj = st.R.copy(), st.n.copy(), st.obj.copy()
-    best_R, best_n, best_obj = st.R.copy(), st.n.copy(), st.obj.copy()
+    cur, best = Plan.of(st), Plan.of(st)
+    prm = search_params(N, max_sweeps, kl_depth, soft)
+    work = Work.new(D.shape[0], K)
     st.changed[:] = False
     start_J = float(st.obj[0])
     t_hot = TEMPERATURE * max(start_J, 1e-12) / N
     log_ratio = float(np.log(0.01))
-    max_remove = min(N, max(5, min(MAX_REMOVE, N // 3)))
     t0 = time.perf_counter()
     deadline, cap = budget.deadline, budget.iterations
     if deadline is not None:
@@ -863,9 +922,9 @@ def _iterated_local_search(D: np.ndarray, st: RouteState, nl: np.ndarray, alpha:
     trace = [(0, 0.0, start_J)]
 
     def restart() -> None:
-        _load_plan(D, st, closed, alpha, best_R, best_n)
-        _copy_routes(best_R, best_n, cur_R, cur_n)
-        cur_obj[:] = best_obj
+        _load_plan(D, st, closed, alpha, best.R, best.n)
+        _copy_routes(best.R, best.n, cur.R, cur.n)
+        cur.obj[:] = best.obj
 
     while not stop.is_set():
         temp = 0.0
@@ -883,8 +942,8 @@ def _iterated_local_search(D: np.ndarray, st: RouteState, nl: np.ndarray, alpha:
                 n_iter = min(n_iter, cap - iters)
         else:
             if iters - cycle_start >= cycle_len:
-                stalled = stalled + 1 if best_obj[0] >= cycle_best else 0
-                cycle_best = float(best_obj[0])
+                stalled = stalled + 1 if best.obj[0] >= cycle_best else 0
+                cycle_best = float(best.obj[0])
                 if budget.stall is not None and stalled >= budget.stall:
                     break
                 cycle_start = iters
@@ -894,20 +953,19 @@ def _iterated_local_search(D: np.ndarray, st: RouteState, nl: np.ndarray, alpha:
             it0, clen = iters - cycle_start, cycle_len
             n_iter = min(batch, clen - it0, cap - iters)
         tb = time.perf_counter()
-        accepted += _ils_batch(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts, n_iter,
-                               temp, t_hot, log_ratio, it0, clen, POLISH, max_remove,
-                               MAX_STRING, BLOCK_MOVE, ROUTE_SWAP, ROUTE_RUIN, cur_R, cur_n,
-                               cur_obj, best_R, best_n, best_obj, SPLIT, soft, CYCLIC)
+        accepted += _ils_batch(D, st, nl, closed, alpha, prm,
+                               Schedule(temp, t_hot, log_ratio, it0, clen), n_iter, cur, best,
+                               work, counts)
         iters += n_iter
         now = time.perf_counter()
-        if best_obj[0] < trace[-1][2]:
-            trace.append((iters, now - t0, float(best_obj[0])))
-        report(iters, float(best_obj[0]))
+        if best.obj[0] < trace[-1][2]:
+            trace.append((iters, now - t0, float(best.obj[0])))
+        report(iters, float(best.obj[0]))
         dt = max(now - tb, 1e-6)
         batch = max(1, min(int(n_iter * BATCH_S / dt) + 1, 2 * n_iter))
         if deadline is not None:
             batch = max(1, min(batch, int(n_iter * max(deadline - now, 0.0) / dt)))
-    _load_plan(D, st, closed, alpha, best_R, best_n)
+    _load_plan(D, st, closed, alpha, best.R, best.n)
     return {"ils_iterations": iters, "ils_accepted": accepted, "local_optimum_J": start_J,
             "trace": trace}
 
@@ -1118,8 +1176,9 @@ def iterative_exchange(dist: np.ndarray, n_vehicles: int, alpha: float = 0.5,
     PlannerResult
         Routes, and stats: ``start_J`` (after Stage A + B), ``local_optimum_J``, ``sweeps``,
         ``moves`` per family, ``ils_iterations`` (all chains), ``chain_J`` (the best J
-        of each chain), ``trace`` (per chain: (iterations, seconds, best J) at each
-        improvement), ``idle_fed`` (strings given to idle vehicles at the end).
+        of each chain), ``trace`` (per chain: (iterations, seconds, best J) at the end of
+        each batch that improved the best plan: the iterations are a batch's, not the
+        improving iteration's), ``idle_fed`` (strings given to idle vehicles at the end).
     """
     prepare_kernels()
     t_begin = time.perf_counter()

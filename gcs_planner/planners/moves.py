@@ -211,7 +211,7 @@ def _remove(st, k, p):
 
 
 @hot_njit
-def _insert(st, k, q, t):
+def insert_task(st, k, q, t):
     """Insert task t at position q of route k (arrays only; call rebuild after)."""
     for m in range(st.n[k], q - 1, -1):
         st.R[k, m + 1] = st.R[k, m]
@@ -226,7 +226,7 @@ def _ins_cost(D, t, x, y):
 
 
 @hot_njit
-def _best_insertion(D, R, n, k, t, closed):
+def best_insertion(D, R, n, k, t, closed):
     """Cheapest position of task t in route k: (added length, node after which)."""
     best = _INF
     bx = NONE
@@ -285,7 +285,7 @@ def relocate_apply(D, st, closed, alpha, t, x):
     _remove(st, i, p)
     if j == i and q > p:
         q -= 1
-    _insert(st, j, q + 1, t)
+    insert_task(st, j, q + 1, t)
     rebuild(D, st, i, closed)
     if j != i:
         rebuild(D, st, j, closed)
@@ -389,8 +389,8 @@ def swap_apply(D, st, closed, alpha, ta, tb, xi, xj):
         qi -= 1
     if qj > pb:
         qj -= 1
-    _insert(st, i, qi + 1, tb)
-    _insert(st, j, qj + 1, ta)
+    insert_task(st, i, qi + 1, tb)
+    insert_task(st, j, qj + 1, ta)
     rebuild(D, st, i, closed)
     rebuild(D, st, j, closed)
     refresh(st, alpha)
@@ -700,7 +700,7 @@ def _kl_chain(D, st, nl, closed, alpha, depth, i, j, lock, saved):
                 if lock[t] == 1 or not _boundary(st.rof, nl, t, o):
                     continue
                 Lr = st.L[r] - removal_gain(D, st.R, st.n, r, p, closed)
-                c, x = _best_insertion(D, st.R, st.n, o, t, closed)
+                c, x = best_insertion(D, st.R, st.n, o, t, closed)
                 J, m, tt = score(sc, st.L, st.cap, r, Lr, o, st.L[o] + c)
                 if bt < 0 or better(J, m, tt, cJ, cm, ct):
                     cJ, cm, ct = J, m, tt
@@ -787,7 +787,7 @@ def descent(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts):
 # --------------------------------------------------------------------------------------
 
 @njit(cache=True)
-def _nn_order(D, nodes):
+def nn_order(D, nodes):
     """Reorder nodes[1:] greedily by nearest neighbour from nodes[0] (in place)."""
     m = nodes.shape[0]
     for i in range(1, m):
@@ -802,7 +802,7 @@ def _nn_order(D, nodes):
 
 
 @njit(cache=True)
-def _two_opt_nodes(D, nodes, closed):
+def two_opt_nodes(D, nodes, closed):
     """Best-improvement 2-opt of the path nodes[0] -> nodes[1..] (nodes[0] fixed), in place.
 
     Open path: the end is free and never reconnected to the start; closed: the return leg
@@ -856,7 +856,7 @@ def nearest_neighbour_order(dist: np.ndarray, start: int, tasks: Sequence[int]) 
     Ties go to the task listed first, so the result is deterministic.
     """
     nodes = _path(start, tasks)
-    _nn_order(np.ascontiguousarray(dist, dtype=np.float64), nodes)
+    nn_order(np.ascontiguousarray(dist, dtype=np.float64), nodes)
     return [int(v) for v in nodes[1:]]
 
 
@@ -886,7 +886,7 @@ def two_opt_path(dist: np.ndarray, start: int, route: Sequence[int],
     if D[start, start] != 0.0 and closed:
         D = D.copy()
         np.fill_diagonal(D, 0.0)
-    _two_opt_nodes(D, nodes, closed)
+    two_opt_nodes(D, nodes, closed)
     return [int(v) for v in nodes[1:]]
 
 
