@@ -486,17 +486,25 @@ def section_defaults(paths: list[Path], reference_s: float) -> list[str]:
     return out
 
 
-#: One solve in a fresh process: eil76 with m = 3, closed, min-max, 10 s (the issue's case).
+#: One solve in a fresh process: eil76 with m = 3 (the matrix in argv[1]), closed, min-max,
+#: 10 s (the issue's case).
 _COLD_SOLVE = """
 import json, sys, time
 t0 = time.perf_counter()
-sys.path.insert(0, sys.argv[1])
-from bench_planner import mtsp_instance
+import numpy as np
 from gcs_planner.planners import solve
-sol = solve(mtsp_instance("eil76", 3), 3, 0.0, "exchange", seed=0, time_limit=10, closed=True)
+sol = solve(np.load(sys.argv[1]), 3, 0.0, "exchange", seed=0, time_limit=10, closed=True)
 print(json.dumps({"wall_s": time.perf_counter() - t0, "solve_s": sol.stats["time_s"],
                   "iterations": sol.stats["ils_iterations"], "makespan": sol.makespan}))
 """
+
+
+def _run(args: list[str], **kwargs) -> str:  # noqa: ANN003 (subprocess.run's)
+    """Run a command; its stdout, or an error carrying its stderr."""
+    proc = subprocess.run(args, capture_output=True, text=True, **kwargs)
+    if proc.returncode:
+        raise RuntimeError(f"{' '.join(args[:4])}... failed:\n{proc.stderr[-2000:]}")
+    return proc.stdout
 
 
 def section_coldstart(rounds: int) -> list[str]:
@@ -510,6 +518,8 @@ def section_coldstart(rounds: int) -> list[str]:
                                                 ("demo cold", "demo warm", "solve cold",
                                                  "solve warm")}
     with tempfile.TemporaryDirectory() as tmp, Progress(4 * rounds, "coldstart") as bar:
+        matrix = Path(tmp) / "eil76-m3.npy"
+        np.save(matrix, mtsp_instance("eil76", 3))
         for r in range(rounds):
             clone = Path(tmp) / f"clone{r}"
             subprocess.run(["git", "clone", "--quiet", str(ROOT), str(clone)], check=True)
@@ -518,14 +528,12 @@ def section_coldstart(rounds: int) -> list[str]:
                    "GCS_PLANNER_PROGRESS": "0", "PYTHONPATH": str(clone)}
             for kind in ("cold", "warm"):
                 t0 = time.perf_counter()
-                subprocess.run([sys.executable, "-m", "gcs_planner", "plan",
-                                "missions/jacksboro_demo.yaml", "--out", str(Path(tmp) / "out")],
-                               cwd=clone, env=env, check=True, capture_output=True)
+                _run([sys.executable, "-m", "gcs_planner", "plan", "missions/jacksboro_demo.yaml",
+                      "--out", str(Path(tmp) / "out")], cwd=clone, env=env)
                 rows[f"demo {kind}"].append((time.perf_counter() - t0, ""))
                 bar.update()
-                res = json.loads(subprocess.run(
-                    [sys.executable, "-c", _COLD_SOLVE, str(clone / "benchmarks")], cwd=clone,
-                    env=env, check=True, capture_output=True, text=True).stdout)
+                res = json.loads(_run([sys.executable, "-c", _COLD_SOLVE, str(matrix)],
+                                      cwd=clone, env=env))
                 rows[f"solve {kind}"].append(
                     (res["wall_s"], f"{res['iterations']} ILS iterations in "
                                     f"{res['solve_s']:.2f} s, makespan {res['makespan']:.0f}"))
