@@ -18,6 +18,16 @@ Sections (all measured side by side in one run, markdown tables on stdout):
 * ``defaults``: on every shipped mission (``missions/``, ``missions/bench/``), the default
   search (its budget counted in iterations) against a 60 s run and the paper's algorithm:
   J, time, vehicles left idle.
+* ``large`` (issue 20; ``--large I,II,5000,ortools``, ``--instances`` names, e.g.
+  ``rat783,pcb1173``): He & Hao's Set I / Set II min-max mTSP
+  (../shared/benchmarks/mtsplib_large, real-valued distances, every tour non-empty) at
+  HGA's (n + 1) / 5 s (scaled by ``--budget-scale``) against LKH-3's best known, peak memory
+  per instance (Set II: 4 GB target), plans that beat a best known written to
+  ``mtsp_large_plans.json``; N = 5000, K = 50 (uniform, open, alpha 0.5) at 10 / 30 / 120 s:
+  J, the call's wall time, ILS iterations per second beside the code of ``--baseline-rev``
+  (a clone, in the same run), peak memory, and a PNG of J against time
+  (``--large-png``); N = 1000, K = 20 uniform and clustered: 30 s of ours against OR-Tools
+  GLS given 120 s.
 * ``coldstart``: the README demo (``gcs-planner plan``) and one 10 s solve (eil76, m = 3,
   min-max), each in a fresh process on a fresh clone of the repository's HEAD with fresh
   numba and oracle cache directories (cold), then again with those caches (warm), cold and
@@ -68,6 +78,8 @@ from gcs_planner.progress import Progress  # noqa: E402
 BEST_KNOWN = Path(__file__).resolve().parent / "planner_best_known.json"
 RANDOM_SUITE = 20  # instances r00..r19 of random_instance
 MTSPLIB = ROOT.parent / "shared" / "benchmarks" / "mtsplib"
+MTSPLIB_LARGE = ROOT.parent / "shared" / "benchmarks" / "mtsplib_large"
+LARGE_PLANS = Path(__file__).resolve().parent / "mtsp_large_plans.json"
 MTSP_BEST = {  # (instance, m): best known MINMAX (LKH-3), from mtsplib/README.md
     ("eil51", 3): 159, ("eil51", 5): 118, ("eil51", 10): 112, ("berlin52", 3): 3070,
     ("berlin52", 5): 2440, ("eil76", 3): 193, ("eil76", 5): 142, ("eil76", 10): 126,
@@ -547,6 +559,208 @@ def section_coldstart(rounds: int) -> list[str]:
     return out
 
 
+# --------------------------------------------------------------------------------------
+# Large instances (issue 20)
+# --------------------------------------------------------------------------------------
+
+def large_table() -> list[dict]:
+    """Sets I and II of mtsplib_large/README.md (table B): set, instance, n, m, BKS, LB."""
+    rows = []
+    for line in (MTSPLIB_LARGE / "README.md").read_text().splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) < 9 or cells[0] not in ("I", "II"):
+            continue
+        bks = float(re.search(r"\*\*([\d.]+)\*\*", cells[4]).group(1))
+        rows.append({"set": cells[0], "name": cells[1], "n": int(cells[2]), "m": int(cells[3]),
+                     "bks": bks, "lb": float(cells[7]), "bks_is_lb": cells[8] == "yes"})
+    return rows
+
+
+def large_matrix(name: str, m: int) -> np.ndarray:
+    """Real-valued distances of a mtsplib_large instance with K = m copies of the depot
+    (city 1) as starts: Euclidean, or for ATT files sqrt((dx^2 + dy^2) / 10)."""
+    # the file names keep their sources' case ("mtsp150" is mTSP150.tsp)
+    path = next(p for p in MTSPLIB_LARGE.glob("*.tsp") if p.stem.lower() == name.lower())
+    text = path.read_text()
+    att = re.search(r"EDGE_WEIGHT_TYPE\s*:\s*ATT", text) is not None
+    coords = []
+    on = False
+    for line in text.splitlines():
+        if line.strip().startswith("NODE_COORD_SECTION"):
+            on = True
+            continue
+        if on:
+            if line.strip() in ("EOF", ""):
+                break
+            _, x, y = line.split()[:3]
+            coords.append((float(x), float(y)))
+    P = np.asarray(coords)
+    P = np.vstack([np.repeat(P[:1], m, axis=0), P[1:]])
+    sq = ((P[:, None, :] - P[None, :, :]) ** 2).sum(axis=2)
+    return np.sqrt(sq / 10.0) if att else np.sqrt(sq)
+
+
+def fill_empty_routes(D: np.ndarray, K: int, routes: list[list[int]]) -> list[list[int]]:
+    """He & Hao's formulation: every tour visits a city.  Each empty route gets the one task
+    whose move to it gives the least (makespan, total); closed routes."""
+    routes = [list(r) for r in routes]
+    for k in range(K):
+        if routes[k]:
+            continue
+        best = None
+        for j, r in enumerate(routes):
+            if len(r) < 2:
+                continue
+            for i, t in enumerate(r):
+                trial = [list(x) for x in routes]
+                trial[k] = [t]
+                del trial[j][i]
+                _, total, makespan, _ = evaluate(D, trial, 0.0, True)
+                if best is None or (makespan, total) < best[0]:
+                    best = ((makespan, total), trial)
+        routes = best[1]
+    return routes
+
+
+_LARGE_SOLVE = """
+import json, resource, sys, time
+import numpy as np
+sys.path.insert(0, sys.argv[1])
+from gcs_planner.planners.exchange import iterative_exchange, prepare_kernels
+D = np.load(sys.argv[2])
+K, alpha, closed, limit = int(sys.argv[3]), float(sys.argv[4]), sys.argv[5] == "1", float(sys.argv[6])
+prepare_kernels()
+t0 = time.perf_counter()
+res = iterative_exchange(D, K, alpha, closed, seed=0, time_limit=limit)
+wall = time.perf_counter() - t0
+trace = sorted((t, J) for c in res.stats.get("trace", []) for _, t, J in c)
+print(json.dumps({"routes": res.routes, "wall_s": wall,
+                  "iterations": res.stats.get("ils_iterations", 0),
+                  "local_optimum_J": res.stats.get("local_optimum_J"),
+                  "local_optimum_s": res.stats.get("local_optimum_s"),
+                  "trace": trace, "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+"""
+
+
+def large_solve(D: np.ndarray, K: int, alpha: float, closed: bool, limit: float,
+                code: Path = ROOT) -> dict:
+    """One time-limited solve in a fresh process running the code under ``code`` (its
+    kernels prepared before the clock): routes, the call's wall time, ILS iterations, the
+    (seconds, best J) trace, peak memory."""
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "D.npy"
+        np.save(path, D)
+        return json.loads(_run([sys.executable, "-c", _LARGE_SOLVE, str(code), str(path),
+                                str(K), str(alpha), "1" if closed else "0", str(limit)]))
+
+
+def section_large_set(rows: list[dict], scale: float) -> list[str]:
+    """Set I / II instances at (n + 1) / 5 s x ``scale`` against their best known."""
+    plans = json.loads(LARGE_PLANS.read_text()) if LARGE_PLANS.exists() else {}
+    out = ["| set | instance | n | m | LKH-3 best known | LB | ours | gap | s | ILS iterations | "
+           "peak MB |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    gaps = []
+    with Progress(len(rows), "large") as bar:
+        for row in rows:
+            m = row["m"]
+            D = large_matrix(row["name"], m)
+            limit = (row["n"] + 1) / 5 * scale
+            res = large_solve(D, m, 0.0, True, limit)
+            routes = fill_empty_routes(D, m, res["routes"])
+            makespan = evaluate(D, routes, 0.0, True)[2]
+            gap = makespan / row["bks"] - 1
+            gaps.append(gap)
+            key = f"{row['name']}-m{m}"
+            if makespan < row["bks"] - 5e-3 and makespan < plans.get(key, {}).get(
+                    "makespan", np.inf):
+                plans[key] = {"makespan": makespan, "bks": row["bks"],
+                              "routes": [[0] + [int(t) - m + 1 for t in r] + [0]
+                                         for r in routes],
+                              "note": "cities numbered from 0 = the depot (city 1 of the file)"}
+                write_text_atomic(LARGE_PLANS, json.dumps(plans, indent=1, sort_keys=True) + "\n")
+            mark = " (= LB)" if abs(makespan - row["lb"]) < 5e-3 else ""
+            out.append(f"| {row['set']} | {row['name']} | {row['n']} | {m} | {row['bks']:.2f} | "
+                       f"{row['lb']:.2f} | {makespan:.2f}{mark} | {100 * gap:+.2f} % | "
+                       f"{res['wall_s']:.0f} | {res['iterations']} | {res['rss_mb']:.0f} |")
+            bar.update()
+    out.append(f"| **mean** | | | | | | | **{100 * np.mean(gaps):+.2f} %** (max "
+               f"{100 * max(gaps):+.2f} %) | | | |")
+    return out
+
+
+def uniform_instance(N: int, K: int, seed: int, clustered: bool = False) -> np.ndarray:
+    """N tasks and K starts on a 10 km square (as the random suite), uniform or clustered."""
+    rng = np.random.default_rng(seed)
+    side_m = 10_000.0
+    if clustered:
+        centres = rng.random((int(rng.integers(3, 7)), 2)) * side_m
+        tasks = centres[rng.integers(0, len(centres), N)] + rng.normal(0, 0.05 * side_m, (N, 2))
+    else:
+        tasks = rng.random((N, 2)) * side_m
+    P = np.vstack([rng.random((K, 2)) * side_m, tasks])
+    return np.linalg.norm(P[:, None] - P[None], axis=2)
+
+
+def section_large_5000(limits: list[float], baseline: Path | None, png: Path | None
+                       ) -> list[str]:
+    """N = 5000, K = 50 at each time limit (and the baseline code at the middle one)."""
+    D = uniform_instance(5000, 50, 0)
+    runs = [("ours", lim, ROOT) for lim in limits]
+    if baseline is not None:
+        runs.insert(1, ("baseline", limits[len(limits) // 2], baseline))
+    out = ["| code | time limit s | wall s | wall / limit | local optimum J | J | ILS iterations "
+           "| iterations / s | idle vehicles | peak MB |", "|---|---|---|---|---|---|---|---|---|---|"]
+    traces = {}
+    with Progress(len(runs), "large 5000") as bar:
+        for who, lim, code in runs:
+            res = large_solve(D, 50, 0.5, False, lim, code)
+            J = evaluate(D, res["routes"], 0.5)[0]
+            ils_s = max(res["wall_s"] - res["local_optimum_s"], 1e-9)
+            idle = sum(1 for r in res["routes"] if not r)
+            out.append(f"| {who} | {lim:g} | {res['wall_s']:.1f} | {res['wall_s'] / lim:.3f} | "
+                       f"{res['local_optimum_J']:.0f} | {J:.0f} | {res['iterations']} | "
+                       f"{res['iterations'] / ils_s:.0f} | {idle} | {res['rss_mb']:.0f} |")
+            if who == "ours":
+                traces[lim] = res["trace"]
+            bar.update()
+    if png is not None:
+        from gcs_planner.plots import use_file_backend
+        use_file_backend()
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(figsize=(8, 4.5))
+        for lim, tr in traces.items():
+            t = [x for x, _ in tr]
+            J = np.minimum.accumulate([y for _, y in tr])
+            ax.step(t + [lim], list(J) + [J[-1]], where="post", label=f"time limit {lim:g} s")
+        ax.set_xscale("log")
+        ax.set_xlabel("seconds since the ILS started (log)")
+        ax.set_ylabel("best J (m)")
+        ax.set_title("N = 5000 tasks, K = 50 vehicles (uniform, open, alpha 0.5)")
+        ax.legend()
+        fig.tight_layout()
+        fig.savefig(png, dpi=110)
+        plt.close(fig)
+        out.append(f"\nJ against time: {png}")
+    return out
+
+
+def section_large_ortools(t_ours: float, t_ref: float) -> list[str]:
+    """N = 1000, K = 20, open, alpha 0.5, uniform and clustered: ours against OR-Tools."""
+    out = [f"| instance | ours {t_ours:g} s | OR-Tools GLS {t_ref:g} s | ours / OR-Tools |",
+           "|---|---|---|---|"]
+    with Progress(2, "large ortools") as bar:
+        for clustered in (False, True):
+            D = uniform_instance(1000, 20, 1, clustered)
+            a = solve(D, 20, 0.5, "exchange", seed=0, time_limit=t_ours)
+            b = solve(D, 20, 0.5, "ortools", time_limit=t_ref)
+            out.append(f"| {'clustered' if clustered else 'uniform'} N1000 K20 | "
+                       f"{a.objective:.0f} | {b.objective:.0f} | "
+                       f"{a.objective / b.objective:.4f} |")
+            bar.update()
+    return out
+
+
 def parse_ids(text: str, n: int) -> list[int]:
     if text == "all":
         return list(range(n))
@@ -567,6 +781,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--solvers", default="exchange,ortools",
                     help="--long: which solvers (exchange, ortools; default both)")
     ap.add_argument("--seeds", type=int, default=4, help="seeds section: seeds per instance")
+    ap.add_argument("--large", default="I,5000,ortools",
+                    help="large section: any of I, II, 5000, ortools")
+    ap.add_argument("--budget-scale", type=float, default=1.0,
+                    help="large section: Sets I/II at (n + 1) / 5 s times this")
+    ap.add_argument("--baseline-rev", default=None,
+                    help="large section: the code (a git revision) N = 5000 is compared with")
+    ap.add_argument("--large-png", type=Path, default=ROOT / "docs" / "img" / "large_5000.png")
     ap.add_argument("--no-ortools", action="store_true",
                     help="random section: exchange only (no OR-Tools reference runs)")
     args = ap.parse_args(argv)
@@ -601,6 +822,29 @@ def main(argv: list[str] | None = None) -> int:
             lines = section_defaults(paths[:3] if q else paths, 2.0 if q else 60.0)
         elif sec == "coldstart":
             lines = section_coldstart(1 if q else 2)
+        elif sec == "large":
+            lines = []
+            parts = args.large.split(",")
+            names = None if args.instances == "all" else set(args.instances.split(","))
+            for part in ("I", "II"):
+                if part in parts:
+                    rows = [r for r in large_table() if r["set"] == part
+                            and (names is None or r["name"] in names)]
+                    lines += section_large_set(rows[:2] if q else rows,
+                                               0.05 if q else args.budget_scale) + [""]
+            if "5000" in parts:
+                with tempfile.TemporaryDirectory() as tmp:
+                    base = None
+                    if args.baseline_rev:
+                        base = Path(tmp) / "baseline"
+                        subprocess.run(["git", "clone", "--quiet", str(ROOT), str(base)],
+                                       check=True)
+                        subprocess.run(["git", "-C", str(base), "checkout", "--quiet",
+                                        args.baseline_rev], check=True)
+                    lines += section_large_5000([2.0, 4.0] if q else [10.0, 30.0, 120.0],
+                                                base, args.large_png) + [""]
+            if "ortools" in parts:
+                lines += section_large_ortools(*((2.0, 4.0) if q else (30.0, 120.0)))
         else:
             raise SystemExit(f"unknown section {sec!r}")
         print("\n".join(lines), flush=True)

@@ -385,3 +385,18 @@ def test_route_length_limits_are_kept_where_a_plan_within_them_exists():
         solve(D, 4, 0.5, "lpt_balanced", max_lengths=caps)
     with pytest.raises(PlanningError, match="3 route length limits for 4 vehicles"):
         solve(D, 4, 0.5, "exchange", max_lengths=caps[:3])
+
+
+def test_a_large_plan_is_searched_locally_and_stays_exact():
+    # beyond LOCAL_N tasks the descents scan only around the changes: the plan must stay a
+    # partition whose J the state tracks exactly, and the search never loses the optimum
+    from gcs_planner.planners import exchange as ex
+
+    N, K = ex.LOCAL_N + 50, 12
+    D = matrix(21, K + N, clustered=True)
+    assert ex.search_params(N, 10, 6, False).local and not ex.search_params(200, 10, 6, False).local
+    res = iterative_exchange(D, K, 0.5, seed=2, ils_iterations=1500, chains=1)
+    assert sorted(t for r in res.routes for t in r) == list(range(K, K + N))
+    J = evaluate(D, res.routes, 0.5)[0]
+    assert res.stats["chain_J"][0] == pytest.approx(J, rel=1e-9)
+    assert J < res.stats["local_optimum_J"]

@@ -123,7 +123,7 @@ def test_relocate_scan_finds_the_best_improving_candidate(params, metric):
                             o = moved(routes, t, x)
                             if better(o, best):
                                 best, best_move = o, (t, x)
-            t, x = mv.scan_relocate(Dz, s, nl, closed, alpha, critical)
+            t, x = mv.scan_relocate(Dz, s, nl, closed, alpha, critical, mv.everywhere())
             if best_move is None:
                 assert t < 0
                 continue
@@ -140,13 +140,10 @@ def test_relocate_scan_finds_the_best_improving_candidate(params, metric):
 def test_swap_delta_matches_recomputation_and_is_cheapest(params):
     rng, D, Dz, s, routes, K, N, closed, alpha = setup(params)
     for _ in range(4):
-        for k in range(K):
-            mv.build_insertion_table(Dz, s, k, closed)
         ta, tb = (int(v) for v in rng.integers(K, K + N, size=2))
         if s.rof[ta] == s.rof[tb]:
             continue
-        i, Li, xi, j, Lj, xj = mv.swap_lengths(Dz, s.R, s.n, s.L, s.rof, s.pos, s.insc,
-                                               s.insx, closed, ta, tb)
+        i, Li, xi, j, Lj, xj = mv.swap_lengths(Dz, s, closed, ta, tb)
         # swap* picks the cheapest reinsertion: compare with every position by brute force
         for k_route, out, inn, L_new in ((i, ta, tb, Li), (j, tb, ta, Lj)):
             rest = [v for v in mv.state_routes(s)[k_route] if v != out]
@@ -203,7 +200,7 @@ def test_descent_keeps_state_exact_and_never_worsens(params):
     start = evaluate(D, routes, alpha, closed)
     nl = mv.neighbour_lists(Dz, K, 5)
     counts = np.zeros(5, np.int64)
-    mv.descent(Dz, s, nl, closed, alpha, 100, 4, counts)
+    mv.descent(Dz, s, nl, closed, alpha, 100, 4, counts, mv.everywhere(), -1)
     new = check_state(D, s, K, alpha, closed)
     assert sorted(t for r in new for t in r) == list(range(K, K + N))
     J = evaluate(D, new, alpha, closed)[0]
@@ -250,3 +247,83 @@ def test_nearest_neighbour_order_and_neighbour_lists():
     for a in range(12):
         cand = sorted((D[a, b] + D[b, a], b) for b in range(3, 12) if b != a)
         assert [b for _, b in cand[:4]] == list(nl[a])
+
+
+def local_scope(rng, s, K, N):
+    """A scope of a few random tasks (and sometimes a start), as a descent after a move."""
+    act = mv.nowhere(K + N)
+    for v in rng.choice(np.arange(K + N), size=min(K + N, 1 + N // 3), replace=False):
+        mv.activate(act, int(v))
+    return act
+
+
+@settings(max_examples=40, deadline=None)
+@given(instances)
+def test_local_scans_find_the_best_move_from_their_anchors(params):
+    # a scan restricted to a scope returns the best improving move of the global scan's
+    # candidates anchored at a node of the scope (relocate: the task moved; cross: the node
+    # whose tail is cut)
+    from gcs_planner.planners.objective import better
+
+    rng, D, Dz, s, routes, K, N, closed, alpha = setup(params)
+    nl = mv.neighbour_lists(Dz, K, 4)
+    act = local_scope(rng, s, K, N)
+    scope = {int(v) for v in act.nodes[:act.count[0]]}
+    ms = s.obj[1]
+
+    def moved(t, x):
+        new = [[v for v in q if v != t] for q in routes]
+        rx = int(s.rof[x])
+        new[rx].insert(new[rx].index(x) + 1 if x >= K else 0, t)
+        J, total, makespan, _ = evaluate(D, new, alpha, closed)
+        return J, makespan, total
+
+    for critical in (True, False):
+        best, best_move = (s.obj[0], s.obj[1], s.obj[2]), None
+        for t in sorted(scope):
+            if t < K or mv._is_critical(s.L, ms, s.rof[t]) != critical:
+                continue
+            before = [int(s.R[s.rof[u], s.pos[u] - 1]) for u in nl[t]]
+            for x in [*range(K), *(int(u) for u in nl[t]), *before]:
+                if x != t and x != s.R[s.rof[t], s.pos[t] - 1] and better(moved(t, x), best):
+                    best, best_move = moved(t, x), (t, x)
+        t, x = mv.scan_relocate(Dz, s, nl, closed, alpha, critical, act)
+        assert (t >= 0) == (best_move is not None)
+        if t >= 0:
+            assert t in scope and moved(t, x)[0] == pytest.approx(best[0], rel=1e-9)
+    i, p, j, q = mv.scan_cross(Dz, s, nl, closed, alpha, act)
+    if i >= 0:
+        assert int(s.R[i, p]) in scope
+
+
+@settings(max_examples=40, deadline=None)
+@given(instances)
+def test_local_descent_keeps_state_exact_never_worsens_and_grows_its_scope(params):
+    rng, D, Dz, s, routes, K, N, closed, alpha = setup(params)
+    start = evaluate(D, routes, alpha, closed)
+    nl = mv.neighbour_lists(Dz, K, 5)
+    act = local_scope(rng, s, K, N)
+    n0 = int(act.count[0])
+    counts = np.zeros(5, np.int64)
+    mv.descent(Dz, s, nl, closed, alpha, 100, 4, counts, act, -1)
+    new = check_state(D, s, K, alpha, closed)
+    assert sorted(t for r in new for t in r) == list(range(K, K + N))
+    assert evaluate(D, new, alpha, closed)[0] <= start[0] + 1e-9 * max(1.0, start[0])
+    listed = act.nodes[:act.count[0]]
+    assert act.count[0] >= n0 and sorted(set(listed.tolist())) == sorted(listed.tolist())
+    assert (act.mask == 0).sum() == K + N - act.count[0]
+    mv.deactivate_all(act)
+    assert act.count[0] == 0 and not act.mask.any()
+
+
+def test_relocate_heads_are_the_nearest_starts_beyond_heads_vehicles():
+    rng = np.random.default_rng(7)
+    K = mv.HEADS + 5
+    D = random_matrix(rng, K + 30, asymmetric=True)
+    heads = mv.nearest_starts(D, K, mv.HEADS)
+    assert heads.shape == (K + 30, mv.HEADS)
+    for v in range(K + 30):
+        sym = D[:K, v] + D[v, :K]
+        assert sorted(heads[v]) == sorted(np.argsort(sym, kind="stable")[:mv.HEADS])
+    small = mv.nearest_starts(D[:12, :12], 4, mv.HEADS)    # K <= HEADS: every start, in order
+    assert (small == np.arange(4)).all()

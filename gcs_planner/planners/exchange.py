@@ -51,9 +51,10 @@ from ..errors import PlanningError
 from ..progress import Progress
 from . import PACKAGE_DIR, PlannerResult, register
 from .kernel_cache import cache_lock
-from .moves import (NONE, PENALTY, RouteState, best_insertion, better, descent, hot_njit,
-                    insert_task, load_routes, make_state, neighbour_lists, nn_order, rebuild,
-                    refresh, score, snapshot, state_routes, two_opt_nodes, zero_diagonal)
+from .moves import (NONE, PENALTY, Active, RouteState, activate_around, best_insertion, better,
+                    deactivate_all, descent, everywhere, hot_njit, insert_task, load_routes,
+                    make_state, neighbour_lists, nn_order, nowhere, rebuild, refresh, score,
+                    snapshot, state_routes, two_opt_nodes, zero_diagonal)
 
 #: Sweeps of the five neighbourhoods at most (I_max of Algorithm 1).
 MAX_SWEEPS = 1000
@@ -88,6 +89,9 @@ SPLIT = 0.0003
 #: Share of the ILS iterations that are cyclic transfers (see _cyclic_transfer), each
 #: followed by the exchange descent.
 CYCLIC = 0.002
+#: Routes in one cyclic transfer at most (every route with two tasks while K <= 8; more
+#: would make one move and its descent rewrite most of a large plan).
+MAX_CYCLE_ROUTES = 8
 #: ILS chains of a search counted in iterations (the default search), whatever the number
 #: of threads they run on (a time-limited search runs one per thread).  Even chains anneal
 #: on J, odd ones on a soft makespan (see _soft_J); the best plan of all is kept.
@@ -102,6 +106,10 @@ MAX_CYCLE = 100_000
 #: better plan.
 MAX_CYCLES = 6
 STALL_CYCLES = 2
+#: Above this many tasks the descents of the ILS (and of the feeding of idle vehicles) scan
+#: only around where the plan changed (moves.Active): the paper's descent over the whole
+#: plan costs O(N) per applied move (30 ms at N = 5000, K = 50).
+LOCAL_N = 400
 #: Seconds of one compiled ILS batch: long enough to keep the Python overhead negligible,
 #: short enough for a close deadline and a prompt Ctrl-C and progress line (the plan of a
 #: search counted in iterations does not depend on it).
@@ -195,6 +203,7 @@ class SearchParams(NamedTuple):
     swap_p: float
     route_ruin_p: float   # share of the ruins that empty a whole route
     soft: bool            # accept on the soft makespan (_soft_J) instead of J
+    local: bool           # descents only around the changes (N > LOCAL_N)
 
 
 def search_params(n_tasks: int, max_sweeps: int, kl_depth: int, soft: bool) -> SearchParams:
@@ -204,7 +213,7 @@ def search_params(n_tasks: int, max_sweeps: int, kl_depth: int, soft: bool) -> S
         max_remove=int(min(n_tasks, max(5, min(MAX_REMOVE, n_tasks // 3)))),
         max_string=int(MAX_STRING), split_p=float(SPLIT), cyclic_p=float(CYCLIC),
         block_p=float(BLOCK_MOVE), swap_p=float(ROUTE_SWAP), route_ruin_p=float(ROUTE_RUIN),
-        soft=bool(soft))
+        soft=bool(soft), local=bool(n_tasks > LOCAL_N))
 
 
 class Plan(NamedTuple):
@@ -242,12 +251,15 @@ class Work(NamedTuple):
     far: np.ndarray       # (M,) float64: distance of each removed task to its nearest start
     owner: np.ndarray     # (M,) int64: the route a cyclic transfer gives each task to
     cyc: np.ndarray       # (3, K) int64: a cyclic transfer's routes, cuts and lengths
+    act: Active           # the scope of the descent after a move (SearchParams.local)
+    oldpred: np.ndarray   # (M,) int64: each node's predecessor in the current plan
 
     @staticmethod
-    def new(M: int, K: int) -> Work:
+    def new(M: int, K: int, local: bool) -> Work:
         """Scratch for K vehicles over M nodes."""
         return Work(np.empty(M, np.int64), np.zeros(M, np.int64), np.zeros(K, np.int64),
-                    np.empty(M), np.empty(M, np.int64), np.empty((3, K), np.int64))
+                    np.empty(M), np.empty(M, np.int64), np.empty((3, K), np.int64),
+                    nowhere(M) if local else everywhere(), np.empty(M, np.int64))
 
 
 @njit(cache=True)
@@ -286,10 +298,29 @@ def _remove_string(D, st, r, u, length, closed, removed, mark, cnt):
 
 
 @hot_njit
-def _move_string(D, st, closed, alpha, r, max_len, only, buf):
+def _string_try(D, st, sc, closed, k, q, a, z, fwd, bwd, bk, bq, brev, bJ, bm, bt):
+    """The string a..z (of inner length ``fwd``, ``bwd`` reversed) inserted after position
+    q of route k, in both orientations, against the best so far; returns the new best
+    ``(bk, bq, brev, bJ, bm, bt)``."""
+    x = st.R[k, q]
+    y = st.R[k, q + 1] if q < st.n[k] else (k if closed else -1)
+    for rev in (False, True):
+        h, t, inner = (z, a, bwd) if rev else (a, z, fwd)
+        c = D[x, h] + inner + (D[t, y] - D[x, y] if y >= 0 else 0.0)
+        J, ms, tt = score(sc, st.L, st.cap, k, st.L[k] + c, NONE, 0.0)
+        if bk < 0 or better(J, ms, tt, bJ, bm, bt):
+            bk, bq, brev, bJ, bm, bt = k, q, rev, J, ms, tt
+    return bk, bq, brev, bJ, bm, bt
+
+
+@hot_njit
+def _move_string(D, st, nl, closed, alpha, r, max_len, only, buf, local):
     """Move a random string (2 to ``max_len`` tasks) of route r, in order or reversed, to
     the best (J, makespan, total) position of another route (of route ``only`` if >= 0).
 
+    The positions tried: every one, or with ``local`` those beside the nearest neighbours
+    of the string's ends and the heads and ends of the routes of its first task's nearest
+    starts (and of route ``only``), falling back on every one where none qualifies.
     Returns the target route, or -1 (nothing done) when route r has fewer than two tasks.
     """
     K = st.L.shape[0]
@@ -312,18 +343,30 @@ def _move_string(D, st, closed, alpha, r, max_len, only, buf):
     bJ = 0.0
     bm = 0.0
     bt = 0.0
-    for k in range(K):
-        if k == r or only >= 0 and k != only:
-            continue
-        for q in range(st.n[k] + 1):
-            x = st.R[k, q]
-            y = st.R[k, q + 1] if q < st.n[k] else (k if closed else -1)
-            for rev in (False, True):
-                h, t, inner = (z, a, bwd) if rev else (a, z, fwd)
-                c = D[x, h] + inner + (D[t, y] - D[x, y] if y >= 0 else 0.0)
-                J, ms, tt = score(sc, st.L, st.cap, k, st.L[k] + c, NONE, 0.0)
-                if bk < 0 or better(J, ms, tt, bJ, bm, bt):
-                    bk, bq, brev, bJ, bm, bt = k, q, rev, J, ms, tt
+    if local:
+        for u in (a, z):
+            for h in range(nl.shape[1]):
+                x = nl[u, h]
+                k = st.rof[x]       # a task of the string still reads r: skipped
+                if k == r or only >= 0 and k != only:
+                    continue
+                for q in (st.pos[x] - 1, st.pos[x]):
+                    bk, bq, brev, bJ, bm, bt = _string_try(D, st, sc, closed, k, q, a, z, fwd,
+                                                           bwd, bk, bq, brev, bJ, bm, bt)
+        for h in range(st.heads.shape[1] + 1):
+            k = st.heads[a, h] if h < st.heads.shape[1] else only
+            if k < 0 or k == r or only >= 0 and k != only:
+                continue
+            for q in (0, st.n[k]):
+                bk, bq, brev, bJ, bm, bt = _string_try(D, st, sc, closed, k, q, a, z, fwd, bwd,
+                                                       bk, bq, brev, bJ, bm, bt)
+    if bk < 0:
+        for k in range(K):
+            if k == r or only >= 0 and k != only:
+                continue
+            for q in range(st.n[k] + 1):
+                bk, bq, brev, bJ, bm, bt = _string_try(D, st, sc, closed, k, q, a, z, fwd, bwd,
+                                                       bk, bq, brev, bJ, bm, bt)
     for p in range(st.n[bk], bq, -1):
         st.R[bk, p + length] = st.R[bk, p]
     for m in range(length):
@@ -335,7 +378,7 @@ def _move_string(D, st, closed, alpha, r, max_len, only, buf):
 
 
 @hot_njit
-def _block_move(D, st, closed, alpha, max_len, buf):
+def _block_move(D, st, nl, closed, alpha, max_len, buf, local):
     """Move a string of tasks of one route into another (:func:`_move_string`).
 
     The source is the longest route half of the time, else a random one.  Task by task the
@@ -351,12 +394,12 @@ def _block_move(D, st, closed, alpha, max_len, buf):
     if K < 2:
         return False
     longest = np.random.random() < 0.5
-    k = _move_string(D, st, closed, alpha, st.topi[0] if longest else np.random.randint(K),
-                     max_len, NONE, buf)
+    k = _move_string(D, st, nl, closed, alpha,
+                     st.topi[0] if longest else np.random.randint(K), max_len, NONE, buf, local)
     if k < 0:
         return False
     if longest and np.random.random() < 0.5:
-        _move_string(D, st, closed, alpha, st.topi[0], max_len, k, buf)
+        _move_string(D, st, nl, closed, alpha, st.topi[0], max_len, k, buf, local)
     return True
 
 
@@ -508,7 +551,7 @@ def _cyclic_transfer(D, st, closed, alpha, max_string, buf, owner, cyc):
     for a in range(used - 1, 0, -1):
         b = np.random.randint(a + 1)
         order[a], order[b] = order[b], order[a]
-    m = np.random.randint(3, used + 1)
+    m = np.random.randint(3, min(used, MAX_CYCLE_ROUTES) + 1)
     cnt = 0
     for i in range(m):
         r = order[i]
@@ -576,8 +619,8 @@ def _ruin_recreate(D, st, nl, closed, alpha, prm, work):
                                                        removed, work.owner, work.cyc):
         return True
     roll -= prm.cyclic_p
-    if 0.0 <= roll < prm.block_p and _block_move(D, st, closed, alpha, 3 * max_string,
-                                                 removed):
+    if 0.0 <= roll < prm.block_p and _block_move(D, st, nl, closed, alpha, 3 * max_string,
+                                                 removed, prm.local):
         return False
     roll -= prm.block_p
     if 0.0 <= roll < prm.swap_p and _route_swap(D, st, closed, alpha, removed):
@@ -765,8 +808,11 @@ def _best_string_for(D, st, closed, alpha, u):
 
 
 @hot_njit
-def _give_string(D, st, closed, alpha, u, r, s, e, rev):
-    """Move positions s..e of route r into empty route u (reversed if ``rev``)."""
+def _give_string(D, st, closed, alpha, u, r, s, e, rev, act):
+    """Move positions s..e of route r into empty route u (reversed if ``rev``), and add
+    the nodes around the cut and the string's ends to the scope ``act``."""
+    activate_around(st, act, st.R[r, s], closed)
+    activate_around(st, act, st.R[r, e], closed)
     length = e - s + 1
     for m in range(length):
         st.R[u, 1 + m] = st.R[r, e - m] if rev else st.R[r, s + m]
@@ -774,6 +820,14 @@ def _give_string(D, st, closed, alpha, u, r, s, e, rev):
     _cut(D, st, r, s, length, closed)
     rebuild(D, st, u, closed)
     refresh(st, alpha)
+    activate_around(st, act, st.R[u, 1], closed)
+    activate_around(st, act, st.R[u, length], closed)
+
+
+def scope(n_tasks: int, M: int) -> Active:
+    """The scope of the descents that follow a change of a plan of ``n_tasks`` tasks: the
+    whole plan up to ``LOCAL_N`` tasks, else a local one (filled where the plan changed)."""
+    return everywhere() if n_tasks <= LOCAL_N else nowhere(M)
 
 
 def _feed_idle_vehicles(D: np.ndarray, st: RouteState, nl: np.ndarray, alpha: float,
@@ -796,12 +850,35 @@ def _feed_idle_vehicles(D: np.ndarray, st: RouteState, nl: np.ndarray, alpha: fl
                 continue
             r, s, e, rev = _best_string_for(D, st, closed, alpha, u)
             if r >= 0:
-                _give_string(D, st, closed, alpha, u, r, s, e, rev)
-                descent(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts)
+                act = scope(D.shape[0] - st.L.shape[0], D.shape[0])
+                _give_string(D, st, closed, alpha, u, r, s, e, rev, act)
+                descent(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts, act, -1)
                 given += 1
                 moved = True
         if not moved:
             return given
+
+
+@hot_njit
+def _activate_changes(st, cur, work, closed):
+    """Add to ``work.act`` every node whose predecessor differs from the current plan's
+    ``cur`` (and the new last task of a route whose end changed), with its neighbours: the
+    places a local descent scans after a move.  O(length of the changed routes)."""
+    K = st.L.shape[0]
+    for k in range(K):
+        if st.changed[k]:
+            for m in range(1, cur.n[k] + 1):
+                work.oldpred[cur.R[k, m]] = cur.R[k, m - 1]
+    for k in range(K):
+        if not st.changed[k]:
+            continue
+        for m in range(1, st.n[k] + 1):
+            v = st.R[k, m]
+            if work.oldpred[v] != st.R[k, m - 1]:
+                activate_around(st, work.act, v, closed)
+        n = st.n[k]
+        if n > 0 and (cur.n[k] == 0 or cur.R[k, cur.n[k]] != st.R[k, n]):
+            activate_around(st, work.act, st.R[k, n], closed)
 
 
 @njit(cache=True, nogil=True)
@@ -828,7 +905,11 @@ def _ils_batch(D, st, nl, closed, alpha, prm, sched, n_iter, cur, best, work, co
         cs = _soft_J(st.L, st.cap, alpha, temp) if prm.soft else 0.0
         split = _ruin_recreate(D, st, nl, closed, alpha, prm, work)
         if split or st.obj[0] <= best.obj[0] * (1.0 + prm.polish):
-            descent(D, st, nl, closed, alpha, prm.max_sweeps, prm.kl_depth, counts)
+            if prm.local:
+                _activate_changes(st, cur, work, closed)
+            descent(D, st, nl, closed, alpha, prm.max_sweeps, prm.kl_depth, counts, work.act,
+                    NONE)
+            deactivate_all(work.act)
         o = st.obj
         if prm.soft:
             acc = _soft_J(st.L, st.cap, alpha, temp) < cs - temp * np.log(np.random.random())
@@ -901,7 +982,7 @@ def _iterated_local_search(D: np.ndarray, st: RouteState, nl: np.ndarray, alpha:
     _seed(seed)
     cur, best = Plan.of(st), Plan.of(st)
     prm = search_params(N, max_sweeps, kl_depth, soft)
-    work = Work.new(D.shape[0], K)
+    work = Work.new(D.shape[0], K, prm.local)
     st.changed[:] = False
     start_J = float(st.obj[0])
     t_hot = TEMPERATURE * max(start_J, 1e-12) / N
@@ -1093,12 +1174,40 @@ def prepare_kernels() -> None:
         _ready = True
 
 
+def _first_descent(D: np.ndarray, st: RouteState, nl: np.ndarray, closed: bool, alpha: float,
+                   max_sweeps: int, kl_depth: int, counts: np.ndarray,
+                   deadline: float | None) -> int:
+    """The paper's descent over the whole plan from Stage A + B; returns its sweeps.
+
+    With a ``deadline`` it runs in pieces of a few moves between looks at the clock, so
+    that a time limit shorter than the descent (seconds at N = 5000) still holds; the
+    search then starts from where it stopped.  Without one it is a single call (the
+    plan of the paper's algorithm and of the default search).
+    """
+    if deadline is None:
+        return int(descent(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts,
+                           everywhere(), -1)[0])
+    sweeps = 0
+    chunk = 8
+    while True:
+        tb = time.perf_counter()
+        s, done = descent(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts,
+                          everywhere(), chunk)
+        sweeps += int(s)
+        now = time.perf_counter()
+        if done or now >= deadline:
+            return sweeps
+        # pieces of ~0.1 s: a restart costs a rescan, a longer one overshoots the deadline
+        chunk = max(1, min(4 * chunk, int(chunk * 0.1 / max(now - tb, 1e-6)) + 1))
+
+
 def _search(dist: np.ndarray, K: int, alpha: float, closed: bool, seed: int,
             budget: Budget | None, max_sweeps: int, neighbours: int, kl_depth: int,
             chains: int, threads: int, progress: bool | None,
             max_lengths: Sequence[float] | None = None) -> PlannerResult:
     """Algorithm 1, then (``budget`` not None) the ILS chains and the feeding of idle
     vehicles; the body of :func:`iterative_exchange` after its arguments are resolved."""
+    t0 = time.perf_counter()
     N = dist.shape[0] - K
     if N == 0:
         return PlannerResult([[] for _ in range(K)], {"sweeps": 0, "moves": {}})
@@ -1107,8 +1216,11 @@ def _search(dist: np.ndarray, K: int, alpha: float, closed: bool, seed: int,
     stats: dict[str, Any] = {"start_J": float(st.obj[0])}
     nl = neighbour_lists(D, K, neighbours)
     counts = np.zeros(5, np.int64)
-    stats["sweeps"] = int(descent(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts))
+    deadline = None if budget is None else budget.deadline
+    stats["sweeps"] = _first_descent(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts,
+                                     deadline)
     stats["local_optimum_J"] = float(st.obj[0])
+    stats["local_optimum_s"] = time.perf_counter() - t0
     if budget is not None:
         with _SearchMeter(chains, budget, progress) as meter:
             stats.update(_ils_chains(D, st, nl, alpha, closed, seed, budget, max_sweeps,

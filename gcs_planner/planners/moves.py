@@ -51,6 +51,9 @@ _INF = np.inf
 NONE = np.int64(-1)
 #: J per metre of a route over its length limit (``RouteState.cap``).
 PENALTY = 10.0
+#: Route heads a relocate tries per task: those of its HEADS nearest starts (every start
+#: while K <= HEADS), so that a scan costs O(N (HEADS + 2 W)), not O(N K).
+HEADS = 8
 
 
 class RouteState(NamedTuple):
@@ -63,14 +66,36 @@ class RouteState(NamedTuple):
     L: np.ndarray        # (K,) float64
     rof: np.ndarray      # (M,) int64
     pos: np.ndarray      # (M,) int64
-    dirty: np.ndarray    # (K,) bool: route changed since its insertion table was built
+    ver: np.ndarray      # (K,) int64: how often route k was rebuilt (its version)
     changed: np.ndarray  # (K,) bool: route rebuilt since the caller last cleared it
     obj: np.ndarray      # (4,) float64: J (with the penalty), makespan, total, excess
     topi: np.ndarray     # (3,) int64: the three longest routes (-1 when K < 3)
     topv: np.ndarray     # (3,) float64
     insc: np.ndarray     # (M, K, 3) float64: three cheapest insertion costs of task t in k
     insx: np.ndarray     # (M, K, 3) int64: node after which each of them inserts
+    insv: np.ndarray     # (M, K) int64: version of route k they were computed for (-1: none)
     cap: np.ndarray      # (K,) float64: route length limits (inf: none)
+    heads: np.ndarray    # (M, H) int64: the H starts nearest each node (all, K <= H)
+
+
+class Active(NamedTuple):
+    """The nodes a descent scans moves from ("anchors"), for a descent local to where a plan
+    changed: ``count[0]`` nodes in ``nodes`` (their ``mask`` entry 1), or every node when
+    ``count[0]`` is -1 (:func:`everywhere`)."""
+
+    mask: np.ndarray     # (M,) int64: 1 for a listed node
+    nodes: np.ndarray    # (M,) int64
+    count: np.ndarray    # (1,) int64
+
+
+def everywhere() -> Active:
+    """The scope of a descent over the whole plan (the paper's)."""
+    return Active(np.zeros(0, np.int64), np.zeros(0, np.int64), np.full(1, -1, np.int64))
+
+
+def nowhere(M: int) -> Active:
+    """An empty scope for M nodes, to be filled with :func:`activate`."""
+    return Active(np.zeros(M, np.int64), np.zeros(M, np.int64), np.zeros(1, np.int64))
 
 
 # --------------------------------------------------------------------------------------
@@ -131,7 +156,7 @@ def rebuild(D, st, k, closed, start=1):
     if closed and st.n[k] > 0:
         s += D[st.R[k, st.n[k]], k]
     st.L[k] = s
-    st.dirty[k] = True
+    st.ver[k] += 1
     st.changed[k] = True
 
 
@@ -293,57 +318,60 @@ def relocate_apply(D, st, closed, alpha, t, x):
 
 
 @hot_njit
-def build_insertion_table(D, st, k, closed):
-    """Three cheapest insertion positions of every task into route k (for swap*)."""
-    K = st.L.shape[0]
-    M = D.shape[0]
-    for t in range(K, M):
-        c0 = _INF
-        c1 = _INF
-        c2 = _INF
-        x0 = NONE
-        x1 = NONE
-        x2 = NONE
-        for q in range(st.n[k] + 1):
-            x = st.R[k, q]
-            y = _succ(st.R, st.n, k, q, closed)
-            if x == t or y == t:
-                continue
-            c = _ins_cost(D, t, x, y)
-            if c < c2:
-                if c < c1:
-                    c2 = c1
-                    x2 = x1
-                    if c < c0:
-                        c1 = c0
-                        x1 = x0
-                        c0 = c
-                        x0 = x
-                    else:
-                        c1 = c
-                        x1 = x
+def insertion_row(D, st, t, k, closed):
+    """The three cheapest insertion positions of task t into route k (for swap*), kept in
+    ``insc`` / ``insx`` until route k changes (computed on first use: O(n_k))."""
+    if st.insv[t, k] == st.ver[k]:
+        return
+    c0 = _INF
+    c1 = _INF
+    c2 = _INF
+    x0 = NONE
+    x1 = NONE
+    x2 = NONE
+    for q in range(st.n[k] + 1):
+        x = st.R[k, q]
+        y = _succ(st.R, st.n, k, q, closed)
+        if x == t or y == t:
+            continue
+        c = _ins_cost(D, t, x, y)
+        if c < c2:
+            if c < c1:
+                c2 = c1
+                x2 = x1
+                if c < c0:
+                    c1 = c0
+                    x1 = x0
+                    c0 = c
+                    x0 = x
                 else:
-                    c2 = c
-                    x2 = x
-        st.insc[t, k, 0] = c0
-        st.insc[t, k, 1] = c1
-        st.insc[t, k, 2] = c2
-        st.insx[t, k, 0] = x0
-        st.insx[t, k, 1] = x1
-        st.insx[t, k, 2] = x2
-    st.dirty[k] = False
+                    c1 = c
+                    x1 = x
+            else:
+                c2 = c
+                x2 = x
+    st.insc[t, k, 0] = c0
+    st.insc[t, k, 1] = c1
+    st.insc[t, k, 2] = c2
+    st.insx[t, k, 0] = x0
+    st.insx[t, k, 1] = x1
+    st.insx[t, k, 2] = x2
+    st.insv[t, k] = st.ver[k]
 
 
 @hot_njit
-def _swap_side(D, R, n, L, rof, pos, insc, insx, closed, out, inn):
+def _swap_side(D, st, closed, out, inn):
     """New length of out's route when out leaves and inn enters at its cheapest position.
 
     The cheapest position in the route without ``out`` is either out's own slot or one of
-    the three best cached positions not adjacent to out (swap* of Vidal 2022): O(1).
+    the three best cached positions not adjacent to out (swap* of Vidal 2022): O(1) once
+    the row of :func:`insertion_row` is cached.
     Returns ``(length, node after which inn goes)``.
     """
+    R, n, L, rof, pos, insc, insx = st.R, st.n, st.L, st.rof, st.pos, st.insc, st.insx
     i = rof[out]
     p = pos[out]
+    insertion_row(D, st, inn, i, closed)
     a = R[i, p - 1]
     b = _succ(R, n, i, p, closed)
     base = L[i] - removal_gain(D, R, n, i, p, closed)
@@ -363,15 +391,14 @@ def _swap_side(D, R, n, L, rof, pos, insc, insx, closed, out, inn):
 
 
 @hot_njit
-def swap_lengths(D, R, n, L, rof, pos, insc, insx, closed, ta, tb):
+def swap_lengths(D, st, closed, ta, tb):
     """Swap tasks ta, tb of different routes, each reinserted at its cheapest position.
 
-    The insertion tables of both routes must be current (``dirty`` False).
     Returns ``(i, Li, xi, j, Lj, xj)``: route, new length and insertion node for each side.
     """
-    Li, xi = _swap_side(D, R, n, L, rof, pos, insc, insx, closed, ta, tb)
-    Lj, xj = _swap_side(D, R, n, L, rof, pos, insc, insx, closed, tb, ta)
-    return rof[ta], Li, xi, rof[tb], Lj, xj
+    Li, xi = _swap_side(D, st, closed, ta, tb)
+    Lj, xj = _swap_side(D, st, closed, tb, ta)
+    return st.rof[ta], Li, xi, st.rof[tb], Lj, xj
 
 
 @hot_njit
@@ -465,86 +492,136 @@ def cross_apply(D, st, closed, alpha, i, p, j, q, buf):
 # Neighbourhood scans (best improving move of one family)
 # --------------------------------------------------------------------------------------
 
+@hot_njit
+def activate(act, v):
+    """Add node v (a task or a start; -1 is ignored) to a local scope."""
+    if v >= 0 and act.count[0] >= 0 and act.mask[v] == 0:
+        act.mask[v] = 1
+        act.nodes[act.count[0]] = v
+        act.count[0] += 1
+
+
+@hot_njit
+def activate_around(st, act, v, closed):
+    """Activate node v and the nodes before and after it in its route."""
+    if v < 0 or act.count[0] < 0:
+        return
+    k = st.rof[v]
+    p = st.pos[v]
+    activate(act, v)
+    activate(act, st.R[k, p - 1] if p > 0 else NONE)
+    activate(act, _succ(st.R, st.n, k, p, closed) if p < st.n[k] else NONE)
+
+
+@hot_njit
+def deactivate_all(act):
+    """Empty a local scope (O(its size))."""
+    for i in range(max(act.count[0], 0)):
+        act.mask[act.nodes[i]] = 0
+    if act.count[0] > 0:
+        act.count[0] = 0
+
 @njit(cache=True)
 def _is_critical(L, ms, k):
     return L[k] >= ms - _EPS * max(1.0, ms)
 
 
 @hot_njit
-def scan_relocate(D, st, nl, closed, alpha, critical):
+def _relocate_from(D, st, nl, closed, sc, critical, t, k, p, bJ, bm, bt_, bt, bx):
+    """:func:`scan_relocate`'s candidates for task t (route k, position p), against the
+    best so far; returns the new best ``(bJ, bm, bt_, bt, bx)``."""
+    R, n, L, rof, pos = st.R, st.n, st.L, st.rof, st.pos
+    W = nl.shape[1]
+    H = st.heads.shape[1]
+    gain = removal_gain(D, R, n, k, p, closed)
+    for h in range(H + 2 * W):
+        if h < H:
+            x = st.heads[t, h]          # head of a route of a near start
+        elif h < H + W:
+            x = nl[t, h - H]            # after a neighbour
+        else:
+            u = nl[t, h - H - W]        # before a neighbour
+            x = R[rof[u], pos[u] - 1]
+        if x == t:
+            continue
+        c = insertion_after(D, R, n, rof, pos, closed, t, x)
+        # off a route shorter than the makespan a move cannot lower the makespan (unless it
+        # inserts at a negative cost into a critical route: D without the triangle
+        # inequality), so only a cheaper insertion than the removal saves can improve J:
+        # most candidates stop here, exactly
+        if (not critical and c >= gain
+                and (c >= 0.0 or not _is_critical(L, st.obj[1], rof[x]))):
+            continue
+        i, Li, j, Lj = relocate_lengths(D, R, L, rof, pos, t, x, gain, c)
+        if i < 0:
+            continue
+        J, m, tt = score(sc, L, st.cap, i, Li, j, Lj)
+        if better(J, m, tt, bJ, bm, bt_):
+            bJ, bm, bt_ = J, m, tt
+            bt = t
+            bx = x
+    return bJ, bm, bt_, bt, bx
+
+
+@hot_njit
+def scan_relocate(D, st, nl, closed, alpha, critical, act):
     """Best improving relocate of a task of the critical (``critical``) or other routes.
 
     Target positions: next to each of the task's nearest neighbours (after or before it),
-    and the head of every route (which also reaches empty routes).
-    Returns ``(t, x)`` or ``(-1, -1)``.
+    and the head of the routes of its ``HEADS`` nearest starts (of every route while
+    K <= HEADS, which also reaches empty routes).  Tasks: all, route by route, or those of
+    the local scope ``act`` (an :class:`Active`).  Returns ``(t, x)`` or ``(-1, -1)``.
     """
     R, n, L, rof, pos = st.R, st.n, st.L, st.rof, st.pos
     sc = snapshot(st, alpha)
     K = L.shape[0]
-    W = nl.shape[1]
     bJ, bm, bt_ = st.obj[0], st.obj[1], st.obj[2]
     bt = NONE
     bx = NONE
-    for k in range(K):
-        if _is_critical(L, st.obj[1], k) != critical:
-            continue
-        for p in range(1, n[k] + 1):
-            t = R[k, p]
-            gain = removal_gain(D, R, n, k, p, closed)
-            for h in range(K + 2 * W):
-                if h < K:
-                    x = h                       # head of route h
-                elif h < K + W:
-                    x = nl[t, h - K]            # after a neighbour
-                else:
-                    u = nl[t, h - K - W]        # before a neighbour
-                    x = R[rof[u], pos[u] - 1]
-                if x == t:
-                    continue
-                c = insertion_after(D, R, n, rof, pos, closed, t, x)
-                # off a route shorter than the makespan a move cannot lower the makespan
-                # (unless it inserts at a negative cost into a critical route: D without
-                # the triangle inequality), so only a cheaper insertion than the removal
-                # saves can improve J: most candidates stop here, exactly
-                if (not critical and c >= gain
-                        and (c >= 0.0 or not _is_critical(L, st.obj[1], rof[x]))):
-                    continue
-                i, Li, j, Lj = relocate_lengths(D, R, L, rof, pos, t, x, gain, c)
-                if i < 0:
-                    continue
-                J, m, tt = score(sc, L, st.cap, i, Li, j, Lj)
-                if better(J, m, tt, bJ, bm, bt_):
-                    bJ, bm, bt_ = J, m, tt
-                    bt = t
-                    bx = x
+    if act.count[0] < 0:
+        for k in range(K):
+            if _is_critical(L, st.obj[1], k) != critical:
+                continue
+            for p in range(1, n[k] + 1):
+                bJ, bm, bt_, bt, bx = _relocate_from(D, st, nl, closed, sc, critical, R[k, p],
+                                                     k, p, bJ, bm, bt_, bt, bx)
+    else:
+        for idx in range(act.count[0]):
+            t = act.nodes[idx]
+            k = rof[t]
+            if t < K or _is_critical(L, st.obj[1], k) != critical:
+                continue
+            bJ, bm, bt_, bt, bx = _relocate_from(D, st, nl, closed, sc, critical, t, k,
+                                                 pos[t], bJ, bm, bt_, bt, bx)
     return bt, bx
 
 
 @hot_njit
-def scan_swap(D, st, nl, closed, alpha):
-    """Best improving swap of a task with one of its nearest neighbours in another route.
+def scan_swap(D, st, nl, closed, alpha, act):
+    """Best improving swap of a task with one of its nearest neighbours in another route
+    (tasks: all, or those of the local scope ``act``).
 
     Returns ``(ta, tb, xi, xj)`` or ``(-1, -1, -1, -1)``.
     """
     K = st.L.shape[0]
     M = D.shape[0]
-    for k in range(K):
-        if st.dirty[k]:
-            build_insertion_table(D, st, k, closed)
-    R, n, L, rof, pos, insc, insx = st.R, st.n, st.L, st.rof, st.pos, st.insc, st.insx
+    L, rof = st.L, st.rof
     sc = snapshot(st, alpha)
     bJ, bm, bt_ = st.obj[0], st.obj[1], st.obj[2]
     ba = NONE
     bb = NONE
     bxi = NONE
     bxj = NONE
-    for ta in range(K, M):
+    local = act.count[0] >= 0
+    for idx in range(act.count[0] if local else M - K):
+        ta = act.nodes[idx] if local else K + idx
+        if ta < K:
+            continue
         for h in range(nl.shape[1]):
             tb = nl[ta, h]
             if rof[tb] == rof[ta]:
                 continue
-            i, Li, xi, j, Lj, xj = swap_lengths(D, R, n, L, rof, pos, insc, insx, closed,
-                                                ta, tb)
+            i, Li, xi, j, Lj, xj = swap_lengths(D, st, closed, ta, tb)
             J, m, tt = score(sc, L, st.cap, i, Li, j, Lj)
             if better(J, m, tt, bJ, bm, bt_):
                 bJ, bm, bt_ = J, m, tt
@@ -553,45 +630,64 @@ def scan_swap(D, st, nl, closed, alpha):
 
 
 @hot_njit
-def scan_two_opt(D, st, nl, closed, alpha):
-    """Best improving intra-route 2-opt whose new edge joins nearest neighbours.
+def _two_opt_from(D, st, nl, closed, sc, k, p1, bJ, bm, bt_, bk, bp, bq):
+    """:func:`scan_two_opt`'s candidates whose new edge starts at position p1 of route k,
+    against the best so far; returns the new best ``(bJ, bm, bt_, bk, bp, bq)``."""
+    R, n, pre, rpre, L, rof, pos = st.R, st.n, st.pre, st.rpre, st.L, st.rof, st.pos
+    a = R[k, p1]
+    for h in range(nl.shape[1]):
+        c = nl[a, h]
+        if rof[c] != k:
+            continue
+        for pattern in range(2):
+            if pattern == 0:    # new edge a -> c: reverse p1+1 .. pos(c)
+                if pos[c] <= p1 + 1:
+                    continue
+                p, q = p1 + 1, pos[c]
+            else:               # new edge R[p1] -> c = R[q+1]: reverse p1 .. pos(c)-1
+                if p1 < 1 or pos[c] < p1 + 2:
+                    continue
+                p, q = p1, pos[c] - 1
+            Lk = two_opt_length(D, R, n, pre, rpre, L, closed, k, p, q)
+            J, m, tt = score(sc, L, st.cap, k, Lk, NONE, 0.0)
+            if better(J, m, tt, bJ, bm, bt_):
+                bJ, bm, bt_ = J, m, tt
+                bk, bp, bq = k, p, q
+    return bJ, bm, bt_, bk, bp, bq
+
+
+@hot_njit
+def scan_two_opt(D, st, nl, closed, alpha, act):
+    """Best improving intra-route 2-opt whose new edge joins nearest neighbours (its first
+    node: any, route by route, or one of the local scope ``act``).
 
     Returns ``(k, p, q)`` or ``(-1, -1, -1)``.
     """
-    R, n, pre, rpre, L, rof, pos = st.R, st.n, st.pre, st.rpre, st.L, st.rof, st.pos
     sc = snapshot(st, alpha)
-    K = L.shape[0]
+    K = st.L.shape[0]
     bJ, bm, bt_ = st.obj[0], st.obj[1], st.obj[2]
     bk = NONE
     bp = NONE
     bq = NONE
-    for k in range(K):
-        for p1 in range(n[k]):
-            a = R[k, p1]
-            for h in range(nl.shape[1]):
-                c = nl[a, h]
-                if rof[c] != k:
-                    continue
-                for pattern in range(2):
-                    if pattern == 0:    # new edge a -> c: reverse p1+1 .. pos(c)
-                        if pos[c] <= p1 + 1:
-                            continue
-                        p, q = p1 + 1, pos[c]
-                    else:               # new edge R[p1] -> c = R[q+1]: reverse p1 .. pos(c)-1
-                        if p1 < 1 or pos[c] < p1 + 2:
-                            continue
-                        p, q = p1, pos[c] - 1
-                    Lk = two_opt_length(D, R, n, pre, rpre, L, closed, k, p, q)
-                    J, m, tt = score(sc, L, st.cap, k, Lk, NONE, 0.0)
-                    if better(J, m, tt, bJ, bm, bt_):
-                        bJ, bm, bt_ = J, m, tt
-                        bk, bp, bq = k, p, q
+    if act.count[0] < 0:
+        for k in range(K):
+            for p1 in range(st.n[k]):
+                bJ, bm, bt_, bk, bp, bq = _two_opt_from(D, st, nl, closed, sc, k, p1, bJ, bm,
+                                                        bt_, bk, bp, bq)
+    else:
+        for idx in range(act.count[0]):
+            a = act.nodes[idx]
+            k = st.rof[a]
+            if st.pos[a] < st.n[k]:
+                bJ, bm, bt_, bk, bp, bq = _two_opt_from(D, st, nl, closed, sc, k, st.pos[a],
+                                                        bJ, bm, bt_, bk, bp, bq)
     return bk, bp, bq
 
 
 @hot_njit
-def scan_cross(D, st, nl, closed, alpha):
-    """Best improving tail swap whose new edge joins a node to a nearest neighbour task.
+def scan_cross(D, st, nl, closed, alpha, act):
+    """Best improving tail swap whose new edge joins a node to a nearest neighbour task
+    (the node: any, or one of the local scope ``act``).
 
     Returns ``(i, p, j, q)`` or ``(-1, -1, -1, -1)``.
     """
@@ -603,7 +699,9 @@ def scan_cross(D, st, nl, closed, alpha):
     bp = NONE
     bj = NONE
     bq = NONE
-    for a in range(M):
+    local = act.count[0] >= 0
+    for idx in range(act.count[0] if local else M):
+        a = act.nodes[idx] if local else idx
         i = rof[a]
         p = pos[a]
         for h in range(nl.shape[1]):
@@ -629,30 +727,44 @@ def _boundary(rof, nl, t, other):
 
 
 @njit(cache=True)
-def kl_rebalance(D, st, nl, closed, alpha, depth, lock, saved):
+def kl_rebalance(D, st, nl, closed, alpha, depth, lock, saved, act):
     """Kernighan-Lin style boundary reallocation between a critical route and a neighbour.
 
     For a critical route i and each route j holding a neighbour of one of its tasks, a
     chain of up to ``depth`` single-task transfers between i and j is built: each step
     moves the unlocked boundary task whose transfer (at its cheapest position) gives the
     best J, even when J gets worse, then locks it.  The best prefix of the chain is kept if
-    it strictly improves J, else both routes are restored.  Returns whether J improved.
-    ``lock`` is (M,) int scratch, ``saved`` (4, N + 2) int scratch.
+    it strictly improves J, else both routes are restored.  Within a local scope ``act``
+    only the pairs holding one of its nodes are tried.  Returns the pair ``(i, j)`` whose
+    chain improved J, or ``(-1, -1)``.  ``lock`` is (M,) int scratch, ``saved`` (4, N + 2)
+    int scratch.
     """
     K = st.L.shape[0]
     for i in range(K):
         if not _is_critical(st.L, st.obj[1], i) or st.n[i] == 0:
             continue
         for j in range(K):
-            if j == i:
+            if j == i or not (_in_scope(st, act, i) or _in_scope(st, act, j)):
                 continue
             adjacent = False
             for p in range(1, st.n[i] + 1):
                 if _boundary(st.rof, nl, st.R[i, p], j):
                     adjacent = True
                     break
-            if adjacent and _kl_chain(D, st, nl, closed, alpha, depth, i, j, lock, saved):
-                return True
+            if adjacent and _kl_chain(D, st, nl, closed, alpha, depth, i, j, lock, saved,
+                                      act):
+                return i, j
+    return NONE, NONE
+
+
+@hot_njit
+def _in_scope(st, act, k):
+    """Whether route k (its start or a task) is in the scope ``act`` (always when global)."""
+    if act.count[0] < 0:
+        return True
+    for m in range(st.n[k] + 1):
+        if act.mask[st.R[k, m]] == 1:
+            return True
     return False
 
 
@@ -680,9 +792,11 @@ def _restore_rows(D, st, closed, alpha, i, j, saved, row):
 
 
 @njit(cache=True)
-def _kl_chain(D, st, nl, closed, alpha, depth, i, j, lock, saved):
+def _kl_chain(D, st, nl, closed, alpha, depth, i, j, lock, saved, act):
     start = st.obj.copy()
     best = st.obj.copy()
+    moved = np.empty(depth, np.int64)
+    n_moved = 0
     _save_rows(st, i, j, saved, np.int64(0))     # typed: see NONE
     improved = False
     for step in range(depth):
@@ -710,6 +824,8 @@ def _kl_chain(D, st, nl, closed, alpha, depth, i, j, lock, saved):
             break
         relocate_apply(D, st, closed, alpha, bt, bx)
         lock[bt] = 1
+        moved[n_moved] = bt
+        n_moved += 1
         if better(st.obj[0], st.obj[1], st.obj[2], best[0], best[1], best[2]):
             best[:] = st.obj
             _save_rows(st, i, j, saved, np.int64(2))
@@ -719,6 +835,9 @@ def _kl_chain(D, st, nl, closed, alpha, depth, i, j, lock, saved):
         for p in range(1, st.n[r] + 1):
             lock[st.R[r, p]] = 0
     _restore_rows(D, st, closed, alpha, i, j, saved, 2 if improved else 0)
+    if improved:
+        for m in range(n_moved):    # where the kept prefix put them (or back home)
+            activate_around(st, act, moved[m], closed)
     return improved and better(st.obj[0], st.obj[1], st.obj[2], start[0], start[1], start[2])
 
 
@@ -727,14 +846,19 @@ def _kl_chain(D, st, nl, closed, alpha, depth, i, j, lock, saved):
 # --------------------------------------------------------------------------------------
 
 @njit(cache=True)
-def descent(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts):
+def descent(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts, act, max_moves):
     """Sweeps of the five neighbourhoods in cyclic order until a sweep finds nothing.
 
     Each neighbourhood applies its best improving move until it has none left; a move is
     accepted only on a strict lexicographic decrease of (J, makespan, total).  ``counts``
-    (5,) accumulates the applied moves per family.  Returns the number of sweeps.
+    (5,) accumulates the applied moves per family.  ``act`` (an :class:`Active`): the
+    whole plan (:func:`everywhere`, the paper's descent), or a local scope, which every
+    applied move extends by the nodes it touched and their route neighbours.  Stops after
+    ``max_moves`` applied moves (-1: none), so that a caller may watch a clock.  Returns
+    ``(sweeps, converged)``: whether the last sweep found nothing.
     """
     N = D.shape[0] - st.L.shape[0]
+    applied = 0
     buf = np.empty(N + 2, np.int64)
     lock = np.zeros(D.shape[0], np.int64)
     saved = np.empty((4, N + 2), np.int64)
@@ -744,42 +868,76 @@ def descent(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts):
         improved = False
         while True:     # relocate, critical routes first
             for critical in (True, False):
-                t, x = scan_relocate(D, st, nl, closed, alpha, critical)
+                t, x = scan_relocate(D, st, nl, closed, alpha, critical, act)
                 if t >= 0:
                     break
             if t < 0:
                 break
+            activate_around(st, act, t, closed)
             relocate_apply(D, st, closed, alpha, t, x)
+            activate_around(st, act, t, closed)
             counts[0] += 1
             improved = True
+            applied += 1
+            if applied == max_moves:
+                return sweeps, False
         while True:
-            ta, tb, xi, xj = scan_swap(D, st, nl, closed, alpha)
+            ta, tb, xi, xj = scan_swap(D, st, nl, closed, alpha, act)
             if ta < 0:
                 break
+            activate_around(st, act, ta, closed)
+            activate_around(st, act, tb, closed)
             swap_apply(D, st, closed, alpha, ta, tb, xi, xj)
+            activate_around(st, act, ta, closed)
+            activate_around(st, act, tb, closed)
             counts[1] += 1
             improved = True
+            applied += 1
+            if applied == max_moves:
+                return sweeps, False
         while True:
-            k, p, q = scan_two_opt(D, st, nl, closed, alpha)
+            k, p, q = scan_two_opt(D, st, nl, closed, alpha, act)
             if k < 0:
                 break
+            u, v = st.R[k, p], st.R[k, q]
+            activate_around(st, act, u, closed)
+            activate_around(st, act, v, closed)
             two_opt_apply(D, st, closed, alpha, k, p, q)
+            activate_around(st, act, u, closed)
+            activate_around(st, act, v, closed)
             counts[2] += 1
             improved = True
+            applied += 1
+            if applied == max_moves:
+                return sweeps, False
         while True:
-            i, p, j, q = scan_cross(D, st, nl, closed, alpha)
+            i, p, j, q = scan_cross(D, st, nl, closed, alpha, act)
             if i < 0:
                 break
+            u, v = st.R[i, p], st.R[j, q]
+            activate_around(st, act, u, closed)
+            activate_around(st, act, v, closed)
             cross_apply(D, st, closed, alpha, i, p, j, q, buf)
+            activate_around(st, act, u, closed)
+            activate_around(st, act, v, closed)
             counts[3] += 1
             improved = True
+            applied += 1
+            if applied == max_moves:
+                return sweeps, False
         if kl_depth > 0:
-            while kl_rebalance(D, st, nl, closed, alpha, kl_depth, lock, saved):
+            while True:
+                i, j = kl_rebalance(D, st, nl, closed, alpha, kl_depth, lock, saved, act)
+                if i < 0:
+                    break
                 counts[4] += 1
                 improved = True
+                applied += 1
+                if applied == max_moves:
+                    return sweeps, False
         if not improved:
-            break
-    return sweeps
+            return sweeps, True
+    return sweeps, False
 
 
 # --------------------------------------------------------------------------------------
@@ -927,6 +1085,18 @@ def neighbour_lists(dist: np.ndarray, n_vehicles: int, size: int) -> np.ndarray:
     return (np.take_along_axis(part, order, axis=1) + K).astype(np.int64)
 
 
+def nearest_starts(dist: np.ndarray, n_vehicles: int, size: int) -> np.ndarray:
+    """For every node, the ``size`` starts nearest to it by D[k, v] + D[v, k] (ties by
+    index); every start, in index order, when there are no more than ``size``.
+    Returns (M, min(size, K)) int64."""
+    K = n_vehicles
+    M = dist.shape[0]
+    if K <= size:
+        return np.tile(np.arange(K, dtype=np.int64), (M, 1))
+    sym = dist[:K, :].T + dist[:, :K]
+    return np.argsort(sym, axis=1, kind="stable")[:, :size].astype(np.int64)
+
+
 def zero_diagonal(dist: np.ndarray) -> np.ndarray:
     """A C-contiguous float64 copy of ``dist`` with a zero diagonal (a node to itself)."""
     D = np.array(dist, dtype=np.float64, order="C", copy=True)
@@ -947,10 +1117,11 @@ def make_state(dist: np.ndarray, n_vehicles: int, routes: Sequence[Sequence[int]
     st = RouteState(
         R=np.zeros((K, N + 2), np.int64), n=np.zeros(K, np.int64),
         pre=np.zeros((K, N + 2)), rpre=np.zeros((K, N + 2)), L=np.zeros(K),
-        rof=np.zeros(M, np.int64), pos=np.zeros(M, np.int64), dirty=np.ones(K, np.bool_),
+        rof=np.zeros(M, np.int64), pos=np.zeros(M, np.int64), ver=np.zeros(K, np.int64),
         changed=np.ones(K, np.bool_), obj=np.zeros(4), topi=np.full(3, -1, np.int64),
         topv=np.zeros(3),
         insc=np.zeros((M, K, 3)), insx=np.full((M, K, 3), -1, np.int64),
+        insv=np.full((M, K), -1, np.int64), heads=nearest_starts(D, K, HEADS),
         cap=np.full(K, np.inf) if caps is None else np.array(caps, dtype=np.float64))
     load_routes(D, st, routes, alpha, closed)
     return D, st
