@@ -3,7 +3,8 @@
 Sections (all measured side by side in one run, markdown tables on stdout):
 
 * ``random``: 20 random instances (uniform / clustered, N = 50..200, K = 4..8, alpha = 0.5,
-  open routes): exchange with 2 s and 10 s against OR-Tools GLS with 30 s, and against the
+  open routes): the default search, exchange with 2 s and 10 s against OR-Tools GLS with
+  30 s, and against the
   best known J of each instance (``planner_best_known.json`` beside this script: J, source
   and the plan itself, which every load checks against its instance).
 * ``seeds``: exchange with 10 s and seeds 0 .. S-1 (``--seeds S``, default 4) on every
@@ -286,33 +287,39 @@ def best_text(best: dict) -> str:
 
 def section_random(ids: list[int], t_short: float, t_long: float, t_ref: float | None
                    ) -> list[str]:
-    """Exchange at t_short and t_long s against OR-Tools at t_ref s (None: skip it)."""
+    """The default search (its budget counted in iterations) and exchange at t_short and
+    t_long s against OR-Tools at t_ref s (None: skip it) and the best knowns."""
     best = load_best()
-    out = [f"| instance | exchange {t_short:g} s | exchange {t_long:g} s | OR-Tools GLS "
-           f"{t_ref or 0:g} s | best known | {t_short:g} s / OR-Tools | {t_long:g} s / best |",
-           "|---|---|---|---|---|---|---|"]
-    r_ref, r_best = [], []
+    out = [f"| instance | default search (s) | exchange {t_short:g} s | exchange {t_long:g} s "
+           f"| OR-Tools GLS {t_ref or 0:g} s | best known | default / best | {t_short:g} s / "
+           f"OR-Tools | {t_long:g} s / best |", "|---|---|---|---|---|---|---|---|---|"]
+    r_def, r_ref, r_best = [], [], []
     with Progress(len(ids), "random") as bar:
         for i in ids:
             name, D, K = random_instance(i)
-            sols = [solve(D, K, 0.5, "exchange", seed=0, time_limit=t_short),
+            sols = [solve(D, K, 0.5, "exchange", seed=0),
+                    solve(D, K, 0.5, "exchange", seed=0, time_limit=t_short),
                     solve(D, K, 0.5, "exchange", seed=0, time_limit=t_long)]
-            srcs = [f"exchange {t_short:g}s", f"exchange {t_long:g}s"]
+            srcs = ["exchange default", f"exchange {t_short:g}s", f"exchange {t_long:g}s"]
             if t_ref is not None:
                 sols.append(solve(D, K, 0.5, "ortools", time_limit=t_ref))
                 srcs.append(f"ortools {t_ref:g}s")
             for sol, src in zip(sols, srcs):
                 record_best(best, name, sol.objective, sol.routes, src)
-            a, b = sols[0].objective, sols[1].objective
-            c = sols[2].objective if t_ref is not None else math.nan
+            d, a, b = (sol.objective for sol in sols[:3])
+            c = sols[3].objective if t_ref is not None else math.nan
             bk = best[name]["J"]
+            r_def.append(d / bk)
             r_ref.append(a / c)
             r_best.append(b / bk)
-            out.append(f"| {name} | {a:.1f} | {b:.1f} | {c:.1f} | {bk:.1f} | {a / c:.4f} "
+            out.append(f"| {name} | {d:.1f} ({sols[0].stats['time_s']:.1f}) | {a:.1f} | "
+                       f"{b:.1f} | {c:.1f} | {bk:.1f} | {d / bk:.4f} | {a / c:.4f} "
                        f"| {b / bk:.4f} |")
             bar.update()
     save_best(best)
-    out.append(f"| **mean** | | | | | **{np.mean(r_ref):.4f}** (max {max(r_ref):.4f}) "
+    above = sum(r > 1.005 for r in r_def)
+    out.append(f"| **mean** | | | | | | **{np.mean(r_def):.4f}** (max {max(r_def):.4f}, "
+               f"{above} above +0.5 %) | **{np.mean(r_ref):.4f}** (max {max(r_ref):.4f}) "
                f"| **{np.mean(r_best):.4f}** (max {max(r_best):.4f}) |")
     return out
 

@@ -101,7 +101,7 @@ CHAINS = 2
 #: [MIN_CYCLE, MAX_CYCLE], ...
 CYCLE_PER_TASK = 250
 MIN_CYCLE = 5_000
-MAX_CYCLE = 100_000
+MAX_CYCLE = 50_000
 #: ... at most MAX_CYCLES of them, stopping after STALL_CYCLES cycles in a row without a
 #: better plan.
 MAX_CYCLES = 6
@@ -954,8 +954,8 @@ def default_budget(n_tasks: int, n_vehicles: int, closed: bool) -> Budget:
     every cycle length tried (100 to 500 per task), and on the random suite (N = 50 to 200)
     left 5 of 40 runs above +0.5 % of the best known J against 11 of 40 for 100 per task
     and 1 of 40 for 500 per task at twice the time (docs/benchmarks.md, "Default search").
-    Up to N = 200 this takes a few seconds here; the cap keeps larger instances within
-    about a minute.  K and ``closed`` are not in the rule: a cycle costs more with more
+    Up to N = 200 this takes a few seconds here; the cap (reached at N = 200) keeps larger
+    instances within one to two minutes (N = 1000 to 5000, with the local descents).  K and ``closed`` are not in the rule: a cycle costs more with more
     vehicles, but needs no more iterations.
     """
     del n_vehicles, closed      # not in the rule (see the docstring)
