@@ -17,27 +17,13 @@ import json
 import sys
 from pathlib import Path
 
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from gcs_planner.planners import solve  # noqa: E402
 from gcs_planner.planners.exchange import iterative_exchange  # noqa: E402
 
-
-def matrix(seed: int, M: int, asym: bool = False, clustered: bool = False) -> np.ndarray:
-    """A random distance matrix (as tests/test_exchange.py's)."""
-    rng = np.random.default_rng(seed)
-    if clustered:
-        c = rng.random((3, 2)) * 100.0
-        P = c[rng.integers(0, 3, M)] + rng.normal(0.0, 4.0, (M, 2))
-    else:
-        P = rng.random((M, 2)) * 100.0
-    D = np.linalg.norm(P[:, None] - P[None], axis=2)
-    if asym:
-        D = D * rng.uniform(0.6, 1.6, size=D.shape)
-    np.fill_diagonal(D, 0.0)
-    return D
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+from test_exchange import matrix  # noqa: E402  (the tests' random instances)
 
 
 def record(res) -> dict:  # noqa: ANN001 (a PlannerResult)
@@ -53,7 +39,7 @@ def main(path: str) -> None:
     for s in range(16):
         K, N = 2 + s % 6, 12 + 9 * s
         alpha, closed = (0.5, 0.0, 1.0, 0.25)[s % 4], s % 4 == 1
-        D = matrix(300 + s, K + N, asym=s % 3 == 0, clustered=s % 2 == 1)
+        D = matrix(300 + s, K + N, asymmetric=s % 3 == 0, clustered=s % 2 == 1)
         free = solve(D, K, alpha, "exchange", time_limit=0, closed=closed)
         runs = {
             "plain": {"time_limit": 0},
