@@ -245,10 +245,6 @@ def test_nodata_hole_in_a_real_geotiff_fails_coverage(site, capsys):
 @pytest.mark.slow
 @pytest.mark.parametrize("frame", ["relative", "terrain"])
 def test_demo_plan_passes_every_check(repo_root, tmp_path, capsys, frame):
-    from gcs_planner.cli import COMMANDS
-
-    if "plan" not in dict(COMMANDS):
-        pytest.skip("the plan command is not registered yet")
     out = tmp_path / "out"
     # lpt_balanced: the exchange framework's fast balanced variant keeps this test short.
     code = main(["plan", str(repo_root / "missions" / "jacksboro_demo.yaml"), "--out", str(out),

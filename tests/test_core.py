@@ -2,12 +2,20 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from gcs_planner.atomic import atomic_directory, write_text_atomic
+from gcs_planner.errors import PlanningError
 from gcs_planner.planners import check_routes
 from gcs_planner.planners.objective import better, evaluate, route_length
+
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def test_route_length_open_and_closed() -> None:
@@ -31,10 +39,48 @@ def test_better_breaks_ties_by_makespan_then_total() -> None:
     assert not better((1.0, 5.0, 9.0), (1.0, 5.0, 9.0))
 
 
-def test_check_routes_rejects_duplicates() -> None:
+@pytest.mark.parametrize("routes, message", [
+    ([[2, 3], [3]], "task node(s) 3 visited more than once"),
+    ([[2], []], "task node(s) 3 never visited"),
+    ([[2, 3]], "1 routes for 2 vehicles"),
+    ([[2, 3], [1]], "node(s) 1 visited, which are no tasks (tasks are nodes 2..3)"),
+    ([[2, 3, 9], []], "node(s) 9 visited, which are no tasks"),
+])
+def test_check_routes_names_what_a_faulty_planner_got_wrong(routes, message) -> None:
     check_routes([[2], [3]], 2, 4)
-    with pytest.raises(AssertionError):
-        check_routes([[2, 3], [3]], 2, 4)
+    with pytest.raises(PlanningError) as info:
+        check_routes(routes, 2, 4, "greedy")
+    text = str(info.value)
+    assert text.startswith("planner 'greedy' returned an invalid plan: ") and message in text
+    assert "\n" not in text and "another --method" in text
+
+
+def test_check_routes_holds_under_python_optimised() -> None:
+    """Raised by code, not by ``assert``: ``python -O`` strips asserts."""
+    code = ("from gcs_planner.errors import PlanningError\n"
+            "from gcs_planner.planners import check_routes\n"
+            "assert False, 'asserts are on'\n"
+            "try:\n"
+            "    check_routes([[2, 3], [3]], 2, 4)\n"
+            "except PlanningError as e:\n"
+            "    print('refused:', e)\n")
+    done = subprocess.run([sys.executable, "-O", "-c", code], capture_output=True, text=True,
+                          env={**os.environ, "PYTHONPATH": str(ROOT)}, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.startswith("refused: the planner returned an invalid plan")
+
+
+def test_solve_refuses_a_registered_planner_that_drops_a_task(monkeypatch) -> None:
+    from gcs_planner import planners
+
+    def dropping(dist, n_vehicles, **_):
+        return planners.PlannerResult(routes=[[n_vehicles]] + [[] for _ in range(n_vehicles - 1)])
+
+    planners._load_all()
+    monkeypatch.setitem(planners._REGISTRY, "dropping", dropping)
+    d = np.ones((5, 5)) - np.eye(5)
+    with pytest.raises(PlanningError, match=r"planner 'dropping' .* task node\(s\) 3, 4 never"):
+        planners.solve(d, 2, method="dropping")
 
 
 def test_atomic_directory_keeps_old_output_on_failure(tmp_path) -> None:

@@ -15,6 +15,8 @@ import yaml
 from gcs_planner import cli
 from gcs_planner.errors import MissionError
 from gcs_planner.mission import Mission, load_mission, locate_points, no_fly_xy
+from gcs_planner.oracle import compute_oracle
+from gcs_planner.space import build_space
 from gcs_planner.terrain import Terrain, load_terrain
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -165,10 +167,6 @@ def test_bad_mission_gives_one_line_naming_the_field(tmp_path, make, expected) -
     assert "\n" not in message
 
 
-def _plan_command() -> bool:
-    return any(name == "plan" for name, _ in cli.COMMANDS)
-
-
 def _by_id(name: str) -> tuple[Callable[[], Any], str]:
     return next((make, expected) for n, make, expected in BAD_INPUTS if n == name)
 
@@ -218,8 +216,6 @@ CLI_CASES: list[tuple[str, Callable[[Path], Any], str]] = [
 
 @pytest.mark.parametrize("make, expected", [c[1:] for c in CLI_CASES], ids=[c[0] for c in CLI_CASES])
 def test_bad_mission_through_the_cli_exits_2(tmp_path, capsys, make, expected) -> None:
-    if not _plan_command():
-        pytest.skip("no `plan` command yet")
     path = write(tmp_path, make(tmp_path))
     assert cli.main(["plan", str(path), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip()
@@ -350,9 +346,8 @@ def terrain(demo) -> Terrain:
 
 @pytest.fixture(scope="module")
 def demo_space(demo, terrain):
-    space_mod = pytest.importorskip("gcs_planner.space")
-    return space_mod.build_space(terrain, safety_height_m=demo.safety_height_m,
-                                 no_fly=no_fly_xy(demo, terrain), ceiling_amsl_m=demo.ceiling_amsl_m)
+    return build_space(terrain, safety_height_m=demo.safety_height_m,
+                       no_fly=no_fly_xy(demo, terrain), ceiling_amsl_m=demo.ceiling_amsl_m)
 
 
 def test_demo_mission_shape(demo) -> None:
@@ -382,9 +377,8 @@ def test_demo_points_are_flyable_and_mutually_reachable(demo, terrain, demo_spac
 
 
 def test_demo_oracle_is_finite(demo, terrain, demo_space) -> None:
-    oracle = pytest.importorskip("gcs_planner.oracle")
     points, names = locate_points(demo, terrain, demo_space)
-    d = oracle.compute_oracle(demo_space, points, names, cache=False).dist
+    d = compute_oracle(demo_space, points, names, cache=False).dist
     assert np.isfinite(d).all() and (d[~np.eye(len(names), dtype=bool)] > 0).all()
 
 
@@ -421,16 +415,15 @@ def test_point_on_or_next_to_nodata(tmp_path, terrain) -> None:
 
 
 def test_point_in_no_fly_zone_or_above_ceiling(tmp_path, terrain) -> None:
-    space_mod = pytest.importorskip("gcs_planner.space")
     m = _mission_with(tmp_path, lat=36.586, lon=-84.276)  # inside 'quarry'
-    space = space_mod.build_space(terrain, safety_height_m=40, no_fly=no_fly_xy(m, terrain))
+    space = build_space(terrain, safety_height_m=40, no_fly=no_fly_xy(m, terrain))
     with pytest.raises(MissionError, match=r"tasks\[2\] \(t03\): .* is in no-fly zone 'quarry'"):
         locate_points(m, terrain, space)
     locate_points(m, terrain)  # without a space, only the DEM is checked
     r, c = np.unravel_index(np.nanargmax(terrain.elevation_m), terrain.shape)
     lat, lon = terrain.to_latlon(*terrain.xy(r, c))
     m = _mission_with(tmp_path, lat=round(float(lat), 7), lon=round(float(lon), 7))
-    space = space_mod.build_space(terrain, safety_height_m=40, ceiling_amsl_m=1000)
+    space = build_space(terrain, safety_height_m=40, ceiling_amsl_m=1000)
     with pytest.raises(MissionError, match=r"tasks\[2\] \(t03\): .* is above the ceiling"):
         locate_points(m, terrain, space)
 

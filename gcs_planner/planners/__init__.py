@@ -154,11 +154,48 @@ def _quietly(fn: Callable[[], None]) -> None:
         pass
 
 
-def check_routes(routes: list[list[int]], n_vehicles: int, n_nodes: int) -> None:
-    """Raise ``AssertionError`` unless ``routes`` covers every task node exactly once."""
-    assert len(routes) == n_vehicles, f"{len(routes)} routes for {n_vehicles} vehicles"
-    seen = sorted(t for r in routes for t in r)
-    assert seen == list(range(n_vehicles, n_nodes)), "tasks not covered exactly once"
+def check_routes(routes: list[list[int]], n_vehicles: int, n_nodes: int,
+                 method: str | None = None) -> None:
+    """Check that ``routes`` is one route per vehicle visiting every task node exactly once.
+
+    :func:`solve` runs it on every planner's answer, so that a faulty planner never hands
+    the stitcher a plan that drops or repeats a task (raised, not asserted: it holds under
+    ``python -O`` too).
+
+    Raises
+    ------
+    PlanningError
+        Naming the planner and what is wrong: the number of routes, a node that is no task,
+        tasks visited twice or never.
+    """
+    who = f"planner {method!r}" if method is not None else "the planner"
+    problems = []
+    if len(routes) != n_vehicles:
+        problems.append(f"{len(routes)} routes for {n_vehicles} vehicles")
+    flat = [t for r in routes for t in r]
+    alien = sorted({t for t in flat if not n_vehicles <= t < n_nodes})
+    if alien:
+        problems.append(f"node(s) {_listed(alien)} visited, which are no tasks (tasks are "
+                        f"nodes {n_vehicles}..{n_nodes - 1})")
+    else:
+        visits = np.bincount(np.asarray(flat, dtype=np.int64) - n_vehicles,
+                             minlength=n_nodes - n_vehicles)
+        for bad, what in ((visits > 1, "visited more than once"),
+                          (visits == 0, "never visited")):
+            if bad.any():
+                problems.append(f"task node(s) {_listed(np.flatnonzero(bad) + n_vehicles)} "
+                                f"{what}")
+    if problems:
+        raise PlanningError(f"{who} returned an invalid plan: {'; '.join(problems)}; this is a "
+                            "fault of the planner, not of the mission: report it and plan "
+                            "with another --method")
+
+
+def _listed(nodes: Sequence[int], most: int = 8) -> str:
+    """``2, 5, 9`` (and how many more)."""
+    nodes = [int(n) for n in nodes]
+    more = f" and {len(nodes) - most} more" if len(nodes) > most else ""
+    return ", ".join(map(str, nodes[:most])) + more
 
 
 def solve(dist: np.ndarray, n_vehicles: int, alpha: float = 0.5, method: str = "exchange",
@@ -232,7 +269,7 @@ def solve(dist: np.ndarray, n_vehicles: int, alpha: float = 0.5, method: str = "
                      closed=closed, threads=threads, progress=progress, **options)
     elapsed = time.perf_counter() - t0
     routes = [[int(t) for t in r] for r in result.routes]
-    check_routes(routes, n_vehicles, dist.shape[0])
+    check_routes(routes, n_vehicles, dist.shape[0], method)
     J, total, makespan, lengths = evaluate(dist, routes, alpha, closed)
     stats = dict(result.stats)
     stats["time_s"] = elapsed
