@@ -644,6 +644,9 @@ def _crossings(a: np.ndarray, b: np.ndarray, poly: ZoneShape) -> list[np.ndarray
 
     Exact segment-segment intersection (orientation tests) of every segment against every
     edge of every ring; touching counts, collinear overlaps give both ends of the overlap.
+    Deliberately the checker's own, independent of the planner's segment test
+    (:func:`gcs_planner.polygons.segments_touch`): the check verifies what the planner
+    made, so a fault in one is not repeated in the other (see :mod:`gcs_planner.polygons`).
     """
     starts, ends = PolygonXY.of(poly).edges
     p, r = a[:, None, :], (b - a)[:, None, :]

@@ -44,7 +44,7 @@ import yaml
 from .errors import MissionError
 from .gis import warn
 from .items import Firmware
-from .polygons import PolygonXY
+from .polygons import PolygonXY, segments_touch
 
 if TYPE_CHECKING:
     from .gis import Feature, GisLayer
@@ -683,32 +683,14 @@ def _signed_area(pts: np.ndarray) -> float:
 
 
 def _self_intersection(pts: np.ndarray) -> tuple[int, int] | None:
-    """The first pair (i, j) of non-adjacent polygon edges that touch or cross, if any.
-
-    Vectorised over all edge pairs with the orientation test (CLRS 33.1); polygons are small.
-    """
+    """The first pair (i, j) of non-adjacent polygon edges that touch or cross, if any
+    (every pair at once: polygons are small)."""
     n = len(pts)
     p, q = pts, np.roll(pts, -1, axis=0)
     i, j = np.triu_indices(n, k=2)
     keep = ~((i == 0) & (j == n - 1))  # first and last edges share a vertex
     i, j = i[keep], j[keep]
-    if i.size == 0:
-        return None
-
-    def orient(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
-        return np.sign((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1])
-                       - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
-
-    def on_segment(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
-        return ((np.minimum(a[:, 0], b[:, 0]) <= c[:, 0]) & (c[:, 0] <= np.maximum(a[:, 0], b[:, 0]))
-                & (np.minimum(a[:, 1], b[:, 1]) <= c[:, 1]) & (c[:, 1] <= np.maximum(a[:, 1], b[:, 1])))
-
-    a, b, c, d = p[i], q[i], p[j], q[j]
-    o1, o2, o3, o4 = orient(a, b, c), orient(a, b, d), orient(c, d, a), orient(c, d, b)
-    hit = ((o1 * o2 < 0) & (o3 * o4 < 0)) \
-        | ((o1 == 0) & on_segment(a, b, c)) | ((o2 == 0) & on_segment(a, b, d)) \
-        | ((o3 == 0) & on_segment(c, d, a)) | ((o4 == 0) & on_segment(c, d, b))
-    k = np.flatnonzero(hit)
+    k = np.flatnonzero(segments_touch(p[i], q[i], p[j], q[j]))
     return (int(i[k[0]]), int(j[k[0]])) if k.size else None
 
 

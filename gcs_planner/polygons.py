@@ -9,7 +9,14 @@ check (exact segment tests) and the plot:
 * point in zone is the even-odd rule over the edges of *all* rings, which is inside the
   exterior and outside every hole (the rings of a valid polygon neither cross nor nest
   holes in holes);
-* a segment meets the zone's boundary when it meets an edge of any ring.
+* a segment meets the zone's boundary when it meets an edge of any ring
+  (:func:`segments_touch`, the one segment-segment predicate: the stitcher's legs against
+  zones, :meth:`PolygonXY.crossed_by`, and the mission file's self-crossing rings).
+
+The pre-flight check (:mod:`gcs_planner.checks`) finds *where* its flown legs cross a ring
+with its own parametric intersection, on purpose: it checks what the planner produced, so
+the planner's segment test is not the one that verifies it (both read the rings and the
+point test from here, so a hole means the same to both).
 
 A ``.plan`` geofence has no holes: :func:`hole_free_pieces` cuts a holed polygon into simple
 polygons whose union is exactly the zone, written as one exclusion polygon each.
@@ -24,7 +31,7 @@ from typing import Any, Union
 
 import numpy as np
 
-__all__ = ["PolygonXY", "ZoneShape", "hole_free_pieces"]
+__all__ = ["PolygonXY", "ZoneShape", "hole_free_pieces", "segments_touch"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -79,6 +86,26 @@ class PolygonXY:
             xcross = x0 + (py - y0) * (x1 - x0) / (y1 - y0)
         return np.count_nonzero(straddle & (px < xcross), axis=-1) % 2 == 1
 
+    def crossed_by(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Whether each segment a->b touches the zone: meets an edge of any ring, or lies
+        inside (a segment wholly inside a hole does not touch it).
+
+        Parameters
+        ----------
+        a, b : ndarray (n, 2)
+            Segment ends.
+
+        Returns
+        -------
+        ndarray of bool (n,)
+        """
+        a = np.atleast_2d(np.asarray(a, dtype=np.float64))
+        b = np.atleast_2d(np.asarray(b, dtype=np.float64))
+        p, q = self.edges
+        meets = segments_touch(a[:, None, :], b[:, None, :], p[None, :, :], q[None, :, :])
+        # A segment that meets no edge is wholly inside or outside, as its start is.
+        return meets.any(axis=1) | self.contains(a[:, 0], a[:, 1])
+
     def geojson(self) -> dict[str, Any]:
         """A GeoJSON-like Polygon (closed rings), as ``rasterio.features`` takes it."""
         return {"type": "Polygon",
@@ -87,6 +114,35 @@ class PolygonXY:
 
 #: What the functions taking a zone accept: a :class:`PolygonXY` or a (V, 2) vertex array.
 ZoneShape = Union[PolygonXY, np.ndarray, Sequence[Sequence[float]]]
+
+
+def segments_touch(a: np.ndarray, b: np.ndarray, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Whether segment a->b and segment p->q touch: cross, or meet at a point or along a line.
+
+    The orientation test (O'Rourke, *Computational Geometry in C*, 1.5; CLRS 33.1): each
+    segment's ends lie on both sides of (or on) the other's line, and for collinear pairs
+    the bounding boxes overlap.  Touching counts as meeting.
+
+    Parameters
+    ----------
+    a, b, p, q : ndarray (..., 2)
+        The ends, broadcast against each other (e.g. segments ``(n, 1, 2)`` against edges
+        ``(1, m, 2)`` give an ``(n, m)`` answer).
+
+    Returns
+    -------
+    ndarray of bool
+    """
+    def orient(o: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        return (u[..., 0] - o[..., 0]) * (v[..., 1] - o[..., 1]) - \
+               (u[..., 1] - o[..., 1]) * (v[..., 0] - o[..., 0])
+
+    d1, d2 = orient(p, q, a), orient(p, q, b)
+    d3, d4 = orient(a, b, p), orient(a, b, q)
+    cross = (d1 * d2 <= 0) & (d3 * d4 <= 0)
+    boxes = ((np.minimum(a, b) <= np.maximum(p, q))
+             & (np.minimum(p, q) <= np.maximum(a, b))).all(axis=-1)
+    return cross & boxes
 
 
 def _open_ring(vertices: Any) -> np.ndarray:

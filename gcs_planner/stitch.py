@@ -69,7 +69,7 @@ if TYPE_CHECKING:
     from .terrain import Terrain
 
 __all__ = ["CLEARANCE_TOLERANCE_M", "Waypoint", "StitchedRoute", "FlightEnvelope",
-           "stitch_routes", "segments_cross_polygon"]
+           "stitch_routes"]
 
 #: How far under ``H_safety`` the stitcher lets a leg go.  Half of the pre-flight check's
 #: default tolerance (1 m), so that rounding in the written files never fails a check.
@@ -231,7 +231,7 @@ class FlightEnvelope:
             near = np.flatnonzero(((box_lo <= pmax) & (box_hi >= pmin)).all(axis=1)
                                   & ~forbidden)
             if near.size:
-                forbidden[near] |= segments_cross_polygon(a[near], b[near], poly)
+                forbidden[near] |= poly.crossed_by(a[near], b[near])
         return _Profile(clearance_m=clearance, clearance_t=clearance_t, agl_m=agl,
                         forbidden=forbidden)
 
@@ -282,49 +282,6 @@ class FlightEnvelope:
             # Stop on success, on a new obstacle or on breaking the AGL limit.
             todo[idx] = ~good & ~q.forbidden & (q.agl_m <= self.max_agl_m)
         return ok, zb
-
-
-def segments_cross_polygon(a: np.ndarray, b: np.ndarray, polygon: ZoneShape) -> np.ndarray:
-    """Whether each segment a->b touches a polygon (crosses an edge or lies inside).
-
-    Parameters
-    ----------
-    a, b : ndarray (n, 2)
-        Segment ends.
-    polygon : PolygonXY or ndarray (V, 2)
-        The polygon with its holes, or the vertices of one without (open or closed ring).
-        A segment wholly inside a hole does not touch it.
-
-    Returns
-    -------
-    ndarray of bool (n,)
-
-    Notes
-    -----
-    Edge crossing by the orientation test (O'Rourke, *Computational Geometry in C*, 1.5),
-    touching included, against the edges of every ring; a segment that meets no edge is
-    wholly inside or outside, as its start is (:meth:`PolygonXY.contains`).
-    """
-    a = np.atleast_2d(np.asarray(a, dtype=np.float64))
-    b = np.atleast_2d(np.asarray(b, dtype=np.float64))
-    zone = PolygonXY.of(polygon)
-    p, q = zone.edges
-
-    def orient(o: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-        return (u[..., 0] - o[..., 0]) * (v[..., 1] - o[..., 1]) - \
-               (u[..., 1] - o[..., 1]) * (v[..., 0] - o[..., 0])
-
-    A, B = a[:, None, :], b[:, None, :]
-    P, Q = p[None, :, :], q[None, :, :]
-    d1, d2 = orient(P, Q, A), orient(P, Q, B)
-    d3, d4 = orient(A, B, P), orient(A, B, Q)
-    cross = (d1 * d2 <= 0) & (d3 * d4 <= 0)
-    # Collinear pairs need their bounding boxes to overlap to really touch.
-    lo_s, hi_s = np.minimum(A, B), np.maximum(A, B)
-    lo_e, hi_e = np.minimum(P, Q), np.maximum(P, Q)
-    boxes = ((lo_s <= hi_e) & (lo_e <= hi_s)).all(axis=-1)
-    crossing = (cross & boxes).any(axis=1)
-    return crossing | zone.contains(a[:, 0], a[:, 1])
 
 
 # -- stitching ---------------------------------------------------------------------------

@@ -11,9 +11,8 @@ from gcs_planner import items as mi
 from gcs_planner.checks import VehicleMission, _fence_zones, run_checks
 from gcs_planner.mission import NoFlyZone
 from gcs_planner.missionfiles import plan_dict, read_plan, write_plan
-from gcs_planner.polygons import PolygonXY, hole_free_pieces
+from gcs_planner.polygons import PolygonXY, hole_free_pieces, segments_touch
 from gcs_planner.space import build_space
-from gcs_planner.stitch import segments_cross_polygon
 from test_checks import X0, Y0, flat, latlon, mission_items, mission_of, terrain_of
 
 # x east, y south of the grid's north-west corner (m): a 1200 m square with a 400 m hole.
@@ -35,9 +34,34 @@ def test_a_point_or_segment_in_the_hole_is_outside_the_zone() -> None:
     assert zone.contains(px, py).tolist() == [False, True, False]
     a = metric([(900, 900), (900, 900), (1700, 300)])
     b = metric([(1100, 1100), (1500, 1000), (1700, 1700)])
-    assert segments_cross_polygon(a, b, zone).tolist() == [False, True, False]
+    assert zone.crossed_by(a, b).tolist() == [False, True, False]
     # The same segment against the zone without its hole.
-    assert segments_cross_polygon(a[:1], b[:1], metric(OUTER_M)).tolist() == [True]
+    assert PolygonXY.of(metric(OUTER_M)).crossed_by(a[:1], b[:1]).tolist() == [True]
+
+
+def test_segments_crossing_touching_or_inside_a_square_cross_it() -> None:
+    square = PolygonXY.of(np.array([[0, 0], [10, 0], [10, 10], [0, 10]], float))
+    a = np.array([[-5, 5], [2, 2], [-5, -5], [-5, 12], [-1, 11], [-5, 10], [10, 10]], float)
+    b = np.array([[15, 5], [3, 3], [-1, -1], [15, 12], [1, 9], [-1, 10], [12, 12]], float)
+    # Through it, inside it, beside it, above it, across a corner, on the line of an edge
+    # short of it, and from a corner out.
+    assert square.crossed_by(a, b).tolist() == [True, True, False, False, True, False, True]
+
+
+@pytest.mark.parametrize("ab, pq, touch", [
+    (((0, 0), (4, 4)), ((0, 4), (4, 0)), True),     # crossing
+    (((0, 0), (2, 2)), ((2, 2), (5, 0)), True),     # sharing an end
+    (((0, 0), (4, 0)), ((2, 0), (2, 3)), True),     # one end on the other (a T)
+    (((0, 0), (4, 0)), ((3, 0), (6, 0)), True),     # collinear, overlapping
+    (((0, 0), (2, 0)), ((3, 0), (6, 0)), False),    # collinear, apart
+    (((0, 0), (4, 0)), ((0, 1), (4, 1)), False),    # parallel
+    (((0, 0), (4, 0)), ((5, -1), (5, 1)), False),   # on the line beyond the end
+])
+def test_segments_touch_counts_touching_as_meeting(ab, pq, touch) -> None:
+    a, b, p, q = (np.array(v, dtype=float) for v in (*ab, *pq))
+    assert bool(segments_touch(a, b, p, q)) is touch
+    assert bool(segments_touch(p, q, a, b)) is touch        # either way round
+    assert bool(segments_touch(b, a, q, p)) is touch
 
 
 @pytest.mark.parametrize("seed", range(4))
@@ -130,5 +154,5 @@ def test_touching_and_overlapping_zones_block_their_union() -> None:
     inside = shapely.contains_xy(union, centres[:, 0], centres[:, 1]).reshape(t.shape)
     assert space.nofly[inside].all()
     a, b = metric([(1000, 300)]), metric([(1000, 1100)])
-    assert segments_cross_polygon(a, b, west).tolist() == [True]
-    assert segments_cross_polygon(a, b, east).tolist() == [True]
+    assert PolygonXY.of(west).crossed_by(a, b).tolist() == [True]
+    assert PolygonXY.of(east).crossed_by(a, b).tolist() == [True]

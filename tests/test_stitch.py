@@ -16,8 +16,7 @@ from gcs_planner.errors import PlanningError
 from gcs_planner.mission import NoFlyZone
 from gcs_planner.oracle import compute_oracle
 from gcs_planner.space import build_space
-from gcs_planner.stitch import (CLEARANCE_TOLERANCE_M, FlightEnvelope, segments_cross_polygon,
-                                stitch_routes)
+from gcs_planner.stitch import CLEARANCE_TOLERANCE_M, FlightEnvelope, stitch_routes
 from gcs_planner.terrain import Terrain
 
 CELL_M = 50.0
@@ -211,13 +210,6 @@ def test_profile_matches_dense_sampling():
     assert np.allclose(p.clearance_m, clear.min(axis=1), atol=0.02)   # 5 cm sampling
     assert np.allclose(p.agl_m, clear.max(axis=1), atol=0.02)
     assert (p.clearance_m <= clear.min(axis=1) + 1e-9).all()
-
-
-def test_segments_cross_polygon():
-    square = np.array([[0, 0], [10, 0], [10, 10], [0, 10]], float)
-    a = np.array([[-5, 5], [2, 2], [-5, -5], [-5, 12], [-1, 11]], float)
-    b = np.array([[15, 5], [3, 3], [-1, -1], [15, 12], [1, 9]], float)
-    assert segments_cross_polygon(a, b, square).tolist() == [True, True, False, False, True]
 
 
 def test_too_low_agl_limit_is_a_planning_error():
