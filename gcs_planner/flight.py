@@ -2,11 +2,12 @@
 
 The flight model shared by every pre-flight check (:mod:`gcs_planner.checks`), the
 separation check (:mod:`gcs_planner.separation`) and the fake autopilot's flight
-(:mod:`gcs_planner.mavlink.fake_flight`): a mission item list is turned into the path the autopilot flies, sampled in space (<= half a
-DEM cell apart, and at every terrain extreme under a leg) and parameterised in time.  The
-commands are those of :mod:`gcs_planner.items`, by family: those that move the vehicle are
-flown with the geometry ArduPilot gives them, holds add time where the vehicle is, jumps are
-unrolled, every other command passes through without motion.  Three flight models
+(:mod:`gcs_planner.mavlink.fake_flight`): a mission item list is turned into the path the
+autopilot flies, sampled in space (<= half a DEM cell apart, and at every terrain extreme
+under a leg) and parameterised in time.  The commands are those of :mod:`gcs_planner.items`,
+by family: those that move the vehicle are flown with the geometry ArduPilot gives them,
+holds add time where the vehicle is, jumps are unrolled, every other command passes through
+without motion.  Three flight models
 (:data:`FLIGHT_MODELS`; ArduPilot's defaults where an item leaves a value to it):
 
 ========================= ============================== ===================================

@@ -203,9 +203,9 @@ class PlanRecord:
         checks = doc.get("checks")
         if checks is not None:
             c = _Fields(checks, f"{source}: checks.")
-            checks = ChecksRecord(passed=bool(c.bool("passed")), forced=bool(c.bool("forced")),
-                                  report=c.str("report") or "checks.txt",
-                                  json=c.str("json") or "checks.json")
+            checks = ChecksRecord(passed=bool(c.flag("passed")), forced=bool(c.flag("forced")),
+                                  report=c.text("report") or "checks.txt",
+                                  json=c.text("json") or "checks.json")
         dem = doc.get("dem")
         if isinstance(dem, list) and all(isinstance(d, str) for d in dem):
             dems = tuple(dem)  # the tiles of a mosaic
@@ -223,13 +223,13 @@ class PlanRecord:
             if not isinstance(tasks, list):
                 raise get._fail("tasks", tasks, "a list of {name, lat, lon}")
             tasks = tuple(_task(t, f"{source}: tasks[{i}]") for i, t in enumerate(tasks))
-        return cls(vehicles=vehicles, name=get.str("name"), mission=get.str("mission"),
-                   dem=dems, method=get.str("method"), alpha=get.num("alpha"),
-                   seed=get.int("seed"), closed=get.bool("closed"),
-                   home_leg=get.str("home_leg"), frame=get.str("frame"), end=get.str("end"),
-                   J=get.num("J"), total_m=get.num("total_m"),
-                   makespan_m=get.num("makespan_m"), checks=checks, timings_s=timings,
-                   time_limit_s=get.num("time_limit_s"), parent=get.str("parent"),
+        return cls(vehicles=vehicles, name=get.text("name"), mission=get.text("mission"),
+                   dem=dems, method=get.text("method"), alpha=get.number("alpha"),
+                   seed=get.whole("seed"), closed=get.flag("closed"),
+                   home_leg=get.text("home_leg"), frame=get.text("frame"), end=get.text("end"),
+                   J=get.number("J"), total_m=get.number("total_m"),
+                   makespan_m=get.number("makespan_m"), checks=checks, timings_s=timings,
+                   time_limit_s=get.number("time_limit_s"), parent=get.text("parent"),
                    tasks=tasks, version=version, source=source)
 
     @classmethod
@@ -309,22 +309,23 @@ class _Fields:
     def _fail(self, key: str, value: Any, expected: str) -> MissionFileError:
         return MissionFileError(f"{self.where}{key} is {value!r}, expected {expected}; {_RERUN}")
 
-    def str(self, key: str) -> str | None:
+    def text(self, key: str) -> str | None:
         value = self.doc.get(key)
         if value is not None and not isinstance(value, str):
             raise self._fail(key, value, "text")
         return value
 
-    def num(self, key: str, *, minimum: float | None = None) -> float | None:
+    def number(self, key: str, *, minimum: float | None = None) -> float | None:
         value = self.doc.get(key)
         if value is None:
             return None
         if (isinstance(value, bool) or not isinstance(value, (int, float))
                 or not math.isfinite(value) or (minimum is not None and value < minimum)):
-            raise self._fail(key, value, "a number" if minimum is None else f"a number >= {minimum:g}")
+            raise self._fail(key, value, "a number" if minimum is None
+                             else f"a number >= {minimum:g}")
         return value
 
-    def int(self, key: str, lo: int | None = None, hi: int | None = None) -> int | None:
+    def whole(self, key: str, lo: int | None = None, hi: int | None = None) -> int | None:
         value = self.doc.get(key)
         if value is None:
             return None
@@ -334,7 +335,7 @@ class _Fields:
                              f"a whole number in {lo}..{hi}")
         return value
 
-    def bool(self, key: str) -> bool | None:
+    def flag(self, key: str) -> bool | None:
         value = self.doc.get(key)
         if value is not None and not isinstance(value, bool):
             raise self._fail(key, value, "true or false")
@@ -348,7 +349,7 @@ def _vehicle(entry: Any, where: str) -> VehicleRecord:
     if not isinstance(entry, dict) or not isinstance(entry.get("name"), str) or not entry["name"]:
         raise MissionFileError(f"{where} has no name; {_RERUN}")
     get = _Fields(entry, f"{where}.")
-    firmware = get.str("firmware")
+    firmware = get.text("firmware")
     if firmware is not None and firmware not in Firmware.names():
         raise MissionFileError(f"{where}.firmware {firmware!r} is not one of "
                                f"{', '.join(Firmware.names())}; {_RERUN}")
@@ -356,14 +357,14 @@ def _vehicle(entry: Any, where: str) -> VehicleRecord:
     if not isinstance(tasks, list) or not all(isinstance(t, str) for t in tasks):
         raise get._fail("tasks", tasks, "a list of task names")
     return VehicleRecord(
-        name=entry["name"], sysid=get.int("sysid", 1, 255), firmware=firmware,
-        waypoints=get.str("waypoints"), plan=get.str("plan"), tasks=tuple(tasks),
-        length_m=get.num("length_m"), planned_length_m=get.num("planned_length_m"),
-        waypoint_count=get.int("waypoint_count"), item_count=get.int("item_count"),
-        min_clearance_m=get.num("min_clearance_m"), max_agl_m=get.num("max_agl_m"),
-        flight_time_s=get.num("flight_time_s"),
-        start_delay_s=get.num("start_delay_s", minimum=0.0), layer_m=get.num("layer_m"),
-        changed=get.bool("changed"), set_current=get.int("set_current"),
+        name=entry["name"], sysid=get.whole("sysid", 1, 255), firmware=firmware,
+        waypoints=get.text("waypoints"), plan=get.text("plan"), tasks=tuple(tasks),
+        length_m=get.number("length_m"), planned_length_m=get.number("planned_length_m"),
+        waypoint_count=get.whole("waypoint_count"), item_count=get.whole("item_count"),
+        min_clearance_m=get.number("min_clearance_m"), max_agl_m=get.number("max_agl_m"),
+        flight_time_s=get.number("flight_time_s"),
+        start_delay_s=get.number("start_delay_s", minimum=0.0), layer_m=get.number("layer_m"),
+        changed=get.flag("changed"), set_current=get.whole("set_current"),
         resume=None if entry.get("resume") is None
         else Resume.from_json(entry["resume"], f"{where}.resume"))
 
@@ -371,7 +372,7 @@ def _vehicle(entry: Any, where: str) -> VehicleRecord:
 def _task(entry: Any, where: str) -> TaskRecord:
     """One ``tasks[i]`` object of a re-plan."""
     get = _Fields(entry, f"{where}.")
-    name, lat, lon = get.str("name"), get.num("lat"), get.num("lon")
+    name, lat, lon = get.text("name"), get.number("lat"), get.number("lon")
     if not name or lat is None or lon is None:
         raise MissionFileError(f"{where} needs name, lat and lon; re-run gcs-planner replan")
     return TaskRecord(name, lat, lon)
