@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from .errors import MissionError, MissionFileError
+from .items import Firmware
 
 if TYPE_CHECKING:
     from .checks import CheckReport
@@ -50,6 +51,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="the flight model (ArduCopter, ArduPlane, QuadPlane semantics); "
                              "default: the file's vehicle type (a .plan's vehicleType), else "
                              "copter")
+    parser.add_argument("--firmware", choices=Firmware.names(),
+                        help="whose rules the flight model follows (ArduPilot, PX4); default: "
+                             "the file's (a .plan's firmwareType), else ardupilot")
     parser.add_argument("--min-clearance", type=float, metavar="M",
                         help="minimum terrain clearance (default: the mission's "
                              "safety_height_m minus --tolerance, else 20 m)")
@@ -103,7 +107,8 @@ def run(args: argparse.Namespace) -> int:
             raise MissionError("--vehicle names the vehicle of a single mission file; "
                                f"{len(files)} were given")
         files = [(args.vehicle, files[0][1])]
-    missions = _read_missions(files, mission, delays, args.vehicle_type, resumes)
+    missions = _read_missions(files, mission, delays, args.vehicle_type, resumes,
+                              args.firmware)
     terrain = _flown_area(dem, missions, mission) if dem is not None else None
     report = run_checks(missions, terrain, mission, min_clearance_m=args.min_clearance,
                         tolerance_m=args.tolerance, task_radius_m=args.task_radius,
@@ -157,7 +162,8 @@ def _read_plan_json(out_dir: Path) -> tuple[list[tuple[str, Path]], Path | list[
 
 def _read_missions(files: list[tuple[str, Path]], mission: Mission | None,
                    delays: dict[str, float], model: str | None = None,
-                   resumes: dict[str, Resume] | None = None) -> list[VehicleMission]:
+                   resumes: dict[str, Resume] | None = None,
+                   firmware: str | None = None) -> list[VehicleMission]:
     from dataclasses import replace
 
     from .missionfiles import read_mission_file
@@ -177,7 +183,9 @@ def _read_missions(files: list[tuple[str, Path]], mission: Mission | None,
         missions.append(VehicleMission(name, read.items, vehicle=vehicle, source=path,
                                        fence=read.fence, warnings=read.warnings,
                                        model=model or flight_model_of(read.vehicle_type),
-                                       resume=(resumes or {}).get(name)))
+                                       resume=(resumes or {}).get(name),
+                                       firmware=firmware or (read.firmware.value
+                                                             if read.firmware else None)))
     return missions
 
 

@@ -58,6 +58,7 @@ from .flight import (
     HOLD,
     FlownPath,
     VehicleMission,
+    describe_model,
     fly_mission,
     resolve_vehicle,
 )
@@ -74,9 +75,6 @@ __all__ = ["CHECKS", "CheckReport", "Finding", "VehicleMission", "deconflict", "
 CHECKS: tuple[str, ...] = ("sanity", "home", "clearance", "low_agl", "ceiling", "max_agl",
                            "no_fly", "geofence", "coverage", "tasks", "endurance",
                            "separation")
-#: How each flight model is described in the report.
-_MODEL_NAMES = {"copter": "ArduCopter semantics", "plane": "ArduPlane semantics",
-                "vtol": "ArduPlane QuadPlane semantics"}
 LOW_AGL_WARN_M = 5.0          # a waypoint this close to the ground earns a warning
 GROUND_STRIKE_TOLERANCE_M = 0.5  # a sloped climb or descent this far below the DEM hits it
 #: The clearance floor without a mission file or --min-clearance: above the trees, masts and
@@ -306,7 +304,8 @@ def run_checks(missions: Sequence[VehicleMission], terrain: Terrain | None,
             continue
         if terrain_checked:
             _require_coverage(terrain, off, vm)
-        path = fly_mission(vm, terrain, vehicle, model=vm.model or "copter")
+        path = fly_mission(vm, terrain, vehicle, model=vm.model or "copter",
+                           firmware=vm.firmware)
         report.paths[vm.name] = path
         flown.append((vm, vehicle, path))
         if terrain_checked:
@@ -384,6 +383,12 @@ def _sanity(ctx: _Context, vm: VehicleMission, vehicle: Vehicle) -> bool:
         elif i > 0 and mi.family(it.command) is None:
             ctx.add("sanity", "warn", name, f"item {i}: unknown command {it.command}: passed "
                     "through as no motion; check what the autopilot does with it", item=i)
+        elif (i > 0 and it.frame == mi.Frame.MISSION and vm.firmware != mi.Firmware.PX4.value
+              and it.command in GOTO_COMMANDS | {mi.Command.NAV_TAKEOFF,
+                                                 mi.Command.NAV_VTOL_TAKEOFF}):
+            ctx.add("sanity", "warn", name, f"item {i}: {describe_command(it.command)} in frame "
+                    "2 (MISSION): ArduPilot flies its altitude as AMSL, and so does the "
+                    "checker; give frame 0, 3 or 10", item=i)
         elif i > 0 and it.command in GOTO_COMMANDS and it.frame not in ALTITUDE_FRAMES:
             issue = (f"item {i}: {describe_command(it.command)} in frame {it.frame} has no "
                      "altitude reference; use frame 0, 3 or 10")
@@ -405,7 +410,7 @@ def _sanity(ctx: _Context, vm: VehicleMission, vehicle: Vehicle) -> bool:
                 limit=capacity, unit="items")
     if not bad:
         ctx.add("sanity", "pass", name, f"{len(vm.items)} items, home at seq 0, flown as a "
-                f"{vm.model or 'copter'} ({_MODEL_NAMES[vm.model or 'copter']})"
+                f"{describe_model(vm.model, vm.firmware)}"
                 + (f", within capacity {capacity}" if capacity is not None else ""),
                 value=len(vm.items), limit=capacity, unit="items",
                 latlon=(vm.items[0].lat_deg, vm.items[0].lon_deg))

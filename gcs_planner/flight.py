@@ -5,10 +5,13 @@ separation check (:mod:`gcs_planner.separation`) and the fake autopilot's flight
 (:mod:`gcs_planner.mavlink.fake_flight`): a mission item list is turned into the path the
 autopilot flies, sampled in space (<= half a DEM cell apart, and at every terrain extreme
 under a leg) and parameterised in time.  The commands are those of :mod:`gcs_planner.items`,
-by family: those that move the vehicle are flown with the geometry ArduPilot gives them,
+by family: those that move the vehicle are flown with the geometry the autopilot gives them,
 holds add time where the vehicle is, jumps are unrolled, every other command passes through
-without motion.  Three flight models
-(:data:`FLIGHT_MODELS`; ArduPilot's defaults where an item leaves a value to it):
+without motion.  Three flight models (:data:`FLIGHT_MODELS`), each with ArduPilot's rules
+(the table; ArduPilot's defaults where an item leaves a value to it) or PX4's where they
+differ (:data:`AUTOPILOT_RULES`: a take-off flies on to its own lat/lon once up, RTL at 60 m,
+a plane loiters at 30 m over home after RTL, 80 m loiter radius; arcs and frame-2 positions
+are refused):
 
 ========================= ============================== ===================================
 command                   copter (ArduCopter)            plane (ArduPlane); vtol (QuadPlane)
@@ -21,6 +24,8 @@ NAV_VTOL_TAKEOFF          vertical climb                 vertical climb
 NAV_WAYPOINT              straight leg; param1 hold      straight leg (no hold)
 NAV_SPLINE_WAYPOINT       Catmull-Rom curve through the  straight leg (ArduPlane flies none)
                           neighbouring waypoints
+NAV_ARC_WAYPOINT          circular arc of param1 degrees skipped (ArduPlane has none)
+                          (+ clockwise) from where it is
 NAV_LOITER_TIME           hold param1 s at the point     circle (param3, else 60 m) + hold
 NAV_LOITER_TURNS          param1 circles of param3       the same (radius default 60 m)
 NAV_LOITER_UNLIM          hover: the mission ends there  one circle: the mission ends there
@@ -38,6 +43,8 @@ NAV_RETURN_TO_LAUNCH      climb to >= 15 m above home    fly home to 100 m above
                                                          a DO_LAND_START sequence is noted)
 NAV_DELAY, CONDITION_     hold param1 s                  hold param1 s
 DELAY
+NAV_GUIDED_ENABLE         hold for DO_GUIDED_LIMITS' time (the companion's motion noted)
+NAV_ATTITUDE_TIME         climb at its rate for param1 s (horizontal drift noted)
 DO_JUMP, DO_JUMP_TAG      repeat param2 times; -1: flown once round, noted
 DO_CHANGE_SPEED           param1 0/1: speed, 2/3: climb rate, from the next leg on
 ========================= ============================== ===================================
@@ -46,7 +53,8 @@ Between positional items the vehicle flies a straight line (in the terrain's met
 the altitude interpolated linearly *in the frame of the item it flies to*: AMSL and
 relative-to-home altitudes are linear in AMSL, terrain-frame altitudes are linear above the
 ground, so the vehicle follows the DEM.  An item without a position (lat/lon 0, 0) is flown
-where the vehicle is, as ArduPilot does.  Time on a leg is ``max(3D length / speed, |climb| /
+where the vehicle is, as ArduPilot does; a positional item in frame 2 (MISSION) is flown at
+its altitude as AMSL, as ArduPilot stores it.  Time on a leg is ``max(3D length / speed, |climb| /
 climb rate)``.  A mission picked up in the air (:class:`Resume`: a set-current while flying, a
 mission uploaded to a vehicle on its way, a re-plan) starts where the vehicle is, already
 airborne, and flies straight to the item it resumes at, then on through the items after it.
@@ -165,6 +173,9 @@ class VehicleMission:
         What the file's reader interpreted (reported as sanity warnings).
     model : {"copter", "plane", "vtol"}, optional
         The flight model (:data:`FLIGHT_MODELS`); None: copter.
+    firmware : {"ardupilot", "px4"}, optional
+        Whose rules the model follows (:data:`AUTOPILOT_RULES`: the file's ``firmwareType``,
+        or the vehicle's); None: ArduPilot's.
     """
 
     name: str
@@ -175,6 +186,7 @@ class VehicleMission:
     warnings: tuple[str, ...] = ()
     model: str | None = None
     resume: Resume | None = None
+    firmware: str | None = None
 
 
 @dataclass(frozen=True)
@@ -267,12 +279,63 @@ def resolve_vehicle(vm: VehicleMission, mission: Mission | None) -> Vehicle:
 
 #: The flight models: how the autopilot flies each command (ArduCopter, ArduPlane, QuadPlane).
 FLIGHT_MODELS: tuple[str, ...] = ("copter", "plane", "vtol")
-# ArduPilot defaults the model assumes where an item leaves a value to the autopilot.
-COPTER_RTL_ALT_M = 15.0          # RTL_ALT 1500 cm: RTL climbs to at least this above home
-PLANE_RTL_ALT_M = 100.0          # ALT_HOLD_RTL 10000 cm: plane RTL altitude above home
-PLANE_LOITER_RADIUS_M = 60.0     # WP_LOITER_RAD
+
+
+@dataclass(frozen=True)
+class AutopilotRules:
+    """What one autopilot does where an item leaves a value to it, and how it is named.
+
+    Attributes
+    ----------
+    names : dict
+        The report's name of each flight model's semantics.
+    copter_rtl_alt_m : float
+        A multicopter's RTL climbs to at least this above home (ArduCopter RTL_ALT 15 m, PX4
+        RTL_RETURN_ALT 60 m).
+    plane_rtl_alt_m : float
+        A plane's RTL altitude above home (ArduPlane ALT_HOLD_RTL 100 m, PX4 RTL_RETURN_ALT).
+    plane_rtl_loiter_m : float or None
+        PX4: after the return a plane descends to this above home and loiters there
+        (RTL_DESCEND_ALT 30 m); ArduPlane loiters at its RTL altitude (None).
+    loiter_radius_m : float
+        A plane's default loiter radius (ArduPlane WP_LOITER_RAD 60 m, PX4 NAV_LOITER_RAD 80 m).
+    takeoff_to_position : bool
+        A take-off flies on to its own lat/lon once up (PX4); ArduPilot ignores them and climbs
+        where it stands (a plane climbs out toward the next waypoint).
+    """
+
+    names: dict[str, str]
+    copter_rtl_alt_m: float
+    plane_rtl_alt_m: float
+    plane_rtl_loiter_m: float | None
+    loiter_radius_m: float
+    takeoff_to_position: bool
+
+
+#: The rules of each :class:`~gcs_planner.items.Firmware` (ArduPilot's and PX4's defaults).
+AUTOPILOT_RULES: dict[str, AutopilotRules] = {
+    mi.Firmware.ARDUPILOT.value: AutopilotRules(
+        names={"copter": "ArduCopter semantics", "plane": "ArduPlane semantics",
+               "vtol": "ArduPlane QuadPlane semantics"},
+        copter_rtl_alt_m=15.0, plane_rtl_alt_m=100.0, plane_rtl_loiter_m=None,
+        loiter_radius_m=60.0, takeoff_to_position=False),
+    mi.Firmware.PX4.value: AutopilotRules(
+        names={"copter": "PX4 multicopter semantics", "plane": "PX4 fixed-wing semantics",
+               "vtol": "PX4 VTOL semantics"},
+        copter_rtl_alt_m=60.0, plane_rtl_alt_m=60.0, plane_rtl_loiter_m=30.0,
+        loiter_radius_m=80.0, takeoff_to_position=True),
+}
 SPLINE_PIECES = 16               # straight pieces a spline leg is flown as
 CIRCLE_PIECES = 36               # pieces of a loiter circle (vertices on the circle)
+ARC_STEP_DEG = 10.0              # an arc waypoint is flown as pieces of at most this angle
+
+
+def describe_model(model: str | None, firmware: str | None) -> str:
+    """``"copter (ArduCopter semantics)"``, ``"plane (PX4 fixed-wing semantics)"``, ...; a
+    file that names no firmware is flown with ArduPilot's rules."""
+    model = model or "copter"
+    rules = AUTOPILOT_RULES[firmware or mi.Firmware.ARDUPILOT.value]
+    return f"{model} ({rules.names[model]})"
 
 
 def flight_model_of(mav_type: int | None) -> str | None:
@@ -318,8 +381,8 @@ class _Flight:
     """The state of one vehicle flying its items: where it is, how high, and the segments."""
 
     def __init__(self, terrain: Terrain, home_xy: tuple[float, float], home_amsl: float,
-                 speed: float, climb_rate: float, model: str) -> None:
-        self.terrain, self.model = terrain, model
+                 speed: float, climb_rate: float, model: str, rules: AutopilotRules) -> None:
+        self.terrain, self.model, self.rules = terrain, model, rules
         self.climb_rate = climb_rate
         self.home_xy, self.home_amsl = home_xy, home_amsl
         self.x, self.y = home_xy
@@ -345,7 +408,7 @@ class _Flight:
             return float(it.alt_m), True, g + it.alt_m if math.isfinite(g) else self.z
         if it.frame in mi.RELATIVE_FRAMES:
             return self.home_amsl + it.alt_m, False, self.home_amsl + it.alt_m
-        return float(it.alt_m), False, float(it.alt_m)
+        return float(it.alt_m), False, float(it.alt_m)  # AMSL (ArduPilot: frame 2 too)
 
     def add(self, kind: int, to_seq: int, x1: float, y1: float, z1: float, *,
             a: tuple[float, float] | None = None, terrain_ref: bool = False,
@@ -401,21 +464,51 @@ class _Flight:
         with the altitude interpolated along them in the target's frame."""
         p0, p1 = np.array(self.prev_xy), np.array((self.x, self.y))
         p2, p3 = np.array((x1, y1)), np.array(after)
+        t = np.arange(1, SPLINE_PIECES + 1)[:, None] / SPLINE_PIECES
+        pts = 0.5 * (2 * p1 + (p2 - p0) * t + (2 * p0 - 5 * p1 + 4 * p2 - p3) * t * t
+                     + (3 * p1 - p0 - 3 * p2 + p3) * t ** 3)
+        self.through(it, pts, x1, y1)
+
+    def arc(self, it: mi.MissionItem, x1: float, y1: float, angle_deg: float) -> None:
+        """An arc waypoint (ArduCopter ``NAV_ARC_WAYPOINT``): from where the vehicle is round a
+        circular arc that turns ``angle_deg`` (positive clockwise seen from above) to (x1, y1),
+        flown as pieces of at most :data:`ARC_STEP_DEG` with the altitude changing linearly
+        along it in the target's frame.  A zero angle (or a zero chord) is a straight leg."""
+        dx, dy = x1 - self.x, y1 - self.y
+        chord = math.hypot(dx, dy)
+        theta = math.radians(angle_deg) if math.isfinite(angle_deg) else 0.0
+        if chord == 0.0 or abs(math.sin(theta / 2.0)) < 1e-6:
+            self.go(it, x1, y1)
+            return
+        # The centre is on the chord's perpendicular bisector, to the right of the chord for a
+        # clockwise arc of less than 180 degrees (to the left for more).
+        h = 0.5 * chord / math.tan(theta / 2.0)
+        cx, cy = 0.5 * (self.x + x1) + h * dy / chord, 0.5 * (self.y + y1) - h * dx / chord
+        radius = 0.5 * chord / abs(math.sin(theta / 2.0))
+        start = math.atan2(self.y - cy, self.x - cx)
+        pieces = max(2, math.ceil(abs(angle_deg) / ARC_STEP_DEG))
+        a = start - theta * np.arange(1, pieces + 1) / pieces   # clockwise: the angle falls
+        pts = np.column_stack((cx + radius * np.cos(a), cy + radius * np.sin(a)))
+        pts[-1] = (x1, y1)  # exactly on the item, not a rounding error away
+        self.through(it, pts, x1, y1)
+
+    def through(self, it: mi.MissionItem, pts: np.ndarray, x1: float, y1: float) -> None:
+        """Straight pieces through ``pts`` (K x 2, ending at (x1, y1), the target of ``it``)
+        with the altitude interpolated piece by piece in the target's frame."""
+        n = len(pts)
         a1, terrain_ref, z_end = self.alt(it, x1, y1)
         g0 = self.ground(self.x, self.y)
         a0 = (self.z - g0 if math.isfinite(g0) else a1) if terrain_ref else self.z
-        for k in range(1, SPLINE_PIECES + 1):
-            t = k / SPLINE_PIECES
-            pt = 0.5 * (2 * p1 + (p2 - p0) * t + (2 * p0 - 5 * p1 + 4 * p2 - p3) * t * t
-                        + (3 * p1 - p0 - 3 * p2 + p3) * t ** 3)
-            a_prev = a0 + (a1 - a0) * (k - 1) / SPLINE_PIECES
-            a_next = a0 + (a1 - a0) * t
+        for k in range(1, n + 1):
+            pt = pts[k - 1]
+            a_prev = a0 + (a1 - a0) * (k - 1) / n
+            a_next = a0 + (a1 - a0) * (k / n)
             if terrain_ref:
                 g = self.ground(*pt)
                 z = g + a_next if math.isfinite(g) else z_end
             else:
                 z = a_next
-            self.add(CRUISE, it.seq, float(pt[0]), float(pt[1]), z_end if k == SPLINE_PIECES else z,
+            self.add(CRUISE, it.seq, float(pt[0]), float(pt[1]), z_end if k == n else z,
                      a=(a_prev, a_next), terrain_ref=terrain_ref)
 
 
@@ -427,7 +520,8 @@ def _target_xy(it: mi.MissionItem, xs: np.ndarray, ys: np.ndarray, idx: int,
 
 
 def fly_mission(vm: VehicleMission, terrain: Terrain, vehicle: Vehicle,
-                step_m: float | None = None, model: str = "copter") -> FlownPath:
+                step_m: float | None = None, model: str = "copter",
+                firmware: str | None = None) -> FlownPath:
     """Fly a mission item list through the flight model of this module.
 
     Parameters
@@ -446,6 +540,8 @@ def fly_mission(vm: VehicleMission, terrain: Terrain, vehicle: Vehicle,
         leg crosses is sampled at least twice).
     model : {"copter", "plane", "vtol"}
         How the autopilot flies the items (:data:`FLIGHT_MODELS`, module docstring).
+    firmware : {"ardupilot", "px4"}, optional
+        Whose rules (:data:`AUTOPILOT_RULES`); default ``vm.firmware``, else ArduPilot's.
 
     Returns
     -------
@@ -458,6 +554,12 @@ def fly_mission(vm: VehicleMission, terrain: Terrain, vehicle: Vehicle,
     """
     if model not in FLIGHT_MODELS:
         raise PlanningError(f"unknown flight model {model!r}; use one of {', '.join(FLIGHT_MODELS)}")
+    firmware = firmware or vm.firmware or mi.Firmware.ARDUPILOT.value
+    if firmware not in AUTOPILOT_RULES:
+        raise PlanningError(f"unknown firmware {firmware!r}; use one of "
+                            f"{', '.join(AUTOPILOT_RULES)}")
+    rules = AUTOPILOT_RULES[firmware]
+    px4 = firmware == mi.Firmware.PX4.value
     items = list(vm.items)
     if not items or not items[0].has_position:
         raise PlanningError(f"vehicle {vm.name}: item 0 is not a home position; "
@@ -480,13 +582,17 @@ def fly_mission(vm: VehicleMission, terrain: Terrain, vehicle: Vehicle,
         home_amsl = g0 if math.isfinite(g0) else 0.0
 
     f = _Flight(terrain, (float(xs[0]), float(ys[0])), home_amsl, speed,
-                float(vehicle.climb_rate_mps), model)
+                float(vehicle.climb_rate_mps), model, rules)
     if resume is not None:
         f.x, f.y, f.z, f.seq, f.airborne = float(xs[-1]), float(ys[-1]), float(resume.alt_amsl_m), -1, True
     order, jump_notes = _execution_order(items, 1 if resume is None else resume.seq)
     f.notes += jump_notes
     land_start = next((it.seq for it in items if it.command == mi.Command.DO_LAND_START), None)
     moves = mi.FAMILIES[mi.Family.MOVES]
+    # ArduPilot flies a positional item in frame 2 (MISSION) at its altitude as AMSL
+    # (AP_Mission::mavlink_int_to_mission_cmd); PX4 refuses it.
+    flyable = mi.ALTITUDE_FRAMES if px4 else mi.ALTITUDE_FRAMES | {mi.Frame.MISSION}
+    guided_limit_s = 0.0  # DO_GUIDED_LIMITS' time: how long NAV_GUIDED_ENABLE may hold
 
     def next_target(pos: int) -> tuple[float, float] | None:
         """Where the next item that moves the vehicle somewhere goes (for climb-outs, splines)."""
@@ -507,26 +613,38 @@ def fly_mission(vm: VehicleMission, terrain: Terrain, vehicle: Vehicle,
                 else:                     # 0 airspeed, 1 ground speed
                     f.speed = float(it.param2)
             continue
+        if cmd == C.DO_GUIDED_LIMITS:
+            guided_limit_s = max(float(it.param1), 0.0) if math.isfinite(it.param1) else 0.0
+            continue
         if fam is mi.Family.HOLDS:
-            seconds = _hold_seconds(it, f.notes)
-            if f.airborne and seconds > 0:
-                f.add(HOLD, it.seq, f.x, f.y, f.z, hold=seconds)
+            _hold(f, it, guided_limit_s)
             continue
         if cmd not in moves:
             continue  # passes through: no motion (unknown commands are the sanity check's)
         landing = cmd in (C.NAV_LAND, C.NAV_VTOL_LAND, C.NAV_RETURN_TO_LAUNCH)
-        if not landing and (it.frame not in mi.ALTITUDE_FRAMES or not math.isfinite(it.alt_m)):
+        if not landing and (it.frame not in flyable or not math.isfinite(it.alt_m)):
             continue  # no altitude reference: the sanity check reports it
+        if cmd == C.NAV_ARC_WAYPOINT and (f.winged or px4):
+            f.notes.append(f"item {it.seq} NAV_ARC_WAYPOINT: "
+                           + ("PX4 has no arc waypoint (it refuses the item)" if px4 else
+                              "ArduPlane has no arc waypoint: it skips the item")
+                           + "; not flown")
+            continue
         here = (f.x, f.y)
         tx, ty = _target_xy(it, xs, ys, idx, here)
         vertical_takeoff = model == "copter" or cmd == C.NAV_VTOL_TAKEOFF
         if cmd in (C.NAV_TAKEOFF, C.NAV_VTOL_TAKEOFF):
-            # A copter takes off where it stands, whatever the item's lat/lon say.
+            # ArduCopter takes off where it stands, whatever the item's lat/lon say; PX4 climbs
+            # there and then flies on to them.
             z = f.alt(it, f.x, f.y)[2]
+            own = (tx, ty) if rules.takeoff_to_position and it.has_position else None
             if not f.airborne:
-                f.take_off(it, z, next_target(pos), vertical_takeoff)
+                f.take_off(it, z, own if own and not vertical_takeoff else next_target(pos),
+                           vertical_takeoff)
             elif z > f.z:
                 f.add(CRUISE, it.seq, f.x, f.y, z)
+            if own is not None and vertical_takeoff and own != (f.x, f.y):
+                f.add(CRUISE, it.seq, own[0], own[1], f.z)
             continue
         if landing:
             if not f.airborne:
@@ -542,6 +660,8 @@ def fly_mission(vm: VehicleMission, terrain: Terrain, vehicle: Vehicle,
             f.take_off(it, f.alt(it, f.x, f.y)[2], (tx, ty), model == "copter")
         if cmd == C.NAV_SPLINE_WAYPOINT and model == "copter":
             f.spline(it, tx, ty, next_target(pos) or (tx, ty))
+        elif cmd == C.NAV_ARC_WAYPOINT:
+            f.arc(it, tx, ty, float(it.param1))
         elif cmd == C.NAV_LOITER_TO_ALT:
             # Fly there at the current altitude, then climb or descend to the item's.
             z1 = f.alt(it, tx, ty)[2]
@@ -563,8 +683,10 @@ def fly_mission(vm: VehicleMission, terrain: Terrain, vehicle: Vehicle,
                 z_air = f.z
                 f.add(DESCENT, it.seq, f.x, f.y, g)
                 f.add(CLIMB, it.seq, f.x, f.y, z_air)
-        elif cmd == C.NAV_WAYPOINT or cmd == C.NAV_SPLINE_WAYPOINT:
-            hold = max(float(it.param1), 0.0) if math.isfinite(it.param1) else 0.0
+        elif cmd in (C.NAV_WAYPOINT, C.NAV_SPLINE_WAYPOINT, C.NAV_ARC_WAYPOINT):
+            # param1 is the hold of a waypoint and a spline; an arc's is its angle.
+            hold_param = it.param1 if cmd != C.NAV_ARC_WAYPOINT else math.nan
+            hold = max(float(hold_param), 0.0) if math.isfinite(hold_param) else 0.0
             if hold > 0 and not f.winged:   # a plane cannot hold at a waypoint
                 f.add(HOLD, it.seq, f.x, f.y, f.z, hold=hold)
         elif cmd == C.NAV_LOITER_TIME:
@@ -596,29 +718,45 @@ def _radius(param: float, f: _Flight) -> float:
     """A loiter radius from its param (sign = direction), or the plane's default; 0 for a
     copter that hovers."""
     r = abs(float(param)) if math.isfinite(param) else 0.0
-    return r if r > 0 else (PLANE_LOITER_RADIUS_M if f.winged else 0.0)
+    return r if r > 0 else (f.rules.loiter_radius_m if f.winged else 0.0)
 
 
-def _hold_seconds(it: mi.MissionItem, notes: list[str]) -> float:
-    """Seconds a hold command keeps the vehicle where it is."""
+def _hold(f: _Flight, it: mi.MissionItem, guided_limit_s: float) -> None:
+    """A hold command where the vehicle is: the seconds it waits in the air (on the ground
+    it is no flight time), and the climb of a NAV_ATTITUDE_TIME; what cannot be timed is
+    noted."""
     C = mi.Command
     p1, p2 = it.param1, it.param2
-    if it.command in (C.NAV_DELAY, C.CONDITION_DELAY):
-        if it.command == C.NAV_DELAY and not (math.isfinite(p1) and p1 >= 0):
-            notes.append(f"item {it.seq} NAV_DELAY waits for a time of day: not timed here")
-            return 0.0
-        return max(float(p1), 0.0) if math.isfinite(p1) else 0.0
-    if it.command == C.NAV_SCRIPT_TIME:
-        notes.append(f"item {it.seq} NAV_SCRIPT_TIME: the script's motion is not modelled, "
-                     "held in place up to its timeout")
-        return max(float(p2), 0.0) if math.isfinite(p2) else 0.0
-    if it.command == C.NAV_ATTITUDE_TIME:
-        notes.append(f"item {it.seq} NAV_ATTITUDE_TIME: its attitude flight is not modelled, "
-                     "held in place for its time")
-        return max(float(p1), 0.0) if math.isfinite(p1) else 0.0
-    notes.append(f"item {it.seq} {mi.describe_command(it.command)}: waits for a condition "
-                 "the checker cannot time")
-    return 0.0
+    seconds = max(float(p1), 0.0) if math.isfinite(p1) else 0.0
+    if it.command == C.NAV_DELAY and not (math.isfinite(p1) and p1 >= 0):
+        f.notes.append(f"item {it.seq} NAV_DELAY waits for a time of day: not timed here")
+        seconds = 0.0
+    elif it.command == C.NAV_SCRIPT_TIME:
+        f.notes.append(f"item {it.seq} NAV_SCRIPT_TIME: the script's motion is not modelled, "
+                       "held in place up to its timeout")
+        seconds = max(float(p2), 0.0) if math.isfinite(p2) else 0.0
+    elif it.command == C.NAV_ATTITUDE_TIME:
+        # The climb rate travels in x (ArduPilot nav_attitude_time.climb_rate).
+        rate = float(it.lat_deg) if math.isfinite(it.lat_deg) else 0.0
+        f.notes.append(f"item {it.seq} NAV_ATTITUDE_TIME: its attitude flight is not modelled "
+                       f"(no horizontal drift), held {seconds:g} s climbing at {rate:g} m/s")
+        if rate and seconds and f.airborne:
+            f.add(CRUISE, it.seq, f.x, f.y, f.z + rate * seconds)
+            seconds = max(seconds - abs(rate * seconds) / f.climb_rate, 0.0)
+    elif it.command == C.NAV_GUIDED_ENABLE:
+        if not (math.isfinite(p1) and p1 > 0.5):
+            return  # guided off
+        f.notes.append(f"item {it.seq} NAV_GUIDED_ENABLE: a companion computer flies the vehicle "
+                       "meanwhile; its motion is not modelled, held in place "
+                       + (f"for DO_GUIDED_LIMITS' {guided_limit_s:g} s" if guided_limit_s
+                          else "(no DO_GUIDED_LIMITS time: not timed)"))
+        seconds = guided_limit_s
+    elif it.command not in (C.NAV_DELAY, C.CONDITION_DELAY):
+        f.notes.append(f"item {it.seq} {mi.describe_command(it.command)}: waits for a condition "
+                       "the checker cannot time")
+        seconds = 0.0
+    if seconds > 0 and f.airborne:
+        f.add(HOLD, it.seq, f.x, f.y, f.z, hold=seconds)
 
 
 def _land(f: _Flight, it: mi.MissionItem, target: tuple[float, float],
@@ -626,27 +764,34 @@ def _land(f: _Flight, it: mi.MissionItem, target: tuple[float, float],
     """LAND, VTOL_LAND or RTL as the flight model flies them; the mission ends there.
 
     Copter (and VTOL for VTOL_LAND): fly to the point at the current altitude and descend
-    vertically; RTL first climbs to :data:`COPTER_RTL_ALT_M` above home if lower and lands at
-    home.  Plane: LAND is the approach, a straight descent from where it is to the ground at
-    the point; RTL flies home to :data:`PLANE_RTL_ALT_M` and loiters there (it does not land).
+    vertically; RTL first climbs to the autopilot's RTL altitude above home if lower
+    (:attr:`AutopilotRules.copter_rtl_alt_m`) and lands at home.  Plane: LAND is the approach,
+    a straight descent from where it is to the ground at the point; RTL flies home at its RTL
+    altitude and loiters there (ArduPlane at that altitude, PX4 descending to RTL_DESCEND_ALT):
+    it does not land.  A PX4 VTOL returns as a plane and lands vertically at home.
     """
     C = mi.Command
+    rules = f.rules
     rtl = it.command == C.NAV_RETURN_TO_LAUNCH
-    vertical = f.model == "copter" or it.command == C.NAV_VTOL_LAND
+    px4_vtol_rtl = rtl and f.model == "vtol" and rules.plane_rtl_loiter_m is not None
+    vertical = f.model == "copter" or it.command == C.NAV_VTOL_LAND or px4_vtol_rtl
     hx, hy = f.home_xy
-    if rtl and f.winged:
-        z = f.home_amsl + PLANE_RTL_ALT_M
+    if rtl and f.winged and not px4_vtol_rtl:
+        z = max(f.z, f.home_amsl + rules.plane_rtl_alt_m)
         f.add(CRUISE, it.seq, hx, hy, z)
-        f.circle(it.seq, PLANE_LOITER_RADIUS_M)
-        f.notes.append(f"item {it.seq} RTL: a plane loiters over home at {PLANE_RTL_ALT_M:.0f} m "
-                       "(ALT_HOLD_RTL) and does not land"
-                       + (f"; with RTL_AUTOLAND it flies the landing sequence of DO_LAND_START "
-                          f"item {land_start} instead" if land_start is not None else ""))
+        loiter = (z if rules.plane_rtl_loiter_m is None
+                  else min(z, f.home_amsl + rules.plane_rtl_loiter_m))
+        f.circle(it.seq, rules.loiter_radius_m, loiter)
+        f.notes.append(f"item {it.seq} RTL: a plane loiters over home at "
+                       f"{loiter - f.home_amsl:.0f} m and does not land"
+                       + (f"; with an RTL landing option it flies the landing sequence of "
+                          f"DO_LAND_START item {land_start} instead" if land_start is not None
+                          else ""))
         f.airborne = True
         return
     if rtl:
         target = (hx, hy)
-        floor = f.home_amsl + COPTER_RTL_ALT_M
+        floor = f.home_amsl + (rules.plane_rtl_alt_m if px4_vtol_rtl else rules.copter_rtl_alt_m)
         if f.z < floor:
             f.add(CRUISE, it.seq, f.x, f.y, floor)
     g = f.ground(*target)

@@ -72,6 +72,8 @@ class Command(enum.IntEnum):
     DO_FOLLOW = 32
     DO_FOLLOW_REPOSITION = 33
     DO_ORBIT = 34
+    DO_FIGURE_EIGHT = 35
+    NAV_ARC_WAYPOINT = 36           # ArduCopter 4.7: an arc from the previous item to this one
     NAV_ROI = 80
     NAV_PATHPLANNING = 81
     NAV_SPLINE_WAYPOINT = 82
@@ -132,6 +134,8 @@ class Command(enum.IntEnum):
     DO_GUIDED_LIMITS = 222
     DO_ENGINE_CONTROL = 223
     DO_SET_MISSION_CURRENT = 224
+    OBLIQUE_SURVEY = 260
+    DO_SET_STANDARD_MODE = 262
     SET_CAMERA_MODE = 530
     SET_CAMERA_ZOOM = 531
     SET_CAMERA_FOCUS = 532
@@ -146,6 +150,7 @@ class Command(enum.IntEnum):
     VIDEO_START_CAPTURE = 2500
     VIDEO_STOP_CAPTURE = 2501
     DO_VTOL_TRANSITION = 3000
+    CONDITION_GATE = 4501
     NAV_FENCE_RETURN_POINT = 5000
     NAV_FENCE_POLYGON_VERTEX_INCLUSION = 5001
     NAV_FENCE_POLYGON_VERTEX_EXCLUSION = 5002
@@ -173,11 +178,13 @@ _MOVES = frozenset({
     Command.NAV_LOITER_TIME, Command.NAV_RETURN_TO_LAUNCH, Command.NAV_LAND,
     Command.NAV_TAKEOFF, Command.NAV_CONTINUE_AND_CHANGE_ALT, Command.NAV_LOITER_TO_ALT,
     Command.NAV_SPLINE_WAYPOINT, Command.NAV_VTOL_TAKEOFF, Command.NAV_VTOL_LAND,
-    Command.NAV_PAYLOAD_PLACE,
+    Command.NAV_PAYLOAD_PLACE, Command.NAV_ARC_WAYPOINT,
 })
+# NAV_GUIDED_ENABLE hands the vehicle to a companion computer: held (bounded by
+# DO_GUIDED_LIMITS' time), its motion not modelled.
 _HOLDS = frozenset({
     Command.NAV_DELAY, Command.CONDITION_DELAY, Command.NAV_ALTITUDE_WAIT,
-    Command.NAV_SCRIPT_TIME, Command.NAV_ATTITUDE_TIME,
+    Command.NAV_SCRIPT_TIME, Command.NAV_ATTITUDE_TIME, Command.NAV_GUIDED_ENABLE,
 })
 _JUMPS = frozenset({Command.DO_JUMP, Command.DO_JUMP_TAG})
 _FENCE = frozenset({
@@ -197,9 +204,10 @@ FAMILIES[Family.PASSES] = frozenset(Command) - frozenset().union(*FAMILIES.value
 
 #: Commands whose x/y are a latitude/longitude (range-checked; a target the checker may use).
 POSITIONAL_COMMANDS: frozenset[Command] = _MOVES | _FENCE | frozenset({
-    Command.NAV_RALLY_POINT, Command.NAV_ROI, Command.DO_ORBIT, Command.DO_SET_HOME,
-    Command.DO_LAND_START, Command.DO_RALLY_LAND, Command.DO_REPOSITION,
-    Command.DO_SET_ROI_LOCATION, Command.DO_SET_ROI,
+    Command.NAV_RALLY_POINT, Command.NAV_ROI, Command.DO_ORBIT, Command.DO_FIGURE_EIGHT,
+    Command.DO_SET_HOME, Command.DO_RETURN_PATH_START, Command.DO_LAND_START,
+    Command.DO_RALLY_LAND, Command.DO_GO_AROUND, Command.DO_REPOSITION,
+    Command.DO_SET_ROI_LOCATION, Command.DO_SET_ROI, Command.CONDITION_GATE,
 })
 #: Commands whose x/y are plain numbers on the wire, not degrees * 1e7 (ArduPilot
 #: ``AP_Mission::convert_MISSION_ITEM_to_MISSION_ITEM_INT``).

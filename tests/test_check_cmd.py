@@ -380,3 +380,16 @@ def test_header_only_file_is_an_empty_mission_not_an_error(tmp_path, capsys):
     path.write_text("QGC WPL 110\n")
     code, out, err = run_cli(capsys, path)
     assert code == 0 and "an empty mission" in out and "PASS" in out, out + err
+
+
+def test_firmware_of_the_file_or_the_option_names_the_rules(site, capsys):
+    items = safe_items(site)
+    px4 = write_plan(site / "uav1.plan", items, firmware="px4")
+    code, out, _ = run_cli(capsys, px4, "--no-plots")
+    assert "flown as a copter (PX4 multicopter semantics)" in out
+    wpl = write_waypoints(site / "uav1.waypoints", items)
+    code, out, _ = run_cli(capsys, wpl, "--no-plots")
+    assert "flown as a copter (ArduCopter semantics)" in out
+    code, out, _ = run_cli(capsys, wpl, "--no-plots", "--firmware", "px4",
+                           "--vehicle-type", "plane")
+    assert "flown as a plane (PX4 fixed-wing semantics)" in out

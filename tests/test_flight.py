@@ -30,10 +30,10 @@ def _items(t, *rows):
     return out
 
 
-def _fly(items, model="copter", **vehicle):
+def _fly(items, model="copter", firmware=None, **vehicle):
     t = terrain_of(flat())
     v = Vehicle("v", 0.0, 0.0, speed_mps=10.0, climb_rate_mps=2.0, **vehicle)
-    return fly_mission(VehicleMission("v", items), t, v, model=model)
+    return fly_mission(VehicleMission("v", items, firmware=firmware), t, v, model=model)
 
 
 T = terrain_of(flat())
@@ -130,3 +130,79 @@ def test_report_names_the_flight_model_and_warns_about_unknown_commands():
         text = report.to_text()
         assert f"flown as a {model}" in text
         assert "unknown command 31000" in text and report.passed, text
+
+
+@pytest.mark.parametrize("angle", [90.0, -90.0, 270.0])
+def test_arc_waypoint_is_flown_round_its_arc(angle):
+    # From 500,1000 to 900,1000 (east): a chord of 400 m turned through `angle` degrees.
+    items = _items(T, (C.NAV_TAKEOFF, None, None, 40), (C.NAV_WAYPOINT, 500, 1000, 40),
+                   (C.NAV_ARC_WAYPOINT, 900, 1000, 60, angle), (C.NAV_WAYPOINT, 1300, 1000, 60))
+    path = _fly(items)
+    ends = path.seg_ends()[path.seg_item == 3]           # the vertices the arc is flown by
+    x, y = path.x_m[ends] - X0, Y0 - path.y_m[ends]      # east, south
+    assert (x[-1], y[-1]) == pytest.approx((900, 1000), abs=1e-6)
+    radius = 200.0 / math.sin(math.radians(abs(angle)) / 2)
+    # Every vertex on the circle through both ends; a clockwise arc (seen from above, north
+    # up) going east bulges north, i.e. to smaller "south" values.
+    centre_south = 1000 + 200.0 / math.tan(math.radians(angle) / 2)   # right of the chord
+    assert np.hypot(x - 700, y - centre_south) == pytest.approx(radius, abs=1e-6)
+    assert (y.min() < 1000 - 1) if angle > 0 else (y.max() > 1000 + 1)
+    flown = path.seg_item[path.seg] == 3
+    assert path.z_m[flown][-1] == pytest.approx(GROUND + 60)
+    # Its horizontal length is the arc's (10-degree chords are 0.13 % short of the arc).
+    polyline = np.hypot(np.diff(np.r_[500, x]), np.diff(np.r_[1000, y])).sum()
+    assert polyline == pytest.approx(radius * math.radians(abs(angle)), rel=2e-3)
+
+
+def test_arc_waypoint_is_skipped_by_a_plane_and_by_px4():
+    items = _items(T, (C.NAV_TAKEOFF, None, None, 40), (C.NAV_WAYPOINT, 500, 1000, 40),
+                   (C.NAV_ARC_WAYPOINT, 900, 1000, 40, 90), (C.NAV_WAYPOINT, 1300, 1000, 40))
+    for path in (_fly(items, "plane"), _fly(items, firmware="px4")):
+        assert 3 not in path.seg_item
+        assert any("NAV_ARC_WAYPOINT" in n and "not flown" in n for n in path.notes)
+
+
+def test_px4_takeoff_flies_to_its_position_and_rtl_climbs_to_60_m():
+    items = _items(T, (C.NAV_TAKEOFF, 300, 1000, 30), (C.NAV_WAYPOINT, 900, 1000, 30),
+                   (C.NAV_RETURN_TO_LAUNCH, None, None, 0))
+    ardu, px4 = _fly(items), _fly(items, firmware="px4")
+    # ArduCopter climbs where it stands and ignores the take-off's lat/lon; PX4 flies on to it.
+    to_takeoff = px4.seg_item[px4.seg] == 1
+    assert px4.x_m[to_takeoff].max() - X0 == pytest.approx(300, abs=1e-6)
+    assert ardu.x_m[ardu.seg_item[ardu.seg] == 1].max() - X0 == pytest.approx(100, abs=1e-6)
+    # RTL: ArduCopter returns at 30 m (above its 15 m RTL_ALT), PX4 climbs to 60 m first.
+    rtl = lambda p: p.z_m[p.seg_item[p.seg] == 3].max() - GROUND  # noqa: E731
+    assert rtl(ardu) == pytest.approx(30) and rtl(px4) == pytest.approx(60)
+    plane = _fly(items, "plane", firmware="px4")
+    assert plane.ends_airborne and plane.z_m[-1] - GROUND == pytest.approx(30)
+    circling = (plane.seg_item[plane.seg] == 3) & (plane.seg_from[plane.seg] == 3)
+    r = np.hypot(plane.x_m - (X0 + 100), plane.y_m - (Y0 - 1000))[circling]
+    assert r.max() == pytest.approx(80, abs=1e-6)        # NAV_LOITER_RAD
+    vtol = _fly(items, "vtol", firmware="px4")
+    assert not vtol.ends_airborne                          # a PX4 VTOL lands at home
+
+
+def test_frame_2_takeoff_is_flown_as_amsl_and_guided_holds_for_its_limits():
+    lat, lon = latlon(T, 100, 1000)
+    home = mi.MissionItem(0, F.GLOBAL, C.NAV_WAYPOINT, lat, lon, GROUND, current=1)
+    takeoff = mi.MissionItem(1, F.MISSION, C.NAV_TAKEOFF, lat, lon, GROUND + 50)
+    wp_lat, wp_lon = latlon(T, 600, 1000)
+    rest = [mi.MissionItem(2, F.MISSION, C.DO_GUIDED_LIMITS, 0, 0, 0, 45),
+            mi.MissionItem(3, F.MISSION, C.NAV_GUIDED_ENABLE, 0, 0, 0, 1),
+            mi.MissionItem(4, F.GLOBAL_RELATIVE_ALT, C.NAV_WAYPOINT, wp_lat, wp_lon, 50)]
+    path = _fly([home, takeoff, *rest])
+    assert path.z_m[path.seg_item[path.seg] == 1].max() == pytest.approx(GROUND + 50)
+    held = np.diff(path.t_s)[path.seg_kind[path.seg[1:]] == HOLD]
+    assert 45.0 in held
+    assert any("NAV_GUIDED_ENABLE" in n for n in path.notes)
+    report = run_checks([VehicleMission("v", [home, takeoff, *rest])], T, mission_of())
+    assert "frame 2 (MISSION): ArduPilot flies its altitude as AMSL" in report.to_text()
+
+
+def test_report_names_px4_when_the_file_says_px4():
+    items = _items(T, (C.NAV_TAKEOFF, None, None, 40), (C.NAV_WAYPOINT, 600, 1000, 40))
+    for model, words in (("copter", "PX4 multicopter"), ("plane", "PX4 fixed-wing"),
+                         ("vtol", "PX4 VTOL")):
+        report = run_checks([VehicleMission("v", items, model=model, firmware="px4")], T,
+                            mission_of())
+        assert f"flown as a {model} ({words} semantics)" in report.to_text()

@@ -546,6 +546,26 @@ def test_legacy_qgc_mission_json(tmp_path, version):
     _fails(path, "version", "expected 1 or 2", reader=read_mission_file)
 
 
+def test_legacy_mission_without_file_type_or_with_a_string_version(tmp_path):
+    # QGroundControl's own oldest files: no fileType (its loader adds it), or version "1.0".
+    path = tmp_path / "oldest.mission"
+    doc = _legacy(2)
+    del doc["fileType"]
+    path.write_text(json.dumps(doc))
+    read = read_mission_file(path)
+    assert read.format == "mission" and read.firmware == "ardupilot"
+    assert read.items == read_waypoints(_write(tmp_path, GOOD)).items
+    assert any("no 'fileType' key" in w for w in read.warnings)
+    doc = _legacy(1)
+    doc["version"] = "1.0"
+    path.write_text(json.dumps(doc))
+    assert read_mission_file(path).items == read.items
+    # A plan still needs its fileType (QGroundControl refuses a .plan without it).
+    plan = _plan()
+    del plan["fileType"]
+    _plan_fails(tmp_path, plan, "top level", "missing key 'fileType'")
+
+
 def test_plan_altitude_keys_must_agree_with_params(tmp_path):
     doc = _plan()
     doc["mission"]["items"][1]["Altitude"] = 80

@@ -466,7 +466,8 @@ def read_plan(path: str | os.PathLike[str]) -> MissionFile:
     ``AltitudeMode`` that is no per-item mode (0), no ``rallyPoints`` / ``geoFence`` /
     ``groundStation`` section, extra keys, any command and frame MAVLink can carry, and
     ComplexItems whose expanded items the file holds (survey, corridor scan).  A legacy
-    ``.mission`` (``"fileType": "Mission"``, versions 1 and 2) is read by
+    ``.mission`` (``"fileType": "Mission"``, or no ``fileType`` at all as in QGroundControl's
+    oldest files; version 1, ``"1.0"`` or 2) is read by
     :func:`_read_mission` likewise.
 
     Returns
@@ -488,8 +489,13 @@ def read_plan(path: str | os.PathLike[str]) -> MissionFile:
     """
     r, doc = _read_doc(path)
     warnings: list[str] = []
-    file_type = r.get(doc, "fileType", "top level", str)
-    version = r.integer(doc, "version", "top level")
+    file_type = r.get(doc, "fileType", "top level", str, required="items" not in doc)
+    if file_type is None:
+        # QGroundControl's loader adds the fileType that its oldest .mission files lack.
+        warnings.append(f"{r.path}: no 'fileType' key: read as a legacy QGroundControl "
+                        ".mission, as QGroundControl loads it")
+        file_type = "Mission"
+    version = _file_version(r, doc)
     if file_type == "Mission":
         if version not in (1, 2):
             raise r.fail("version", f"{version}, expected 1 or 2 (a QGroundControl .mission)")
@@ -517,6 +523,14 @@ def read_plan(path: str | os.PathLike[str]) -> MissionFile:
         rally=_read_rally(r, doc), firmware=firmware,
         vehicle_type=r.integer(mission, "vehicleType", "mission", required=False),
         warnings=tuple(warnings))
+
+
+def _file_version(r: _Reader, doc: dict[str, Any]) -> int:
+    """The top-level ``version``: an integer, or the string "1.0" of the first format
+    (QGroundControl ``JsonHelper::validateQGCJsonFile`` takes both)."""
+    if doc.get("version") == "1.0":
+        return 1
+    return r.integer(doc, "version", "top level") or 0  # required: never None
 
 
 def _int_or_none(value: Any) -> int | None:
