@@ -364,12 +364,15 @@ def _sanity(ctx: _Context, vm: VehicleMission, vehicle: Vehicle) -> bool:
     bad = 0
     for warning in vm.warnings:
         ctx.add("sanity", "warn", name, warning)
-    if len(vm.items) == 1 and not vm.items[0].has_position:
-        ctx.add("sanity", "warn", name, "an empty mission: nothing to fly", item=0)
+    if len(vm.items) == 1:
+        ctx.add("sanity", "warn", name, "no mission items after home (an empty mission, or a "
+                "fence or rally file): nothing to fly", item=0)
+        return False
+    if not any(it.has_position for it in vm.items):
+        ctx.add("sanity", "warn", name, "no item has a position (home is the vehicle's own, "
+                "set when it arms): nothing the checker can place on the ground", item=0)
         return False
     problem = home_problem(vm.items)
-    if problem is None and not vm.items[0].has_position:
-        problem = "home item (seq 0) has no position (lat/lon 0, 0)"
     if problem is not None:
         ctx.add("sanity", "fail", name, f"{problem}; the checker cannot fly this mission",
                 item=0)

@@ -683,10 +683,8 @@ def fly_mission(vm: VehicleMission, terrain: Terrain, vehicle: Vehicle,
                 z_air = f.z
                 f.add(DESCENT, it.seq, f.x, f.y, g)
                 f.add(CLIMB, it.seq, f.x, f.y, z_air)
-        elif cmd in (C.NAV_WAYPOINT, C.NAV_SPLINE_WAYPOINT, C.NAV_ARC_WAYPOINT):
-            # param1 is the hold of a waypoint and a spline; an arc's is its angle.
-            hold_param = it.param1 if cmd != C.NAV_ARC_WAYPOINT else math.nan
-            hold = max(float(hold_param), 0.0) if math.isfinite(hold_param) else 0.0
+        elif cmd in (C.NAV_WAYPOINT, C.NAV_SPLINE_WAYPOINT):
+            hold = max(float(it.param1), 0.0) if math.isfinite(it.param1) else 0.0
             if hold > 0 and not f.winged:   # a plane cannot hold at a waypoint
                 f.add(HOLD, it.seq, f.x, f.y, f.z, hold=hold)
         elif cmd == C.NAV_LOITER_TIME:

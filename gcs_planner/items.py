@@ -210,10 +210,11 @@ POSITIONAL_COMMANDS: frozenset[Command] = _MOVES | _FENCE | frozenset({
     Command.DO_SET_ROI_LOCATION, Command.DO_SET_ROI, Command.CONDITION_GATE,
 })
 #: Commands whose x/y are plain numbers on the wire, not degrees * 1e7 (ArduPilot
-#: ``AP_Mission::convert_MISSION_ITEM_to_MISSION_ITEM_INT``).
+#: ``AP_Mission::convert_MISSION_ITEM_to_MISSION_ITEM_INT``; NAV_SCRIPT_TIME's arguments 3 and
+#: 4, which AP_Mission keeps as int16 and MAVProxy sends unscaled).
 RAW_XY_COMMANDS: frozenset[Command] = frozenset({
     Command.DO_DIGICAM_CONFIGURE, Command.DO_DIGICAM_CONTROL, Command.NAV_ATTITUDE_TIME,
-    Command.DO_GIMBAL_MANAGER_PITCHYAW,
+    Command.DO_GIMBAL_MANAGER_PITCHYAW, Command.NAV_SCRIPT_TIME,
 })
 
 # Frame families: the altitude reference of an item, whichever int/float variant it uses.
@@ -422,7 +423,7 @@ def home_problem(items: Sequence[MissionItem]) -> str | None:
 
     Home is seq 0, a NAV_WAYPOINT in an AMSL frame (the ArduPilot / QGroundControl convention)
     or in a relative frame at 0 m (a home made by a reader for a file without a home row: on
-    the ground where the vehicle arms).
+    the ground where the vehicle arms), at a position other than 0, 0.
     """
     if not items:
         return ("no mission items: the file must start with the home item "
@@ -437,6 +438,9 @@ def home_problem(items: Sequence[MissionItem]) -> str | None:
     if not (math.isfinite(home.lat_deg) and math.isfinite(home.lon_deg)
             and math.isfinite(home.alt_m)):
         return "home item (seq 0) has no position (NaN latitude, longitude or altitude)"
+    if home.lat_deg == 0.0 and home.lon_deg == 0.0:
+        return ("home item (seq 0) has no position (latitude/longitude 0, 0, which readers "
+                "take as a home the vehicle sets itself)")
     return None
 
 

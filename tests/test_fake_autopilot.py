@@ -12,6 +12,7 @@ import time
 import pytest
 from pymavlink import mavwp
 
+from gcs_planner import storage
 from gcs_planner.cli import main
 from gcs_planner.missionfiles import read_waypoints, write_waypoints
 from gcs_planner.items import MissionItem
@@ -371,5 +372,7 @@ def test_real_mavproxy_uploads_and_downloads(tmp_path, make_mission):
                                                         abs=1.01e-7)
     back = read_waypoints(tmp_path / "way.txt").items  # what MAVProxy downloaded and saved
     assert back[0].lat_deg == pytest.approx(v.home_lat_deg, abs=1e-6)
-    assert [b.alt_m for b in back[1:]] == pytest.approx([a.alt_m for a in mission[1:]],
-                                                         abs=1e-3)
+    # ArduPilot keeps altitudes in whole centimetres (truncated), and so does the fake.
+    kept = [storage.stored(a, "ardupilot").item.alt_m for a in mission[1:]]
+    assert [b.alt_m for b in back[1:]] == pytest.approx(kept, abs=1e-5)
+    assert kept != pytest.approx([a.alt_m for a in mission[1:]], abs=1e-3)

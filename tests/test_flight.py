@@ -132,16 +132,17 @@ def test_report_names_the_flight_model_and_warns_about_unknown_commands():
         assert "unknown command 31000" in text and report.passed, text
 
 
-@pytest.mark.parametrize("angle", [90.0, -90.0, 270.0])
+@pytest.mark.parametrize("angle", [90.0, -90.0, 270.0, -400.0])
 def test_arc_waypoint_is_flown_round_its_arc(angle):
-    # From 500,1000 to 900,1000 (east): a chord of 400 m turned through `angle` degrees.
+    # From 500,1000 to 900,1000 (east): a chord of 400 m turned through `angle` degrees
+    # (param1, as ArduPilot's autotest missions and pymavlink's ardupilotmega give it).
     items = _items(T, (C.NAV_TAKEOFF, None, None, 40), (C.NAV_WAYPOINT, 500, 1000, 40),
                    (C.NAV_ARC_WAYPOINT, 900, 1000, 60, angle), (C.NAV_WAYPOINT, 1300, 1000, 60))
     path = _fly(items)
     ends = path.seg_ends()[path.seg_item == 3]           # the vertices the arc is flown by
     x, y = path.x_m[ends] - X0, Y0 - path.y_m[ends]      # east, south
     assert (x[-1], y[-1]) == pytest.approx((900, 1000), abs=1e-6)
-    radius = 200.0 / math.sin(math.radians(abs(angle)) / 2)
+    radius = 200.0 / abs(math.sin(math.radians(angle) / 2))
     # Every vertex on the circle through both ends; a clockwise arc (seen from above, north
     # up) going east bulges north, i.e. to smaller "south" values.
     centre_south = 1000 + 200.0 / math.tan(math.radians(angle) / 2)   # right of the chord

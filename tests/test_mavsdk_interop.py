@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 
+from gcs_planner import storage
 from gcs_planner.mavlink import FakeAutopilot, Faults, Timing, UploadOptions, upload_mission
 from gcs_planner.mavlink.link import compare_items
 
@@ -14,9 +15,10 @@ from gcs_planner.mavlink.mavsdk_ref import MavsdkClient  # noqa: E402
 TIMING = Timing(rerequest_s=0.2, cancel_s=1.6, telemetry_s=0.2)
 
 
-def _same(sent, got, skip_home: bool) -> list[str | None]:
+def _same(sent, got, skip_home: bool, firmware: str = "ardupilot") -> list[str | None]:
+    """compare_items of each item as ``firmware`` stores it against what came back."""
     return [compare_items(a, b, skip_position=skip_home and a.seq == 0)
-            for a, b in zip(sent, got, strict=True)]
+            for a, b in zip(storage.stored_items(sent, firmware), got, strict=True)]
 
 
 def test_mavsdk_uploads_to_and_downloads_from_the_fake_autopilot(make_mission):
@@ -50,7 +52,8 @@ def test_mavsdk_sees_px4_missions_without_home(make_mission):
         assert upload_mission(v.gcs_url, items, options=opt).items == len(items) - 1
         with MavsdkClient(v.gcs_url) as sdk:
             got = sdk.download()
-    assert _same(prepare_items(items, "px4"), got, skip_home=False) == [None] * (len(items) - 1)
+    assert _same(prepare_items(items, "px4"), got, skip_home=False, firmware="px4") == \
+        [None] * (len(items) - 1)
 
 
 # -- our uploader against MAVSDK's MissionRawServer (an independent vehicle) -----------------
@@ -67,7 +70,8 @@ def test_upload_to_mavsdk_mission_raw_server_sends_the_file_as_it_is(make_missio
         result = upload_mission(v.gcs_url, items, options=UploadOptions(heartbeat_timeout_s=5))
         assert result.verified and result.firmware == "generic"
         wire = prepare_items(items, "generic")
-        assert _same(wire, v.missions[-1], skip_home=False) == [None] * len(wire)
+        assert _same(wire, v.missions[-1], skip_home=False, firmware="generic") == \
+            [None] * len(wire)
 
 
 @pytest.mark.slow

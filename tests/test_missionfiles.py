@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from gcs_planner.errors import MissionFileError, PlanningError
@@ -249,6 +249,8 @@ def test_round_trip_any_coordinates(tmp_path_factory, points):
     wps = [Wp(lat, lon, ground + clear, ground) for lat, lon, ground, clear in points]
     wps[0] = Wp(wps[0].lat_deg, wps[0].lon_deg, wps[0].ground_m + 30.0, wps[0].ground_m)
     items = route_items(wps, frame="terrain")
+    # A home at 0, 0 is none: writers refuse it (test_home_at_null_island_is_refused).
+    assume(items[0].lat_deg != 0.0 or items[0].lon_deg != 0.0)
     d = tmp_path_factory.mktemp("rt")
     back_w = read_waypoints(write_waypoints(d / "a.waypoints", items)).items
     back_p = read_plan(write_plan(d / "a.plan", items)).items
@@ -425,3 +427,12 @@ def test_plan_round_trips_a_land_in_mission_frame(tmp_path):
     items = _items(frame="relative", end="none")
     items.append(MissionItem(len(items), Frame.MISSION, Command.NAV_LAND))
     assert read_plan(write_plan(tmp_path / "x.plan", items)).items == items
+
+
+def test_home_at_null_island_is_refused(tmp_path):
+    # Readers take a home at 0, 0 as "set by the vehicle", so a writer cannot write one.
+    items = route_items([Wp(0.0, 0.0, 30.0, 0.0), Wp(0.001, 0.0, 30.0, 0.0)], frame="relative")
+    with pytest.raises(MissionFileError, match="latitude/longitude 0, 0"):
+        write_waypoints(tmp_path / "a.waypoints", items)
+    with pytest.raises(MissionFileError, match="latitude/longitude 0, 0"):
+        write_plan(tmp_path / "a.plan", items)

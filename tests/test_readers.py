@@ -20,6 +20,7 @@ from gcs_planner.missionfiles import (
     FenceCircle,
     FencePolygon,
     GeoFence,
+    fence_items,
     read_mission_file,
     read_plan,
     read_waypoints,
@@ -566,13 +567,21 @@ def test_legacy_mission_without_file_type_or_with_a_string_version(tmp_path):
     _plan_fails(tmp_path, plan, "top level", "missing key 'fileType'")
 
 
-def test_plan_altitude_keys_must_agree_with_params(tmp_path):
+def test_plan_altitude_keys_that_disagree_with_params_are_warnings(tmp_path):
+    # QGroundControl loads and uploads frame and params[6]; its editor shows AltitudeMode /
+    # Altitude (PX4's own test plans carry a DO_LAND_START in frame 2 with AltitudeMode 1).
+    good = read_plan(_write_plan(tmp_path, _plan())).items
     doc = _plan()
     doc["mission"]["items"][1]["Altitude"] = 80
-    _plan_fails(tmp_path, doc, "mission.items[1].Altitude", "80", "would fly")
+    read = read_plan(_write_plan(tmp_path, doc))
+    assert read.items == good
+    assert any("mission.items[1].Altitude 80 differs from params[6]" in w for w in read.warnings)
     doc = _plan()
     doc["mission"]["items"][1]["AltitudeMode"] = 2  # absolute, but frame 3 is relative
-    _plan_fails(tmp_path, doc, "mission.items[1].AltitudeMode", "contradicts frame 3")
+    read = read_plan(_write_plan(tmp_path, doc))
+    assert read.items == good
+    assert any("mission.items[1].AltitudeMode 2 does not match frame 3" in w
+               for w in read.warnings)
 
 
 def test_plan_do_jump_translated_from_jump_id(tmp_path):
@@ -610,9 +619,12 @@ def test_qgc_geofence_polygons_and_circles_are_read(tmp_path):
         breachReturn=[33.2185, -98.1565, 60.0])
     fence = read_plan(_write_plan(tmp_path, doc)).fence
     square = tuple(tuple(v) for v in SQUARE)
-    # Vertices may carry an altitude and close the ring explicitly; both are dropped.
+    # Vertices may carry an altitude and close the ring explicitly; both are dropped.  The
+    # breach return point is kept (uploaded as NAV_FENCE_RETURN_POINT, as QGroundControl does).
     assert fence == GeoFence((FencePolygon(False, square), FencePolygon(True, square)),
-                             (FenceCircle(True, (33.22, -98.155), 150.5),), False)
+                             (FenceCircle(True, (33.22, -98.155), 150.5),), False,
+                             (33.2185, -98.1565))
+    assert fence_items(fence)[0].command == 5000 and len(fence_items(fence)) == 10
     assert read_mission_file(tmp_path / "m.plan").fence == fence
     # The mission items are untouched by the fence.
     assert read_plan(tmp_path / "m.plan").items == read_waypoints(_write(tmp_path, GOOD)).items
@@ -832,3 +844,68 @@ def test_fuzzed_plans_with_wrong_types_give_a_report_or_one_line(tmp_path_factor
     path = tmp_path_factory.mktemp("fp") / "f.plan"
     path.write_text(text[: len(text) * 2 // 3] if truncate else text)
     _read_and_check(path)
+
+
+# -- MAVProxy fence / rally files, PX4's comment above the header, JSON comments ---------------
+
+FENCE_PTS = ["# saved by MAVProxy", "33.2180 -98.1570", "33.2100 -98.1650", "33.2100 -98.1500",
+             "33.2250 -98.1500", "", "33.2250 -98.1650", "33.2100 -98.1650"]
+
+
+def test_mavproxy_fence_file_is_a_return_point_and_a_closed_inclusion_polygon(tmp_path):
+    read = read_mission_file(_write(tmp_path, FENCE_PTS, "fence.txt"))
+    assert not read.has_mission and len(read.items) == 1
+    ring = ((33.21, -98.165), (33.21, -98.15), (33.225, -98.15), (33.225, -98.165))
+    assert read.fence == GeoFence((FencePolygon(True, ring),), (), False, (33.218, -98.157))
+    assert [it.command for it in fence_items(read.fence)] == [5000] + [5001] * 4
+    assert any("return point" in w for w in read.warnings)
+    _fails(_write(tmp_path, FENCE_PTS[:4], "short.txt"), "3 fence points", "5 points",
+           reader=read_mission_file)
+    _fails(_write(tmp_path, FENCE_PTS[:3] + ["33.2 -98.1 12"], "bad.txt"), "bad.txt:4",
+           "3 fields", reader=read_mission_file)
+    _fails(_write(tmp_path, FENCE_PTS[:3] + ["95.0 -98.1"] + FENCE_PTS[4:], "lat.txt"),
+           "lat.txt:4", reader=read_mission_file)
+
+
+def test_mavproxy_rally_file_gives_rally_points_only(tmp_path):
+    path = _write(tmp_path, ["RALLY 33.2190 -98.1560 60 40 0 0", "rally 33.2200 -98.1550 70 40 "
+                             "90 1"], "rally.txt")
+    read = read_mission_file(path)
+    assert not read.has_mission and [(r.lat_deg, r.lon_deg, r.alt_m) for r in read.rally] == \
+        [(33.219, -98.156, 60.0), (33.22, -98.155, 70.0)]
+    _fails(_write(tmp_path, ["RALLY 33.2 -98.1 60"], "r2.txt"), "r2.txt:1", "7 fields",
+           reader=read_mission_file)
+
+
+def test_a_wpl_of_fence_items_only_is_a_fence_file(tmp_path):
+    rows = [f"{k}\t0\t0\t5001\t4\t0\t0\t0\t{a}\t{b}\t0\t1" for k, (a, b) in enumerate(
+        [(33.21, -98.165), (33.21, -98.15), (33.225, -98.15), (33.225, -98.165)])]
+    read = read_waypoints(_write(tmp_path, ["QGC WPL 110"] + rows))
+    assert not read.has_mission and len(read.fence.polygons) == 1
+    assert any("a fence or rally file" in w for w in read.warnings)
+
+
+def test_px4_comment_above_the_header_and_a_null_island_home(tmp_path):
+    # PX4's integration-test missions start with a comment; Mission Planner writes home at
+    # 0, 0 when the vehicle is to set its own.
+    lines = ["# PX4 test mission", _with(HOME, 8, "0.0").replace("-98.15678910", "0.0")]
+    read = read_waypoints(_write(tmp_path, lines[:1] + GOOD[:1] + lines[1:] + GOOD[2:]))
+    assert read.items[0].lat_deg == pytest.approx(33.2183472)  # taken at the first position
+    assert read.items[0].alt_m == 0.0 and not read.home_in_file
+    assert any("1 comment or blank line(s) before the header" in w for w in read.warnings)
+    assert any("0, 0" in w for w in read.warnings)
+    _fails(_write(tmp_path, ["# only a comment", "1 2 3"], "x.waypoints"), "x.waypoints:2",
+           "wrong header")
+
+
+def test_plan_with_comments_is_read_with_a_warning(tmp_path):
+    text = json.dumps(_plan(), indent=1)
+    commented = ("// written by hand\n" + text.replace('"mission": {', '"mission": { /* the '
+                                                       'items */', 1))
+    path = tmp_path / "c.plan"
+    path.write_text(commented)
+    read = read_plan(path)
+    assert read.items == read_plan(_write_plan(tmp_path, _plan())).items
+    assert any("comments in the JSON skipped" in w for w in read.warnings)
+    path.write_text("// a comment\n{\"fileType\": \"Plan\",")  # still broken without them
+    _fails(path, "invalid JSON", reader=read_plan)

@@ -17,9 +17,11 @@ import random
 import socket
 import threading
 import time
+from dataclasses import replace
 
 import pytest
 
+from gcs_planner import storage
 from gcs_planner.cli import main
 from gcs_planner.errors import GcsPlannerError, LinkError, MissionFileError
 from gcs_planner.missionfiles import read_mission_file, read_waypoints, write_plan, write_waypoints
@@ -50,17 +52,20 @@ def fake(**kw) -> FakeAutopilot:
 
 
 def assert_stored(vehicle: FakeAutopilot, items: list[MissionItem]) -> None:
-    """The vehicle stores every item: lat/lon to 1e-7 deg, altitude to 1 mm, same params."""
-    stored = vehicle.mission
-    assert len(stored) == len(items)
-    for a, b in zip(items, stored):
+    """The vehicle stores every item as its firmware keeps it (:mod:`gcs_planner.storage`):
+    lat/lon to 1e-7 deg, altitude to 0.01 mm, the same params."""
+    got = vehicle.mission
+    assert len(got) == len(items)
+    kept = storage.stored_items(items, vehicle.firmware, storage.is_plane(vehicle.mav_type))
+    for a, b in zip(kept, got):
         assert (a.seq, a.frame, a.command, a.autocontinue) == (b.seq, b.frame, b.command,
                                                                 b.autocontinue)
         assert abs(a.lat_deg - b.lat_deg) <= 0.5e-7 + 1e-12
         assert abs(a.lon_deg - b.lon_deg) <= 0.5e-7 + 1e-12
-        assert abs(a.alt_m - b.alt_m) <= 1e-3
+        assert abs(a.alt_m - b.alt_m) <= 1e-5
         for k in (1, 2, 3, 4):
-            assert getattr(b, f"param{k}") == pytest.approx(getattr(a, f"param{k}"), rel=1e-6)
+            assert getattr(b, f"param{k}") == pytest.approx(getattr(a, f"param{k}"), rel=1e-6,
+                                                            nan_ok=True)
 
 
 # -- preparing items ------------------------------------------------------------------------
@@ -125,7 +130,7 @@ def _upload_k(make_mission, k: int, faults: Faults, n_waypoints: int = 20):
         # An independent download reads the same mission back (home = the vehicle's own).
         got = download_mission(vehicles[0].gcs_url, sysid=1, options=OPT)
         assert got[0].lat_deg == pytest.approx(vehicles[0].home_lat_deg, abs=1e-7)
-        m = missions[0]
+        m = storage.stored_items(missions[0], "ardupilot")
         assert [compare_items(a, b) for a, b in zip(m[1:], got[1:])] == [None] * (len(m) - 1)
     return results, elapsed
 
@@ -666,15 +671,34 @@ def _any_items(home: MissionItem) -> list[MissionItem]:
 @pytest.mark.parametrize("firmware", ["ardupilot", "px4"])
 def test_any_command_frame_and_nan_travels_as_the_file_has_it(make_mission, firmware):
     items = _any_items(make_mission(1)[0])
+    if firmware == "ardupilot":  # no NaN hold, radius or altitude (sanity_check_params)
+        items[6] = replace(items[6], alt_m=50.0, param1=2.5, param2=0.0, param3=0.0)
+    else:  # PX4 has no spline waypoint and no jump tags
+        items[3] = replace(items[3], command=Command.NAV_WAYPOINT)
+        items = [replace(it, seq=i) for i, it in enumerate(
+            it for it in items if it.command not in (Command.JUMP_TAG, Command.DO_JUMP_TAG))]
     with fake(firmware=firmware) as v:
         result = upload_mission(v.gcs_url, items, options=OPT)
         assert result.verified
-        wire = prepare_items(items, firmware)
+        wire = storage.stored_items(prepare_items(items, firmware), firmware)
         assert [compare_items(a, b) for a, b in zip(wire, v.mission)] == [None] * len(wire)
-        stored = {it.command: it for it in v.mission}
+        kept = {it.command: it for it in v.mission}
         # DO_DIGICAM_CONTROL's x/y are numbers on the wire, not degrees * 1e7.
-        assert stored[Command.DO_DIGICAM_CONTROL].lat_deg == 1.0
-        assert math.isnan(stored[Command.NAV_WAYPOINT].alt_m)
+        assert kept[Command.DO_DIGICAM_CONTROL].lat_deg == 1.0
+        waypoint = kept[Command.NAV_WAYPOINT]
+        if firmware == "ardupilot":  # a Copter's hold is whole seconds, and said so
+            assert waypoint.param1 == 2.0
+            assert "item 6 param1 2.5 stored as 2" in result.line()
+        else:
+            assert math.isnan(waypoint.alt_m)
+
+
+def test_ardupilot_refuses_nan_params_and_the_error_says_why(make_mission):
+    items = _any_items(make_mission(1)[0])
+    with fake(firmware="ardupilot") as v, pytest.raises(LinkError) as err:
+        upload_mission(v.gcs_url, items, options=OPT)
+    assert "refused mission at item 6 (16 NAV_WAYPOINT)" in str(err.value)
+    assert "sanity_check_params" in str(err.value) and "\n" not in str(err.value)
 
 
 def test_what_mission_item_int_cannot_carry_is_refused_before_sending(make_mission):
@@ -726,6 +750,26 @@ def test_plan_dir_no_fly_zones_go_up_as_exclusion_fences(tmp_path, make_mission,
     with fake() as v:
         assert main(["upload", str(out), "--link", v.gcs_url, "--no-fence", *quick]) == 0
         assert v.fence == [] and "fence" not in capsys.readouterr().out
+
+
+def test_a_fence_file_uploads_its_fence_and_keeps_the_vehicles_mission(tmp_path, make_mission,
+                                                                      capsys):
+    items = make_mission(3)
+    lat, lon = items[0].lat_deg, items[0].lon_deg
+    ring = [(lat - 0.01, lon - 0.01), (lat - 0.01, lon + 0.01), (lat + 0.01, lon + 0.01)]
+    path = tmp_path / "fence.txt"   # MAVProxy's fence file: return point, closed ring
+    path.write_text("\n".join(f"{a:.7f} {b:.7f}" for a, b in [(lat, lon), *ring, ring[0]]))
+    quick = ["--ack-timeout", "0.3", "--heartbeat-timeout", "3"]
+    with fake() as v:
+        assert upload_mission(v.gcs_url, items, options=OPT).verified
+        assert main(["upload", str(path), "--link", v.gcs_url, *quick]) == 0
+        out = capsys.readouterr().out
+        assert "4 fence items uploaded" in out and "the vehicle's is kept" in out, out
+        assert [c.command for c in v.fence] == [Command.NAV_FENCE_RETURN_POINT] + \
+            [Command.NAV_FENCE_POLYGON_VERTEX_INCLUSION] * 3
+        assert len(v.mission) == len(items)   # untouched
+        assert main(["upload", str(path), "--link", v.gcs_url, "--no-fence", *quick]) == 2
+        assert "nothing to upload" in capsys.readouterr().err
 
 
 def test_files_of_other_tools_upload_and_read_back(tmp_path, make_mission):

@@ -13,7 +13,9 @@ from pathlib import Path
 
 import pytest
 
+from gcs_planner import storage
 from gcs_planner.checks import VehicleMission, run_checks
+from gcs_planner.items import Firmware
 from gcs_planner.mavlink import (FakeAutopilot, Timing, UploadJob, UploadOptions, prepare_items,
                                  upload_all)
 from gcs_planner.mavlink.link import compare_items
@@ -106,12 +108,15 @@ def test_variant_reads_checks_and_uploads(tmp_path: Path, name: str, mavsdk_vehi
         return  # an empty mission: nothing to upload
     opt = UploadOptions(ack_timeout_s=0.3, heartbeat_timeout_s=5)
     fence, rally = tuple(fence_items(read.fence)), tuple(rally_items(read.rally))
-    with FakeAutopilot(timing=Timing(0.2, 1.6, 0.2)) as fake:
+    # To a fake of the firmware the file names (a PX4 plan's NaN params are refused by
+    # ArduPilot), which stores the items as that firmware does.
+    firmware = (read.firmware or Firmware.ARDUPILOT).value
+    with FakeAutopilot(timing=Timing(0.2, 1.6, 0.2), firmware=firmware) as fake:
         (r,) = upload_all([UploadJob("v", fake.gcs_url, 1, tuple(read.items), fence=fence,
                                      rally=rally)], opt)
         assert r.ok and r.verified, r.error
-        assert [compare_items(a, b) for a, b in zip(read.items, fake.mission)] == \
-            [None] * len(read.items)
+        kept = storage.stored_items(prepare_items(read.items, firmware), firmware)
+        assert [compare_items(a, b) for a, b in zip(kept, fake.mission)] == [None] * len(kept)
         assert len(fake.fence) == len(fence) and len(fake.rally) == len(rally)
     (r,) = upload_all([UploadJob("v", mavsdk_vehicle.gcs_url, 1, tuple(read.items))], opt)
     assert r.ok and r.verified, r.error

@@ -11,7 +11,12 @@ following ArduPilot's ``MissionItemProtocol`` rather than the idealised protocol
   sent once: a repeated last item after the end gets no answer.  A second ground station
   (another sysid/compid) is ``DENIED`` while an upload runs; more items than ``capacity``
   gives ``MAV_MISSION_NO_SPACE``; unsupported frames or commands give
-  ``MAV_MISSION_UNSUPPORTED_FRAME`` / ``MAV_MISSION_UNSUPPORTED`` and end the transfer.
+  ``MAV_MISSION_UNSUPPORTED_FRAME`` / ``MAV_MISSION_UNSUPPORTED`` and end the transfer, and so
+  does what the firmware refuses of an item (:func:`gcs_planner.storage.refusal`: ArduPilot's
+  NaN params, PX4's frames and commands).
+* each mission item is stored as the firmware stores it (:func:`gcs_planner.storage.stored`:
+  ArduPilot's 15-byte packing, e.g. a Copter waypoint's hold in whole seconds and no
+  acceptance radius; PX4's re-encoded params), and a download returns that.
 * all three mission types: MISSION, FENCE (NAV_FENCE_* items only) and RALLY (NAV_RALLY_POINT
   only), each uploaded, downloaded and cleared on its own (MISSION_CLEAR_ALL of type ALL
   clears the three), as ArduPilot and PX4 keep them.
@@ -65,6 +70,7 @@ from ..items import (
     Frame,
     MissionItem,
 )
+from ..storage import is_plane, refusal, stored
 from .fake_flight import FakeFlight, FlightOptions
 from .link import Link, item_from_msg, item_to_msg, mavlink
 
@@ -572,10 +578,14 @@ class FakeAutopilot:
         self._request(self._upload, now)
 
     def _item_problem(self, item: MissionItem, kind: int = _MISSION) -> int | None:
-        if item.frame not in SUPPORTED_FRAMES:
-            return mavlink.MAV_MISSION_UNSUPPORTED_FRAME
         if item.command not in _TYPE_COMMANDS.get(kind, SUPPORTED_COMMANDS):
             return mavlink.MAV_MISSION_UNSUPPORTED
+        if kind == _MISSION:
+            refused = refusal(item, self.firmware, is_plane(self.mav_type))
+            if refused is not None:
+                return int(getattr(mavlink, refused[0]))
+        elif item.frame not in SUPPORTED_FRAMES:
+            return mavlink.MAV_MISSION_UNSUPPORTED_FRAME
         if any(math.isinf(v) for v in (item.lat_deg, item.lon_deg, item.alt_m)):
             return mavlink.MAV_MISSION_INVALID
         if item.frame != Frame.MISSION and item.command in POSITIONAL_COMMANDS:
@@ -612,6 +622,8 @@ class FakeAutopilot:
             return
         if msg.get_type() == "MISSION_ITEM":
             up.use_int = False
+        if kind == _MISSION:  # kept as the firmware keeps it
+            item = stored(item, self.firmware, is_plane(self.mav_type)).item
         up.items.append(item)
         up.last_receive_t = now
         if up.next_seq == up.count:

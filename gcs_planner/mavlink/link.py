@@ -25,6 +25,7 @@ import os
 import select
 import struct
 import threading
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -355,15 +356,19 @@ class Tolerance:
 
 
 def compare_items(sent: MissionItem, got: MissionItem, *, skip_position: bool = False,
-                  tol: Tolerance = Tolerance()) -> str | None:
+                  tol: Tolerance = Tolerance(), loose: frozenset[str] = frozenset(),
+                  rel_tol: Mapping[str, float] | None = None) -> str | None:
     """The first difference between an uploaded and a downloaded item, or ``None``.
 
-    The comparison is of what the vehicle stores: frames by family (ArduPilot reports
-    ``GLOBAL_RELATIVE_ALT`` for an item sent as ``GLOBAL_RELATIVE_ALT_INT``) and only for
-    commands with a position; x and y as the wire carries them, and only where they mean
+    ``sent`` is best the item as the vehicle stores it (:func:`gcs_planner.storage.stored`);
+    the comparison then allows for what storage cannot say: frames by family (ArduPilot
+    reports ``GLOBAL_RELATIVE_ALT`` for an item sent as ``GLOBAL_RELATIVE_ALT_INT``) and only
+    for commands with a position; x and y as the wire carries them, and only where they mean
     something (a position, or the numbers of :data:`~gcs_planner.items.RAW_XY_COMMANDS`);
     NaN as MAVLink's "unset" (NaN, or 0 from a vehicle that stores none).  ``skip_position``
-    is for ArduPilot's item 0, which the vehicle replaces by its own current home.
+    is for ArduPilot's item 0, which the vehicle replaces by its own current home; ``loose``
+    names fields not compared and ``rel_tol`` coarser relative tolerances by field (both from
+    :class:`~gcs_planner.storage.Stored`).
     """
     if sent.command != got.command:
         return f"command {sent.command} sent, vehicle has {got.command}"
@@ -375,18 +380,24 @@ def compare_items(sent: MissionItem, got: MissionItem, *, skip_position: bool = 
     if got.autocontinue != sent.autocontinue:
         return f"autocontinue {sent.autocontinue} sent, vehicle has {got.autocontinue}"
     if positional or sent.command in RAW_XY_COMMANDS:
-        for name, a, b in zip(("latitude", "longitude"), wire_xy(sent), wire_xy(got)):
-            if a != b:
+        for field, name, a, b in zip(("lat_deg", "lon_deg"), ("latitude", "longitude"),
+                                     wire_xy(sent), wire_xy(got)):
+            if a != b and field not in loose:
                 return f"{name} (x/y {a}) sent, vehicle has {b}"
-    if math.isnan(sent.alt_m):
-        if not (math.isnan(got.alt_m) or got.alt_m == 0.0):
-            return f"altitude NaN sent, vehicle has {got.alt_m:.3f} m"
-    elif abs(_f32(sent.alt_m) - got.alt_m) > tol.alt_m:
-        return f"altitude {sent.alt_m:.3f} m sent, vehicle has {got.alt_m:.3f} m"
+    if "alt_m" not in loose:
+        if math.isnan(sent.alt_m):
+            if not (math.isnan(got.alt_m) or got.alt_m == 0.0):
+                return f"altitude NaN sent, vehicle has {got.alt_m:.3f} m"
+        elif abs(_f32(sent.alt_m) - got.alt_m) > tol.alt_m:
+            return f"altitude {sent.alt_m:.3f} m sent, vehicle has {got.alt_m:.3f} m"
     for k in (1, 2, 3, 4):
-        a, b = _f32(getattr(sent, f"param{k}")), getattr(got, f"param{k}")
+        field = f"param{k}"
+        if field in loose:
+            continue
+        a, b = _f32(getattr(sent, field)), getattr(got, field)
         if math.isnan(a) and (math.isnan(b) or b == 0.0):
             continue
-        if math.isnan(b) or abs(a - b) > tol.param_rel * max(abs(a), 1.0):
+        rel = (rel_tol or {}).get(field, tol.param_rel)
+        if math.isnan(b) or abs(a - b) > rel * max(abs(a), 1.0):
             return f"param{k} {a:g} sent, vehicle has {b:g}"
     return None

@@ -46,8 +46,9 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 from ..errors import GcsPlannerError, LinkError, MissionFileError
-from ..items import Command, Firmware, MissionItem, wire_problem
+from ..items import Command, Firmware, MissionItem, describe_command, wire_problem
 from ..progress import ProgressGroup
+from ..storage import is_plane, refusal, stored
 from .link import (
     GCS_COMPID,
     GCS_SYSID,
@@ -69,6 +70,8 @@ _TYPE_NAMES = {_MISSION: "mission", _FENCE: "fence", _RALLY: "rally points"}
 DOWNLOAD_REREQUEST_S = 0.4
 # Uploads with a mission at least this long show progress.
 PROGRESS_MIN_ITEMS = 50
+# Fields normalised by the vehicle's storage named in an upload's line (the rest counted).
+NORMALISED_SHOWN = 3
 
 
 @dataclass(frozen=True)
@@ -137,6 +140,8 @@ class UploadJob:
     ``set_current`` is the item (numbered as ``items``, home at 0) made current once the
     mission is verified, overriding :attr:`UploadOptions.set_current`: a mission uploaded to
     a vehicle in flight carries on there (a re-plan).
+    No ``items`` (a fence or rally file): the vehicle's mission is left as it is and only the
+    fence and rally points are sent.
     """
 
     vehicle: str
@@ -163,7 +168,9 @@ class UploadResult:
     ``elapsed_s`` is the whole job (heartbeat wait included), ``transfer_s`` the
     MISSION_COUNT..MISSION_ACK transfer(s) and ``verify_s`` the download that checked it;
     ``firmware`` is the vehicle's (from its HEARTBEAT), ``planned_firmware`` the job's ("" when
-    unknown); ``error`` is the one-line reason when ``ok`` is False.
+    unknown); ``error`` is the one-line reason when ``ok`` is False; ``normalised`` the fields
+    the vehicle stores otherwise than sent (``"item 3 param1 2.5 stored as 2"``,
+    :func:`gcs_planner.storage.stored`), which verification compares as stored.
     """
 
     vehicle: str
@@ -182,6 +189,8 @@ class UploadResult:
     error: str = ""
     fence_items: int = 0
     rally_items: int = 0
+    mission_sent: bool = True
+    normalised: tuple[str, ...] = ()
 
     def line(self) -> str:
         """The one line the CLI prints for this vehicle."""
@@ -192,9 +201,16 @@ class UploadResult:
         note = "" if self.acked else " (final ACK lost, mission confirmed by download)"
         if self.planned_firmware and self.planned_firmware != self.firmware:
             note += f" (mission planned for {self.planned_firmware})"
-        extra = "".join(f" + {n} {what} items" for n, what in
-                        ((self.fence_items, "fence"), (self.rally_items, "rally")) if n)
-        return (f"{head} {self.items} items{extra} uploaded to {self.firmware} in "
+        parts = [f"{self.items} items"] if self.mission_sent else []
+        parts += [f"{n} {what} items" for n, what in
+                  ((self.fence_items, "fence"), (self.rally_items, "rally")) if n]
+        kept = "" if self.mission_sent else " (no mission in the file: the vehicle's is kept)"
+        if self.normalised:
+            shown = "; ".join(self.normalised[:NORMALISED_SHOWN])
+            more = len(self.normalised) - NORMALISED_SHOWN
+            note += (f"; compared as {self.firmware} stores them: {shown}"
+                     + (f" (+{more} more)" if more > 0 else ""))
+        return (f"{head} {' + '.join(parts)} uploaded to {self.firmware}{kept} in "
                 f"{self.elapsed_s:.2f} s (transfer {self.transfer_s:.2f} s), {check}{note}")
 
 
@@ -338,6 +354,7 @@ class VehicleSession:
         self._queue = shared.subscribe(sysid)
         self.compid = 0
         self.autopilot = mavlink.MAV_AUTOPILOT_INVALID
+        self.mav_type: int | None = None
         self.firmware = ""
         self._progress = progress
         self._type = _MISSION  # the mission type of the transfer under way
@@ -400,6 +417,7 @@ class VehicleSession:
             if msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID:  # not a GCS or a gimbal
                 self.compid = msg.get_srcComponent()
                 self.autopilot = msg.autopilot
+                self.mav_type = msg.type
                 self.firmware = firmware_of(msg.autopilot)
                 return self.firmware
 
@@ -433,8 +451,15 @@ class VehicleSession:
                         f"{self.firmware}' for {self.name} in the mission file, or pass "
                         "--allow-firmware-mismatch to upload it anyway")
 
-    def _refused(self, what: str, result: int, n: int | None = None) -> LinkError:
-        text = f"{self._where()} refused {what}: {mission_result_text(result)}"
+    def _refused(self, what: str, result: int, n: int | None = None,
+                 item: MissionItem | None = None) -> LinkError:
+        text = f"{self._where()} refused {what}"
+        if item is not None:
+            text += f" at item {item.seq} ({describe_command(item.command)})"
+        text += f": {mission_result_text(result)}"
+        why = refusal(item, self.firmware, is_plane(self.mav_type)) if item is not None else None
+        if why is not None and why[0] == mission_result_name(result):
+            return LinkError(f"{text}; {why[1]}")
         if result == mavlink.MAV_MISSION_NO_SPACE and n is not None:
             text += (f"; the mission has {n} items, more than the vehicle stores: shorten it "
                      "(fewer waypoints) or split the tasks over more vehicles")
@@ -532,7 +557,8 @@ class VehicleSession:
                 raise _Cancelled("the vehicle cancelled the transfer "
                                  f"({mission_result_name(msg.type)})")
             else:
-                raise self._refused("the mission", msg.type, n)
+                raise self._refused(_TYPE_NAMES[mission_type], msg.type, n,
+                                    items[last_sent] if last_sent is not None else None)
 
     def download(self, mission_type: int = _MISSION) -> list[MissionItem]:
         """MISSION_REQUEST_LIST then every item of ``mission_type``; returns them in seq order.
@@ -623,17 +649,32 @@ class VehicleSession:
 
     def verify(self, sent: Sequence[MissionItem], got: Sequence[MissionItem],
                skip_home: bool = True) -> str | None:
-        """The first difference between the sent and downloaded items, or None (ArduPilot's
-        mission item 0 is its own home: its position is not compared)."""
+        """The first difference between the sent and downloaded items, or None.
+
+        Mission items (``skip_home``) are compared as the vehicle stores them
+        (:func:`gcs_planner.storage.stored`: ArduPilot's packing, PX4's params); ArduPilot's
+        item 0 is its own home, whose position is not compared.  Fence and rally items are
+        compared as sent.
+        """
         if len(got) != len(sent):
             return f"the vehicle holds {len(got)} items, {len(sent)} were sent"
+        plane = is_plane(self.mav_type)
         for a, b in zip(sent, got):
-            diff = compare_items(a, b, skip_position=(skip_home and self.firmware == "ardupilot"
-                                                      and a.seq == 0),
-                                 tol=self.opt.tolerance)
+            kept = stored(a, self.firmware if skip_home else "", plane)
+            diff = compare_items(kept.item, b,
+                                 skip_position=(skip_home and self.firmware == "ardupilot"
+                                                and a.seq == 0),
+                                 tol=self.opt.tolerance, loose=kept.loose, rel_tol=kept.rel_tol)
             if diff is not None:
                 return f"item {a.seq}: {diff}"
         return None
+
+    def normalised(self, wire: Sequence[MissionItem]) -> tuple[str, ...]:
+        """What the vehicle stores of ``wire`` otherwise than sent, one line per field."""
+        plane = is_plane(self.mav_type)
+        first = 1 if self.firmware == "ardupilot" else 0  # ArduPilot's home is its own
+        return tuple(f"item {it.seq} {note}" for it in wire[first:]
+                     for note in stored(it, self.firmware, plane).notes)
 
     def set_current(self, seq: int = 0) -> None:
         """MISSION_SET_CURRENT and wait for MISSION_CURRENT to report it."""
@@ -710,9 +751,11 @@ class VehicleSession:
         """Heartbeat, firmware check, clear, upload (with whole retries), verify (with whole
         re-downloads), then the fence and the rally points likewise, set current."""
         t0 = time.monotonic()
+        if not (items or fence or rally):
+            raise MissionFileError("nothing to upload: no mission items, fence or rally points")
         self.wait_heartbeat()
         self.check_firmware(planned_firmware, log)
-        wire = prepare_items(items, self.firmware)
+        wire = prepare_items(items, self.firmware) if items else []
         for kind, extra in (("fence", fence), ("rally", rally)):
             for it in extra:
                 problem = wire_problem(it)
@@ -721,11 +764,12 @@ class VehicleSession:
         if self.opt.clear_first:
             self.clear()
         t_transfer = time.monotonic()
-        acked, attempt = self._send_whole(wire, _MISSION, log)
+        acked, attempt = self._send_whole(wire, _MISSION, log) if items else (True, 0)
         verified = False
         t_verify = time.monotonic()
         if self.opt.verify or not acked:
-            self._verify_whole(wire, _MISSION, acked, log)
+            if items:
+                self._verify_whole(wire, _MISSION, acked, log)
             verified = True
         for mission_type, extra in ((_FENCE, fence), (_RALLY, rally)):
             if extra:
@@ -743,7 +787,8 @@ class VehicleSession:
             items=len(wire), elapsed_s=time.monotonic() - t0, transfer_s=t_verify - t_transfer,
             verify_s=t_end - t_verify, verified=verified, firmware=self.firmware,
             planned_firmware=planned_firmware or "", attempts=attempt, acked=acked,
-            fence_items=len(fence), rally_items=len(rally))
+            fence_items=len(fence), rally_items=len(rally), mission_sent=bool(items),
+            normalised=self.normalised(wire))
 
 
 # -- public entry points ----------------------------------------------------------------------

@@ -122,7 +122,8 @@ def resolve_jobs(source: Path, links: list[str], sysids: list[str],
     """The upload jobs for ``source`` and the ``--link`` / ``--sysid`` options.
 
     Each job carries its file's geofence (a ``.plan``'s, or a ``.waypoints`` file's fence
-    items) as FENCE items and its rally points as RALLY items; a plan directory's
+    items) as FENCE items and its rally points as RALLY items (a fence or rally file carries no
+    mission: the vehicle's is left as it is); a plan directory's
     ``<vehicle>.waypoints`` takes the fence of the ``<vehicle>.plan`` beside it (the mission's
     no-fly zones as exclusion polygons), so the autopilot itself refuses to fly into them.
     ``fence=False`` (``--no-fence``) leaves the fence out.
@@ -184,9 +185,12 @@ def resolve_jobs(source: Path, links: list[str], sysids: list[str],
         sibling = path.with_suffix(".plan")
         if source.is_dir() and zones.empty and path.suffix != ".plan" and sibling.is_file():
             zones = read_mission_file(sibling).fence
-        jobs.append(UploadJob(name, link, sysid, tuple(read.items), firmware,
-                              fence=tuple(fence_items(zones)) if fence else (),
-                              rally=tuple(rally_items(read.rally))))
+        job = UploadJob(name, link, sysid, tuple(read.items) if read.has_mission else (),
+                        firmware, fence=tuple(fence_items(zones)) if fence else (),
+                        rally=tuple(rally_items(read.rally)))
+        if not (job.items or job.fence or job.rally):
+            raise MissionFileError(f"{path}: a fence file and --no-fence: nothing to upload")
+        jobs.append(job)
     return jobs, skipped
 
 

@@ -1,5 +1,6 @@
 """Mission files, read and written: QGC WPL 110 ``.waypoints``, QGroundControl ``.plan`` and
-legacy ``.mission``, ``routes.geojson`` and ``routes.kml``.
+legacy ``.mission``, ``routes.geojson`` and ``routes.kml``; MAVProxy's fence and rally files
+are read.
 
 One reader per format, each returning a :class:`MissionFile` (items with home first, geofence,
 rally points, firmware, warnings), and :func:`read_mission_file` that picks the reader; the
@@ -11,12 +12,14 @@ these readers only.
 from __future__ import annotations
 
 import os
+import re
 from pathlib import Path
 
 from ..errors import MissionFileError
 from .geojson import routes_geojson, write_routes_geojson
 from .kml import routes_kml, write_routes_kml
 from .layout import ENDS, FRAMES, route_items
+from .mavproxy import read_fence_points, read_rally_points
 from .plan import plan_dict, read_plan, write_plan
 from .record import (
     FenceCircle,
@@ -44,7 +47,9 @@ __all__ = [
     "plan_dict",
     "rally_items",
     "read_mission_file",
+    "read_fence_points",
     "read_plan",
+    "read_rally_points",
     "read_waypoints",
     "route_items",
     "routes_geojson",
@@ -56,15 +61,17 @@ __all__ = [
 ]
 
 #: Suffixes of the JSON formats (QGroundControl ``.plan`` and legacy ``.mission``) and of the
-#: text format (``.waypoints``; ArduPilot's autotest missions are ``.txt``).
+#: QGC WPL text format (``.waypoints``; ArduPilot's autotest missions are ``.txt``).
 JSON_SUFFIXES = (".plan", ".mission")
 TEXT_SUFFIXES = (".waypoints",)
 
 
 def read_mission_file(path: str | os.PathLike[str]) -> MissionFile:
-    """Read any mission file: the suffix picks the reader (``.plan`` / ``.mission`` ->
-    :func:`read_plan`, ``.waypoints`` -> :func:`read_waypoints`); any other name is
-    recognised by its first bytes (``{`` for JSON, ``QGC WPL`` for text).
+    """Read any mission file: ``.plan`` / ``.mission`` -> :func:`read_plan`, ``.waypoints`` ->
+    :func:`read_waypoints`; any other name is
+    recognised by its first line that is no ``#`` comment: ``{`` (JSON, :func:`read_plan`),
+    ``QGC WPL`` (:func:`read_waypoints`), ``RALLY`` (:func:`read_rally_points`) or two numbers
+    (a MAVProxy fence file, :func:`read_fence_points`).
 
     Raises
     ------
@@ -72,25 +79,41 @@ def read_mission_file(path: str | os.PathLike[str]) -> MissionFile:
         Whatever the reader raises, or an unrecognised file.
     """
     p = Path(path)
-    return read_plan(p) if _is_json(p) else read_waypoints(p)
-
-
-def _is_json(p: Path) -> bool:
-    """True for a QGroundControl JSON file, False for a QGC WPL text file."""
     suffix = p.suffix.lower()
-    if suffix in JSON_SUFFIXES + TEXT_SUFFIXES:
-        return suffix in JSON_SUFFIXES
+    if suffix in JSON_SUFFIXES:
+        return read_plan(p)
+    if suffix in TEXT_SUFFIXES:
+        return read_waypoints(p)
+    return _READERS[_sniff(p)](p)
+
+
+_READERS = {"json": read_plan, "wpl": read_waypoints, "rally": read_rally_points,
+            "fence": read_fence_points}
+_FENCE_LINE = re.compile(rb"[-+0-9.eE]+\s+[-+0-9.eE]+")
+
+
+def _sniff(p: Path) -> str:
+    """Which reader a file is for, from its first line that is no comment."""
     try:
         with p.open("rb") as fh:
-            head = fh.read(64).lstrip(b"\xef\xbb\xbf \t\r\n")
+            head = fh.read(4096)
     except FileNotFoundError:
         raise MissionFileError(f"{p}: no such file; give a .waypoints, .plan or .mission "
                                "file") from None
+    except IsADirectoryError:
+        raise MissionFileError(f"{p}: is a directory, not a mission file") from None
     except OSError as exc:
         raise MissionFileError(f"{p}: cannot read: {exc.strerror}") from None
-    if head.startswith(b"{"):
-        return True
-    if head.startswith(b"QGC WPL"):
-        return False
-    raise MissionFileError(f"{p}: neither a QGC WPL 110 .waypoints nor a QGroundControl "
-                           ".plan file (name it .waypoints or .plan)")
+    lines = head.removeprefix(b"\xef\xbb\xbf").splitlines()
+    first = next((line.strip() for line in lines
+                  if line.strip() and not line.lstrip().startswith(b"#")), b"")
+    if first.startswith(b"{"):
+        return "json"
+    if first.startswith(b"QGC WPL") or not first:
+        return "wpl"  # an empty file: the text reader says so
+    if first.upper().startswith(b"RALLY "):
+        return "rally"
+    if _FENCE_LINE.fullmatch(first):
+        return "fence"
+    raise MissionFileError(f"{p}: neither a QGC WPL 110 .waypoints, a QGroundControl .plan "
+                           "nor a MAVProxy fence or rally file (name a plan .plan)")

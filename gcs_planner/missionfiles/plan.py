@@ -18,8 +18,9 @@ Layout written (keys sorted, as QGroundControl's QJsonDocument writes them)::
 
 The mission items are those of the ``.waypoints`` file after home; home becomes
 ``plannedHomePosition``.  ``doJumpId`` is the item's sequence number with home as 0, as
-QGroundControl writes it.  QGroundControl regenerates ``frame`` and ``params[6]`` from
-``AltitudeMode``/``Altitude`` when it loads a plan, so the reader insists that they agree.
+QGroundControl writes it.  QGroundControl uploads ``frame`` and ``params[6]`` as loaded and
+re-derives them from ``AltitudeMode``/``Altitude`` only when the item is edited, so the writer
+keeps them in agreement and the reader warns where a file's disagree.
 References: QGroundControl ``MissionController::_loadJsonMissionFileV2``,
 ``SimpleMissionItem::save/load``, ``MissionItem::save/load``, ``QGCFencePolygon``; MAVSDK
 ``mission_raw.import_qgroundcontrol_mission``.
@@ -30,6 +31,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -262,9 +264,27 @@ def _parse_int(text: str) -> int | float:
     return int(text) if len(text) <= 19 else float(text)
 
 
-def _load_json(path: Path, text: str) -> Any:
+# A JSON string, or a // or /* */ comment outside one.
+_STRING_OR_COMMENT = re.compile(r'"(?:\\.|[^"\\])*"|//[^\n]*|/\*.*?\*/', re.DOTALL)
+
+
+def _load_json(path: Path, text: str, warnings: list[str]) -> Any:
+    """The JSON document; ``//`` and ``/* */`` comments are skipped with a warning (MAVSDK's
+    jsoncpp reads them, as PX4's test plans have; QGroundControl does not)."""
     try:
-        return json.loads(text, parse_constant=_reject_constant, parse_int=_parse_int)
+        try:
+            return json.loads(text, parse_constant=_reject_constant, parse_int=_parse_int)
+        except json.JSONDecodeError as exc:
+            bare = _STRING_OR_COMMENT.sub(lambda m: m[0] if m[0][0] == '"' else " ", text)
+            if bare == text:
+                raise
+            try:
+                doc = json.loads(bare, parse_constant=_reject_constant, parse_int=_parse_int)
+            except json.JSONDecodeError:
+                raise exc from None
+            warnings.append(f"{path}: comments in the JSON skipped (MAVSDK reads them; "
+                            "QGroundControl refuses them)")
+            return doc
     except json.JSONDecodeError as exc:
         raise MissionFileError(f"{path}:{exc.lineno}: invalid JSON: {exc.msg} (column "
                                f"{exc.colno}); is this a QGroundControl .plan file?") from None
@@ -333,10 +353,11 @@ def _read_item(r: _Reader, obj: Any, where: str, seq: int, warnings: list[str]
 
 def _check_altitude_keys(r: _Reader, obj: dict[str, Any], item: MissionItem, where: str,
                          warnings: list[str]) -> None:
-    """QGroundControl flies AltitudeMode/Altitude, not frame/params[6]: they must agree.
-
-    A mode that is no per-item mode (0 mixed, 5 none) carries nothing: a warning, and the
-    frame and params[6] are what is flown.
+    """AltitudeMode/Altitude are what QGroundControl's editor shows; frame and params[6] are
+    what it uploads (it re-derives them from the mode only when the item is edited,
+    ``SimpleMissionItem::_altitudeModeChanged``).  When they disagree the file is still
+    QGroundControl's to load: a warning names the item, and frame and params[6] are flown.
+    A mode that is no per-item mode (0 mixed, 5 none) carries nothing (a warning too).
     """
     if not any(k in obj for k in ("AltitudeMode", "Altitude", "AMSLAltAboveTerrain")):
         return
@@ -352,13 +373,17 @@ def _check_altitude_keys(r: _Reader, obj: dict[str, Any], item: MissionItem, whe
                         f"frame {item.frame} and params[6] = {item.alt_m:g} are flown")
         return
     if item.frame not in expected:
-        raise r.fail(f"{where}.AltitudeMode", f"mode {mode} contradicts frame {item.frame}; "
-                     "QGroundControl would fly a different altitude than params[6]")
-    flown = above_terrain if mode == _ALT_MODE_CALC_ABOVE_TERRAIN else altitude
-    if flown is not None and abs(float(flown) - item.alt_m) > 1e-3:
+        warnings.append(f"{r.path}: {where}.AltitudeMode {mode} does not match frame "
+                        f"{item.frame}: frame {item.frame} and params[6] = {item.alt_m:g} are "
+                        "uploaded and flown (QGroundControl shows the mode's altitude until "
+                        "the item is edited)")
+        return
+    shown = above_terrain if mode == _ALT_MODE_CALC_ABOVE_TERRAIN else altitude
+    if shown is not None and abs(float(shown) - item.alt_m) > 1e-3:
         key = "AMSLAltAboveTerrain" if mode == _ALT_MODE_CALC_ABOVE_TERRAIN else "Altitude"
-        raise r.fail(f"{where}.{key}", f"{flown} differs from params[6] = {item.alt_m}; "
-                     "QGroundControl would fly the former")
+        warnings.append(f"{r.path}: {where}.{key} {shown:g} differs from params[6] = "
+                        f"{item.alt_m:g}: params[6] is uploaded and flown (QGroundControl "
+                        "shows the former until the item is edited)")
 
 
 # complexItemType -> where QGroundControl keeps its expanded items (None: it keeps none and
@@ -413,9 +438,11 @@ def _read_home(r: _Reader, mission: dict[str, Any], where: str, legacy: bool,
     problem = item_problem(home)
     if problem is not None:
         raise r.fail(key, problem[1])
-    if not all(math.isfinite(v) for v in (lat, lon, alt)):
-        warnings.append(f"{r.path}: {key} has no {'altitude' if math.isfinite(lat) else 'position'}"
-                        ": home taken on the ground at the first position")
+    if not all(math.isfinite(v) for v in (lat, lon, alt)) or lat == lon == 0.0:
+        what = ("position (0, 0: the vehicle sets its own home)" if lat == lon == 0.0 else
+                "altitude" if math.isfinite(lat) else "position")
+        warnings.append(f"{r.path}: {key} has no {what}: home taken on the ground at the first "
+                        "position")
         return None
     return home
 
@@ -448,9 +475,10 @@ def _read_mission(r: _Reader, mission: dict[str, Any], where: str, legacy: bool,
     return after_home(home if home is not None else made_home(body), body, targets)
 
 
-def _read_doc(path: str | os.PathLike[str]) -> tuple[_Reader, dict[str, Any]]:
+def _read_doc(path: str | os.PathLike[str], warnings: list[str]
+              ) -> tuple[_Reader, dict[str, Any]]:
     p, text = read_text_file(path, "QGroundControl .plan")
-    doc = _load_json(p, text)
+    doc = _load_json(p, text, warnings)
     r = _Reader(p)
     if not isinstance(doc, dict):
         raise r.fail("top level", "is not a JSON object; expected a QGroundControl .plan")
@@ -487,8 +515,8 @@ def read_plan(path: str | os.PathLike[str]) -> MissionFile:
         scan, landing patterns: QGroundControl does not save them), an unresolvable DO_JUMP,
         a malformed fence or rally point.
     """
-    r, doc = _read_doc(path)
     warnings: list[str] = []
+    r, doc = _read_doc(path, warnings)
     file_type = r.get(doc, "fileType", "top level", str, required="items" not in doc)
     if file_type is None:
         # QGroundControl's loader adds the fileType that its oldest .mission files lack.
@@ -609,9 +637,9 @@ def _read_geofence(r: _Reader, doc: dict[str, Any], union: bool) -> GeoFence:
             raise r.fail(f"{where}.circle.radius", f"{radius} is not a positive number of "
                          "metres")
         circles.append(FenceCircle(inclusion, center, float(radius)))
-    if "breachReturn" in fence:
-        _latlon_pair(r, fence["breachReturn"], "geoFence.breachReturn")
-    return GeoFence(tuple(polygons), tuple(circles), union)
+    breach = (_latlon_pair(r, fence["breachReturn"], "geoFence.breachReturn")
+              if "breachReturn" in fence else None)
+    return GeoFence(tuple(polygons), tuple(circles), union, breach)
 
 
 def _read_rally(r: _Reader, doc: dict[str, Any]) -> tuple[RallyPoint, ...]:

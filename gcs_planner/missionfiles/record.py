@@ -56,16 +56,20 @@ class GeoFence:
         any other firmware: inside every one (``AC_PolyFence_loader::breached``; the
         ``FENCE_OPTIONS`` bit "inclusion union" changes that on the vehicle, the stricter
         default is what is checked).
+    return_point : (lat_deg, lon_deg) or None
+        Where a plane goes on a breach (NAV_FENCE_RETURN_POINT; a ``.plan``'s
+        ``breachReturn``, a MAVProxy fence file's first point); no zone.
     """
 
     polygons: tuple[FencePolygon, ...] = ()
     circles: tuple[FenceCircle, ...] = ()
     inclusion_union: bool = False
+    return_point: tuple[float, float] | None = None
 
     @property
     def empty(self) -> bool:
-        """True when the fence has no zone."""
-        return not (self.polygons or self.circles)
+        """True when the fence has no zone and no return point."""
+        return not (self.polygons or self.circles or self.return_point)
 
 
 @dataclass(frozen=True)
@@ -104,6 +108,10 @@ class MissionFile:
         MAV_TYPE of a ``.plan`` (``vehicleType``); None when the file does not say.
     warnings : tuple of str
         What the reader interpreted (comments skipped, no home row, ...), one line each.
+    has_mission : bool
+        False for a fence or rally file (a WPL of fence or rally items only, MAVProxy's fence
+        and rally files): ``items`` is a home only, and ``upload`` leaves the vehicle's
+        mission as it is.
     """
 
     path: Path
@@ -115,6 +123,7 @@ class MissionFile:
     firmware: Firmware | None = None
     vehicle_type: int | None = None
     warnings: tuple[str, ...] = field(default=())
+    has_mission: bool = True
 
 
 def made_home(items: Sequence[MissionItem]) -> MissionItem:
@@ -155,10 +164,14 @@ _CIRCLE = {True: Command.NAV_FENCE_CIRCLE_INCLUSION, False: Command.NAV_FENCE_CI
 
 
 def fence_items(fence: GeoFence) -> list[MissionItem]:
-    """The geofence as MAVLink FENCE items, seq 0..n-1, as QGroundControl uploads it: every
-    polygon vertex a NAV_FENCE_POLYGON_VERTEX_* with the vertex count in param1, every circle a
-    NAV_FENCE_CIRCLE_* with the radius in param1, frame GLOBAL."""
+    """The geofence as MAVLink FENCE items, seq 0..n-1, as QGroundControl uploads it: the return
+    point first (NAV_FENCE_RETURN_POINT), every polygon vertex a NAV_FENCE_POLYGON_VERTEX_* with
+    the vertex count in param1, every circle a NAV_FENCE_CIRCLE_* with the radius in param1,
+    frame GLOBAL."""
     out: list[MissionItem] = []
+    if fence.return_point is not None:
+        out.append(MissionItem(seq=0, frame=Frame.GLOBAL, command=Command.NAV_FENCE_RETURN_POINT,
+                               lat_deg=fence.return_point[0], lon_deg=fence.return_point[1]))
     for poly in fence.polygons:
         for lat, lon in poly.polygon:
             out.append(MissionItem(seq=len(out), frame=Frame.GLOBAL,
@@ -176,16 +189,21 @@ def fence_from_items(items: Sequence[MissionItem], inclusion_union: bool = False
     """The geofence that FENCE items describe, and what could not be read of them.
 
     Consecutive vertices of one command make a polygon of param1 vertices; a circle is one
-    item.  A return point (NAV_FENCE_RETURN_POINT) is no zone and is skipped; a polygon cut
-    short or of fewer than 3 vertices is a problem (the message names its first item's seq).
+    item; the (first) return point is kept.  A polygon cut short or of fewer than 3 vertices
+    is a problem (the message names its first item's seq).
     """
     polygons: list[FencePolygon] = []
     circles: list[FenceCircle] = []
     problems: list[str] = []
+    return_point: tuple[float, float] | None = None
     i = 0
     while i < len(items):
         it = items[i]
-        if it.command in _CIRCLE.values():
+        if it.command == Command.NAV_FENCE_RETURN_POINT:
+            if return_point is None:
+                return_point = (it.lat_deg, it.lon_deg)
+            i += 1
+        elif it.command in _CIRCLE.values():
             inclusion = it.command == Command.NAV_FENCE_CIRCLE_INCLUSION
             if math.isfinite(it.param1) and it.param1 > 0:
                 circles.append(FenceCircle(inclusion, (it.lat_deg, it.lon_deg), it.param1))
@@ -205,7 +223,7 @@ def fence_from_items(items: Sequence[MissionItem], inclusion_union: bool = False
             i += count
         else:
             i += 1
-    return GeoFence(tuple(polygons), tuple(circles), inclusion_union), problems
+    return GeoFence(tuple(polygons), tuple(circles), inclusion_union, return_point), problems
 
 
 def rally_items(points: Sequence[RallyPoint]) -> list[MissionItem]:

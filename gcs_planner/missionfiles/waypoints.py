@@ -224,19 +224,26 @@ def read_waypoints(path: str | os.PathLike[str]) -> MissionFile:
     """
     p, text = read_text_file(path, "QGC WPL 110 .waypoints")
     lines = text.split("\n")  # not splitlines(): form feeds etc. are not line breaks here
-    header = lines[0].rstrip("\r")
     warnings: list[str] = []
+    # PX4's integration-test missions put a comment above the header (their own loader skips
+    # it; QGroundControl and MAVProxy do not).
+    start = next((i for i, line in enumerate(lines)
+                  if line.strip() and not line.lstrip().startswith("#")), 0)
+    header = lines[start].rstrip("\r")
     version = header.strip()
     if version not in (HEADER, "QGC WPL 120"):
         shown = header if len(header) <= 40 else header[:40] + "..."
-        raise MissionFileError(f"{p}:1: wrong header {shown!r}; a .waypoints file starts "
-                               f"with {HEADER!r} (convert other formats in QGroundControl "
-                               "or Mission Planner)")
+        raise MissionFileError(f"{p}:{start + 1}: wrong header {shown!r}; a .waypoints file "
+                               f"starts with {HEADER!r} (convert other formats in "
+                               "QGroundControl or Mission Planner)")
+    if start:
+        warnings.append(f"{p}: {start} comment or blank line(s) before the header "
+                        "(QGroundControl and MAVProxy refuse such a file)")
     if version != header:
-        warnings.append(f"{p}:1: spaces around the header (QGroundControl refuses it)")
+        warnings.append(f"{p}:{start + 1}: spaces around the header (QGroundControl refuses it)")
     rows: list[tuple[int, MissionItem]] = []   # (line number, item as the file gives it)
     comments = spaced = 0
-    for lineno, line in enumerate(lines[1:], start=2):
+    for lineno, line in enumerate(lines[start + 1:], start=start + 2):
         line = line.rstrip("\r")
         if not line.strip():
             continue
@@ -283,8 +290,12 @@ def _mission_file(p: Path, version: str, rows: list[tuple[int, MissionItem]],
     first = rows[0][1] if rows else None
     home_in_file = (version == HEADER and first is not None
                     and first.command in (0, Command.NAV_WAYPOINT))
+    kinds = [family(it.command) for _, it in rows]
+    fence_or_rally = bool(rows) and all(k in (Family.FENCE, Family.RALLY) for k in kinds)
     if not rows:
         warnings.append(f"{p}: no items after the header: an empty mission")
+    elif fence_or_rally:
+        warnings.append(f"{p}: only fence and rally items: a fence or rally file, no mission")
     elif not home_in_file:
         why = ("QGC WPL 120 files have none" if version != HEADER else
                f"seq 0 is {describe_command(first.command)}, the PX4 / MAVSDK convention")
@@ -301,7 +312,13 @@ def _mission_file(p: Path, version: str, rows: list[tuple[int, MissionItem]],
                                    "several items have: renumber the file")
     body = [it for _, it in rows]
     offset = 1 if home_in_file else 0
-    home = body[0] if home_in_file else made_home(body)
+    if home_in_file and body[0].lat_deg == 0.0 and body[0].lon_deg == 0.0:
+        # Mission Planner and ArduPilot's autotest write home as 0, 0 when the vehicle is to
+        # set its own: it is no position to fly from.
+        warnings.append(f"{p}:{rows[0][0]}: home row at latitude/longitude 0, 0 (the vehicle "
+                        "sets its own home): home taken at the first position, on the ground")
+        home_in_file = False
+    home = body[0] if home_in_file else made_home(body[offset:])
     if home_in_file and home.command == 0:
         home = replace(home, command=Command.NAV_WAYPOINT)  # Mission Planner's home
     if home_in_file and home.frame not in AMSL_FRAMES:
@@ -311,7 +328,7 @@ def _mission_file(p: Path, version: str, rows: list[tuple[int, MissionItem]],
         home = replace(home, frame=Frame.GLOBAL)
     rest = body[offset:]
     targets = {s: i - offset for s, i in by_seq.items() if i >= offset}
-    kinds = [family(it.command) for it in rest]
+    kinds = kinds[offset:]
     mission = [it for it, k in zip(rest, kinds) if k not in (Family.FENCE, Family.RALLY)]
     fence_rows = [it for it, k in zip(rest, kinds) if k is Family.FENCE]
     rally = tuple(RallyPoint(it.lat_deg, it.lon_deg, it.alt_m)
@@ -325,4 +342,5 @@ def _mission_file(p: Path, version: str, rows: list[tuple[int, MissionItem]],
     fence, problems = fence_from_items(fence_rows)
     warnings += [f"{p}: {w}" for w in problems]
     return MissionFile(p, version, after_home(home, mission, targets), home_in_file,
-                       fence=fence, rally=rally, warnings=tuple(warnings))
+                       fence=fence, rally=rally, warnings=tuple(warnings),
+                       has_mission=not fence_or_rally)
