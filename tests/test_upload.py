@@ -701,6 +701,14 @@ def test_ardupilot_refuses_nan_params_and_the_error_says_why(make_mission):
     assert "sanity_check_params" in str(err.value) and "\n" not in str(err.value)
 
 
+def test_a_px4_refusal_names_the_files_item(make_mission):
+    items = _any_items(make_mission(1)[0])   # item 3 a spline: PX4 has none
+    with fake(firmware="px4") as v, pytest.raises(LinkError) as err:
+        upload_mission(v.gcs_url, items, options=OPT)
+    assert "at item 2 (the file's 3) (82 NAV_SPLINE_WAYPOINT)" in str(err.value)
+    assert "PX4 refuses 82 NAV_SPLINE_WAYPOINT" in str(err.value)
+
+
 def test_what_mission_item_int_cannot_carry_is_refused_before_sending(make_mission):
     items = make_mission(2)
     items[2] = MissionItem(2, Frame.MISSION, Command.DO_DIGICAM_CONTROL, lat_deg=5e9)

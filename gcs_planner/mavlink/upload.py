@@ -358,6 +358,7 @@ class VehicleSession:
         self.firmware = ""
         self._progress = progress
         self._type = _MISSION  # the mission type of the transfer under way
+        self._seq_shift = 0    # the file's seq minus the wire's (1 where home is dropped)
 
     # -- plumbing -------------------------------------------------------------------------
 
@@ -455,7 +456,9 @@ class VehicleSession:
                  item: MissionItem | None = None) -> LinkError:
         text = f"{self._where()} refused {what}"
         if item is not None:
-            text += f" at item {item.seq} ({describe_command(item.command)})"
+            shift = self._seq_shift if self._type == _MISSION else 0
+            text += (f" at item {item.seq}" + (f" (the file's {item.seq + shift})" if shift else "")
+                     + f" ({describe_command(item.command)})")
         text += f": {mission_result_text(result)}"
         why = refusal(item, self.firmware, is_plane(self.mav_type)) if item is not None else None
         if why is not None and why[0] == mission_result_name(result):
@@ -756,6 +759,7 @@ class VehicleSession:
         self.wait_heartbeat()
         self.check_firmware(planned_firmware, log)
         wire = prepare_items(items, self.firmware) if items else []
+        self._seq_shift = len(items) - len(wire)
         for kind, extra in (("fence", fence), ("rally", rally)):
             for it in extra:
                 problem = wire_problem(it)
