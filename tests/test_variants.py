@@ -2,8 +2,9 @@
 
 Each variant is a file as another tool writes it (our own fixtures, made to reproduce what
 QGroundControl, Mission Planner, MAVProxy, ArduPilot's autotest and PX4/MAVSDK write).  Each
-reads with at most warnings, gets a check report without a DEM, and uploads to the fake
-autopilot (ArduPilot) and to MAVSDK's MissionRawServer, both of which hold it as sent.
+reads with at most warnings, gets a check report without a DEM, and uploads to a fake
+autopilot of the file's firmware (which keeps each item as that firmware stores it) and to
+MAVSDK's MissionRawServer (which holds it as sent).
 """
 
 from __future__ import annotations
