@@ -358,6 +358,15 @@ def _alt(plan, terrain, states):
     return states
 
 
+def write_progress(path, states: dict[str, VehicleNow]) -> None:
+    """A progress.json as monitor writes it, of vehicles flying in AUTO."""
+    path.write_text(json.dumps({"vehicles": [
+        {"name": n, "state": "flying", "airborne": True, "mode": "AUTO", "current": s.current,
+         "battery_pct": s.battery_pct, "position": {"lat_deg": s.lat_deg, "lon_deg": s.lon_deg,
+                                                    "alt_amsl_m": s.alt_amsl_m}}
+        for n, s in states.items()]}))
+
+
 def test_replan_drop_hands_the_tasks_on_from_where_they_are(small, plan_copy, tmp_path):
     _, _, terrain = small
     plan = load_plan_dir(plan_copy)
@@ -515,6 +524,76 @@ def test_a_vehicle_short_of_battery_is_planned_again_with_a_shorter_route(small,
     assert len(after["uav1"]) < len(before["uav1"]) and len(after["uav2"]) > len(before["uav2"])
 
 
+def test_when_the_batteries_left_cannot_last_every_task(small, plan_copy, capsys, tmp_path):
+    # uav2 dropped, uav1 at 50 %: however its route is cut, not all six tasks left fit.
+    _, _, terrain = small
+    plan = load_plan_dir(plan_copy)
+    states = _alt(plan, terrain, mid_flight(plan, battery=50.0))
+    failing = replan(plan, states, Changes(drop=("uav2",)))
+    assert failing.report.failed("endurance") and not failing.left_out
+    out = failing.fits_without
+    assert out and set(out) < set(failing.remaining)
+    # Partial: flown without them (they stay unvisited), every check passes.
+    fitting = replan(plan, states, Changes(drop=("uav2",)), partial=True)
+    assert fitting.report.passed and fitting.left_out == out
+    (v,) = fitting.vehicles
+    assert sorted(v.tasks + out) == sorted(failing.remaining)
+    assert "the batteries left do not last every task; trying without" in capsys.readouterr().err
+    # No more than needed: with the first of them put back, it fails again.
+    back = replan(plan, states, Changes(drop=("uav2",), cancel=tuple(out[1:])))
+    assert not back.report.passed
+    # The command names them; --partial writes the plan, replan.json lists them.
+    write_progress(tmp_path / "p.json", states)
+    argv = ["replan", str(plan_copy), "--out", str(tmp_path / "r1"), "--drop", "uav2",
+            "--progress", str(tmp_path / "p.json")]
+    assert main(argv) == 1
+    err = capsys.readouterr().err
+    assert f"--cancel {','.join(out)}, or --partial" in err and not (tmp_path / "r1").exists()
+    assert main([*argv, "--partial"]) == 0
+    cap = capsys.readouterr()
+    assert f"{len(out)} left out ({', '.join(out)})" in cap.out
+    assert f"left out (no battery for them): {', '.join(out)}" in cap.err
+    done = json.loads((tmp_path / "r1" / "replan.json").read_text())
+    assert done["left_out"] == out
+    assert main(["check", str(tmp_path / "r1"), "--no-plots"]) == 0
+
+
+def test_a_dropped_vehicle_that_may_still_fly_is_traffic(small, plan_copy):
+    # Nothing is sent to a dropped vehicle: one still in the air is flown on as it was last
+    # seen (holding, here, at the last task it had left) against the new missions.
+    _, _, terrain = small
+    plan = load_plan_dir(plan_copy)
+    states = _alt(plan, terrain, mid_flight(plan))
+    pv2 = plan.vehicle("uav2")
+    seq = sorted(pv2.task_at)[-1]
+    lost = states["uav2"]
+    lost.mode, lost.behaviour, lost.lost, lost.silent_s = "LOITER", "hold", True, 30.0
+    lost.lat_deg, lost.lon_deg = pv2.items[seq].lat_deg, pv2.items[seq].lon_deg
+    _alt(plan, terrain, {"uav2": lost})
+    result = replan(plan, states, Changes(drop=("uav2",)))
+    assert pv2.task_at[seq] in result.vehicles[0].tasks and result.report.passed
+    (warn, *_) = result.traffic
+    assert warn.status == "warn" and (warn.vehicle, warn.other) == ("uav1", "uav2")
+    assert warn.value < plan.mission.min_separation_m and warn.time_s > 0
+    assert "if uav2 (dropped (--drop); last heard 30 s ago in LOITER) holds where it is" in (
+        warn.message)
+    assert warn in result.report.findings
+    # On the ground when last heard: no traffic; never heard of: a warning without a place.
+    lost.airborne = False
+    assert replan(plan, states, Changes(drop=("uav2",))).traffic == []
+    del states["uav2"]
+    (unknown,) = replan(plan, states, Changes(drop=("uav2",))).traffic
+    assert unknown.vehicle == "uav2" and "where it is is not known" in unknown.message
+
+
+def test_how_long_ago_progress_json_heard_a_vehicle():
+    entry = {"name": "uav1", "last_heard_utc": "2026-01-01T00:00:00.000+00:00",
+             "clock_rate": 50.0, "airborne": True, "mode": "AUTO"}
+    now = state_from_progress(entry, now_unix=1767225602.0)   # 2 s later
+    assert now.silent_s == pytest.approx(100.0) and now.behaviour == "mission"
+    assert state_from_progress({"name": "uav1"}).silent_s is None
+
+
 def test_a_leg_the_stitcher_cannot_fly_is_planned_around(small, plan_copy, monkeypatch,
                                                          capsys):
     # The planning grid may join two points through a gap the stitcher finds no safe leg
@@ -560,12 +639,7 @@ def test_replan_command_writes_nothing_when_a_check_fails(small, plan_copy, caps
     _, _, terrain = small
     plan = load_plan_dir(plan_copy)
     states = _alt(plan, terrain, mid_flight(plan, battery=22.0))   # 2 % above the reserve
-    progress = {"vehicles": [{"name": n, "state": "flying", "airborne": True, "mode": "AUTO",
-                              "current": s.current, "battery_pct": s.battery_pct,
-                              "position": {"lat_deg": s.lat_deg, "lon_deg": s.lon_deg,
-                                           "alt_amsl_m": s.alt_amsl_m}}
-                             for n, s in states.items()]}
-    (tmp_path / "p.json").write_text(json.dumps(progress))
+    write_progress(tmp_path / "p.json", states)
     rc = main(["replan", str(plan_copy), "--out", str(tmp_path / "r1"), "--drop", "uav2",
                "--progress", str(tmp_path / "p.json")])
     out = capsys.readouterr()

@@ -50,7 +50,7 @@ from ..flight import Resume, VehicleMission
 from .plandir import REPLAN_JSON, UPLOAD_JSON, PlanDir, PlanVehicle
 
 if TYPE_CHECKING:
-    from ..checks import CheckReport
+    from ..checks import CheckReport, Finding
     from ..mavlink.upload import UploadOptions, UploadResult
     from ..mission import Mission, Vehicle
     from ..oracle import DistanceOracle
@@ -94,7 +94,8 @@ class VehicleNow:
 
     ``current`` and ``item_count`` are numbered as the mission files (home at 0);
     ``behaviour`` is the flight mode's (:mod:`gcs_planner.mavlink.modes`); ``plan`` is the
-    directory of the mission it flies (``progress.json``), None when unknown.
+    directory of the mission it flies (``progress.json``), None when unknown; ``silent_s``
+    the vehicle seconds since it was last heard (wall seconds times its clock rate).
     """
 
     name: str
@@ -112,6 +113,7 @@ class VehicleNow:
     battery_pct: float | None = None
     visited: set[str] = field(default_factory=set)
     plan: str | None = None
+    silent_s: float | None = None
 
 
 def state_from_telemetry(tel: Telemetry, now: float, lost_after_s: float) -> VehicleNow:
@@ -122,11 +124,15 @@ def state_from_telemetry(tel: Telemetry, now: float, lost_after_s: float) -> Veh
         airborne=tel.airborne, armed=tel.armed, mode=tel.mode_name,
         behaviour=mode.behaviour if mode is not None else None, lat_deg=tel.lat_deg,
         lon_deg=tel.lon_deg, alt_amsl_m=tel.alt_amsl_m, current=tel.current,
-        item_count=tel.item_count, battery_pct=tel.battery_pct)
+        item_count=tel.item_count, battery_pct=tel.battery_pct,
+        silent_s=None if tel.heard_s is None else (now - tel.heard_s) * tel.clock_rate)
 
 
-def state_from_progress(entry: dict[str, Any]) -> VehicleNow:
-    """What ``progress.json`` (written by ``monitor``) last said of a vehicle."""
+def state_from_progress(entry: dict[str, Any], now_unix: float | None = None) -> VehicleNow:
+    """What ``progress.json`` (written by ``monitor``) last said of a vehicle; how long ago
+    it was heard is measured to ``now_unix`` (default now)."""
+    from datetime import datetime
+
     from ..mavlink.modes import modes
 
     pos = entry.get("position") or {}
@@ -137,6 +143,17 @@ def state_from_progress(entry: dict[str, Any]) -> VehicleNow:
         if known is not None:
             behaviour = known.behaviour
             break
+    silent = None
+    heard, rate = entry.get("last_heard_utc"), entry.get("clock_rate")
+    if isinstance(heard, str):
+        try:
+            wall = (time.time() if now_unix is None else now_unix) \
+                - datetime.fromisoformat(heard).timestamp()
+        except ValueError:
+            wall = None
+        if wall is not None:
+            silent = max(wall, 0.0) * (float(rate) if isinstance(rate, (int, float))
+                                       and rate > 0 else 1.0)
     return VehicleNow(
         name=str(entry.get("name")), source="progress.json",
         lost=entry.get("state") == "lost", airborne=bool(entry.get("airborne")),
@@ -145,7 +162,7 @@ def state_from_progress(entry: dict[str, Any]) -> VehicleNow:
         current=entry.get("current"), item_count=entry.get("items_on_vehicle"),
         battery_pct=entry.get("battery_pct"),
         visited={v["task"] for v in entry.get("visited", []) if isinstance(v, dict)},
-        plan=entry.get("plan"))
+        plan=entry.get("plan"), silent_s=silent)
 
 
 @dataclass
@@ -192,10 +209,14 @@ class ReplanResult:
     objective: dict[str, float]
     report: CheckReport
     timings_s: dict[str, float]
+    left_out: list[str] = field(default_factory=list)      # by ``partial``: not flown
+    fits_without: list[str] = field(default_factory=list)  # leaving these out passes
+    traffic: list[Finding] = field(default_factory=list)   # dropped vehicles still flying
 
     @property
     def changed(self) -> list[ReplannedVehicle]:
         return [v for v in self.vehicles if v.changed]
+
 
 
 def _visited(plan: PlanDir, states: dict[str, VehicleNow]) -> set[str]:
@@ -265,7 +286,7 @@ def _takeoff_alt(pv: PlanVehicle, default: float) -> float:
 
 
 def replan(plan: PlanDir, states: dict[str, VehicleNow], changes: Changes = Changes(), *,
-           progress: bool | None = None) -> ReplanResult:
+           partial: bool = False, progress: bool | None = None) -> ReplanResult:
     """Re-allocate every unvisited task of ``plan`` from where its vehicles are (module notes).
 
     Parameters
@@ -275,6 +296,10 @@ def replan(plan: PlanDir, states: dict[str, VehicleNow], changes: Changes = Chan
     states : dict of str to VehicleNow
         Each vehicle's state; a vehicle without one is treated as lost.
     changes : Changes
+    partial : bool
+        When the batteries left cannot last every remaining task however they are shared,
+        fly without the tasks that cost most to reach (``left_out``) instead of returning
+        the failing plan (whose ``fits_without`` then names them).
     progress : bool, optional
         The oracle's progress bar (default: on a terminal).
 
@@ -382,86 +407,242 @@ def replan(plan: PlanDir, states: dict[str, VehicleNow], changes: Changes = Chan
     node_of_task.update({t.name: m + len(moved) + j for j, t in enumerate(extra)})
     position_node = {name: m + i for i, (name, _) in enumerate(moved)}
     starts = [position_node.get(pv.name, start_of[pv.name]) for pv, *_ in flyers]
-    K, N = len(flyers), len(remaining)
+    K = len(flyers)
     homes = [start_of[pv.name] for pv, *_ in flyers]
-    sel = np.array(starts + [node_of_task[t.name] for t in remaining] + homes, dtype=np.int64)
-    grid, native, space, oracle = mission_space(
-        mission, lap=lap, extend=extend, among=np.unique(sel),
-        log=lambda text: print(f"gcs-planner replan: {text}", file=sys.stderr, flush=True))
-    view = _View(oracle, sel)
 
-    # Allocation with the plan's planner and objective; stitched and checked.  As `plan`
-    # does, a vehicle whose new mission fails its endurance check (here: what its battery
-    # has left) is planned again with its route capped at the share of it that fits.
+    def selection(left: list[Task]) -> np.ndarray:
+        return np.array(starts + [node_of_task[t.name] for t in left] + homes, dtype=np.int64)
+
+    def log(text: str) -> None:
+        print(f"gcs-planner replan: {text}", file=sys.stderr, flush=True)
+
+    grid, native, space, oracle = mission_space(
+        mission, lap=lap, extend=extend, among=np.unique(selection(remaining)), log=log)
+
     closed = bool(record.closed)
     method = record.method or "exchange"
-    remaining_names = [t.name for t in remaining]
-    replanned_mission = replace(mission, vehicles=tuple(v for _, _, v, _ in flyers),
-                                tasks=tuple(remaining))
     fly_home = closed or (record.end or "rtl") == "rtl"
-    dist = view.dist[:K + N, :K + N].copy()
-    if closed:  # a closed route ends at home, not at the position it starts from
-        dist[K:, :K] = view.dist[K:K + N, K + N:]
-    # Legs the stitcher found no safe way to fly (see _unflyable), kept out of the routes.
-    forbidden: set[tuple[int, int]] = set()
-    caps = [math.inf] * K
-    rounds = ENDURANCE_ROUNDS if N and K and takes_length_limits(method) else 0
-    round_ = repairs = 0
-    while True:
-        if N and K:
-            solution = solve(_penalised(dist, forbidden, K, closed), K,
-                             alpha=mission.alpha if record.alpha is None else record.alpha,
-                             method=method, seed=record.seed or 0,
-                             time_limit=record.time_limit_s,
-                             closed=closed or any(b >= K + N for _, b in forbidden),
-                             max_lengths=caps if round_ else None)
-            routes, lengths = solution.routes, solution.lengths
-            objective = {"J": solution.objective, "total_m": solution.total,
-                         "makespan_m": solution.makespan}
-        else:
-            routes, lengths = [[] for _ in range(K)], [0.0] * K
-            objective = {"J": 0.0, "total_m": 0.0, "makespan_m": 0.0}
-        lap("solve")
-        if not getattr(oracle, "exact", True):
-            view = _exact_legs(oracle, sel, routes, starts, homes, fly_home, progress)
-            lap("oracle")
-        try:
-            out = _missions(view, space, native, routes, flyers, replanned_mission, record,
-                            remaining_names, visited, K, N)
-        except PlanningError:
-            bad = _unflyable(view, space, native, routes, replanned_mission, record, K, N,
-                             fly_home) - forbidden
-            if not bad or repairs == _REPAIRS:
-                raise
-            repairs += 1
-            forbidden |= bad
-            names = [*(f"position of {v.name}" for v in replanned_mission.vehicles),
-                     *remaining_names, *(f"home of {v.name}" for v in replanned_mission.vehicles)]
-            print("gcs-planner replan: no safe straight legs along "
-                  + ", ".join(f"{names[a]} -> {names[b]}" for a, b in sorted(bad))
-                  + ": planning again without them", file=sys.stderr, flush=True)
+    remaining_names = [t.name for t in remaining]
+
+    def allocate(left: list[Task], quick: bool = False) -> _Allocation:
+        """Routes over the tasks ``left`` with the plan's planner and objective, stitched
+        and checked.  As ``plan`` does, a vehicle whose new mission fails its endurance
+        check (here: what its battery has left) is planned again with its route capped at
+        the share of it that fits.  ``quick``: ``exchange`` without its search (the
+        paper's Algorithm 1: deterministic, milliseconds), for trials."""
+        time_limit = 0.0 if quick and method == "exchange" else record.time_limit_s
+        N = len(left)
+        sel = selection(left)
+        view = _View(oracle, sel)
+        left_names = [t.name for t in left]
+        replanned = replace(mission, vehicles=tuple(v for _, _, v, _ in flyers),
+                            tasks=tuple(left))
+        dist = view.dist[:K + N, :K + N].copy()
+        if closed:  # a closed route ends at home, not at the position it starts from
+            dist[K:, :K] = view.dist[K:K + N, K + N:]
+        # Legs the stitcher found no safe way to fly (see _unflyable), kept out of the routes.
+        forbidden: set[tuple[int, int]] = set()
+        caps = [math.inf] * K
+        rounds = ENDURANCE_ROUNDS if N and K and takes_length_limits(method) else 0
+        round_ = repairs = 0
+        while True:
+            if N and K:
+                solution = solve(_penalised(dist, forbidden, K, closed), K,
+                                 alpha=mission.alpha if record.alpha is None else record.alpha,
+                                 method=method, seed=record.seed or 0,
+                                 time_limit=time_limit,
+                                 closed=closed or any(b >= K + N for _, b in forbidden),
+                                 max_lengths=caps if round_ else None)
+                routes, lengths = solution.routes, solution.lengths
+                objective = {"J": solution.objective, "total_m": solution.total,
+                             "makespan_m": solution.makespan}
+            else:
+                routes, lengths = [[] for _ in range(K)], [0.0] * K
+                objective = {"J": 0.0, "total_m": 0.0, "makespan_m": 0.0}
+            lap("solve")
+            if not getattr(oracle, "exact", True):
+                view = _exact_legs(oracle, sel, routes, starts, homes, fly_home, progress)
+                lap("oracle")
+            try:
+                out = _missions(view, space, native, routes, flyers, replanned, record,
+                                left_names, remaining_names, visited, K, N)
+            except PlanningError:
+                bad = _unflyable(view, space, native, routes, replanned, record, K, N,
+                                 fly_home) - forbidden
+                if not bad or repairs == _REPAIRS:
+                    raise
+                repairs += 1
+                forbidden |= bad
+                names = [*(f"position of {v.name}" for v in replanned.vehicles), *left_names,
+                         *(f"home of {v.name}" for v in replanned.vehicles)]
+                log("no safe straight legs along "
+                    + ", ".join(f"{names[a]} -> {names[b]}" for a, b in sorted(bad))
+                    + ": planning again without them")
+                lap("stitch")
+                continue
             lap("stitch")
-            continue
-        lap("stitch")
-        report = run_checks([VehicleMission(v.name, v.items, vehicle=v.vehicle,
-                                            resume=v.resume) for v in out],
-                            native, replanned_mission)
-        lap("checks")
-        if round_ == rounds or not _cap_over_endurance(report, replanned_mission, lengths,
-                                                       caps):
+            report = run_checks([VehicleMission(v.name, v.items, vehicle=v.vehicle,
+                                                resume=v.resume) for v in out],
+                                native, replanned)
+            lap("checks")
+            if round_ == rounds or not _cap_over_endurance(report, replanned, lengths, caps):
+                return _Allocation(replanned, view, routes, out, report, objective)
+            round_ += 1
+            log("endurance: planning again with the route length of "
+                + ", ".join(f"{v.name} at most {c / 1000:.2f} km"
+                            for v, c in zip(replanned.vehicles, caps) if math.isfinite(c)))
+
+    alloc = allocate(remaining)
+    # The batteries left may not last every task, however they are shared: find the tasks
+    # whose leaving out lets every vehicle through (those that cost most to reach first),
+    # and fly without them (partial) or name them to the operator.
+    shed: list[str] = []
+    trial = alloc
+    while _short_of_battery(trial.report) and len(shed) < len(remaining):
+        more = _to_leave_out(trial, fly_home, K)
+        if not more:
             break
-        round_ += 1
-        print("gcs-planner replan: endurance: planning again with the route length of "
-              + ", ".join(f"{v.name} at most {c / 1000:.2f} km"
-                          for v, c in zip(replanned_mission.vehicles, caps) if math.isfinite(c)),
-              file=sys.stderr, flush=True)
-    return ReplanResult(plan=plan, mission=replanned_mission, terrain=native, space=space,
-                        oracle=oracle, vehicles=out, dropped=dropped,
+        shed += more
+        log(f"endurance: the batteries left do not last every task; trying without "
+            f"{', '.join(shed)}")
+        trial = allocate([t for t in remaining if t.name not in shed], quick=True)
+    if trial.report.passed:
+        # Each round leaves out a rough estimate's worth: put back, cheapest first, what
+        # still fits once the routes are shared out again; then the plan's full search on
+        # what is kept (the trial's routes if that comes out worse).
+        for name in reversed(shed[:]):
+            kept = [t for t in remaining if t.name not in shed or t.name == name]
+            again = allocate(kept, quick=True)
+            if again.report.passed:
+                shed.remove(name)
+                trial = again
+        best = allocate([t for t in remaining if t.name not in shed])
+        trial = best if best.report.passed else trial
+    fits_without = shed if shed and trial.report.passed else []
+    left_out: list[str] = []
+    if fits_without and partial:
+        alloc, left_out = trial, fits_without
+    report = alloc.report
+    traffic = _possible_traffic(plan, states, dropped, by_name, report, native,
+                                alloc.mission)
+    report.findings.extend(traffic)
+    return ReplanResult(plan=plan, mission=alloc.mission, terrain=native, space=space,
+                        oracle=oracle, vehicles=alloc.vehicles, dropped=dropped,
                         last_seen={n: (states[n].lat_deg, states[n].lon_deg) for n in dropped
                                    if n in states and states[n].lat_deg is not None},
                         visited=sorted(visited & {t.name for t in all_tasks}),
                         remaining=remaining_names, tasks=all_tasks, changes=changes,
-                        objective=objective, report=report, timings_s=timings)
+                        objective=alloc.objective, report=report, timings_s=timings,
+                        left_out=left_out, fits_without=fits_without, traffic=traffic)
+
+
+@dataclass
+class _Allocation:
+    """One allocation of :func:`replan`: the mission it flies (the vehicles, the tasks),
+    the view of the oracle its routes index, the missions and their check report."""
+
+    mission: Mission
+    view: _View
+    routes: list[list[int]]
+    vehicles: list[ReplannedVehicle]
+    report: CheckReport
+    objective: dict[str, float]
+
+
+def _short_of_battery(report: CheckReport) -> bool:
+    """Only endurance fails (what leaving tasks out can mend)."""
+    failed = report.failed()
+    return bool(failed) and all(f.check == "endurance" for f in failed)
+
+
+def _to_leave_out(alloc: _Allocation, fly_home: bool, K: int) -> list[str]:
+    """Tasks to leave out so that each vehicle over its endurance saves at least its excess
+    (seconds at its cruise speed, or metres of range), greedily: each time the task on its
+    route whose removal shortens the route the most."""
+    excess: dict[str, float] = {}
+    speed = {v.name: v.speed_mps for v in alloc.mission.vehicles}
+    for f in alloc.report.failed("endurance"):
+        if f.vehicle in speed and f.value is not None and f.limit is not None:
+            over = (f.value - f.limit) * (speed[f.vehicle] if f.unit == "s" else 1.0)
+            excess[f.vehicle] = max(excess.get(f.vehicle, 0.0), over)
+    d = alloc.view.dist
+    N = len(alloc.mission.tasks)
+    out: list[str] = []
+    for k, v in enumerate(alloc.mission.vehicles):
+        if v.name not in excess:
+            continue
+        nodes = [k, *alloc.routes[k], *([K + N + k] if fly_home else [])]
+        saved = 0.0
+        while saved < excess[v.name] and len(nodes) > (2 if fly_home else 1):
+            last = len(nodes) - (1 if fly_home else 0)
+            gains = [d[nodes[i - 1], nodes[i]]
+                     + (d[nodes[i], nodes[i + 1]] - d[nodes[i - 1], nodes[i + 1]]
+                        if i + 1 < len(nodes) else 0.0)
+                     for i in range(1, last)]
+            i = 1 + int(np.argmax(gains))
+            saved += gains[i - 1]
+            out.append(alloc.mission.tasks[nodes.pop(i) - K].name)
+    return out
+
+
+def _possible_traffic(plan: PlanDir, states: dict[str, VehicleNow], dropped: dict[str, str],
+                      vehicles: dict[str, Vehicle], report: CheckReport, terrain: Terrain,
+                      mission: Mission) -> list[Finding]:
+    """Separation warnings for the vehicles that fly no more of the plan but may still be in
+    the air: nothing is sent to them, so a lost one in AUTO flies on with its mission
+    (ArduPilot's GCS failsafe is off by default) or, with its failsafe set, returns home;
+    one in RTL flies home, one in LAND comes down, one holding stays there.  Each is flown
+    from where and when it was last heard against the new missions (their clock starts
+    now), and every loss of separation on the way is a warning naming both vehicles."""
+    from ..checks import Finding
+    from ..flight import fly_mission
+    from ..separation import find_conflicts
+
+    sep, vert = float(mission.min_separation_m), float(mission.min_vertical_m)
+    out: list[Finding] = []
+    for name, why in dropped.items():
+        now, pv = states.get(name), plan.vehicle(name)
+        if now is not None and now.lat_deg is not None and not now.airborne:
+            continue                       # on the ground when last heard
+        if now is None or now.lat_deg is None:
+            out.append(Finding("separation", "warn", name, None, None, None, None, None, "",
+                               f"{name} ({why}): where it is is not known (no link, no "
+                               "progress.json): if it is in the air it may still fly its "
+                               "mission across the new routes"))
+            continue
+        here = Resume(1, now.lat_deg, now.lon_deg, now.alt_amsl_m, vehicles[name].speed_mps)
+        home = pv.items[0]
+        rtl = mi.MissionItem(1, mi.Frame.MISSION, mi.Command.NAV_RETURN_TO_LAUNCH)
+        down = mi.MissionItem(1, mi.Frame.GLOBAL_RELATIVE_ALT, mi.Command.NAV_LAND,
+                              now.lat_deg, now.lon_deg, 0.0)
+        hold = mi.MissionItem(1, mi.Frame.GLOBAL, mi.Command.NAV_LOITER_UNLIM, now.lat_deg,
+                              now.lon_deg, now.alt_amsl_m)
+        if now.behaviour in (None, "mission"):
+            ways = [("flies on with its mission", pv.items,
+                     replace(here, seq=max(now.current or 1, 1))),
+                    ("returns home (GCS failsafe RTL)", [home, rtl], here)]
+        else:
+            ways = [{"return": ("flies home", [home, rtl], here),
+                     "land": ("lands where it is", [home, down], here)}.get(
+                now.behaviour, ("holds where it is", [home, hold], here))]
+        ago = now.silent_s or 0.0
+        for doing, items, resume in ways:
+            path = fly_mission(VehicleMission(name, list(items), resume=resume), terrain,
+                               vehicles[name])
+            for other in report.paths.values():
+                for c in find_conflicts([path, other], [-ago, 0.0], min_separation_m=sep,
+                                        min_vertical_m=vert):
+                    lat, lon = terrain.to_latlon(np.array([c.x_m]), np.array([c.y_m]))
+                    out.append(Finding(
+                        "separation", "warn", other.name, c.seq_b, float(lat[0]),
+                        float(lon[0]), c.horizontal_m, sep, "m",
+                        f"if {name} ({why}; last heard {ago:.0f} s ago in "
+                        f"{now.mode or 'an unknown mode'}) {doing}, it comes "
+                        f"{c.horizontal_m:.0f} m / {c.vertical_m:.0f} m from {other.name} "
+                        f"(to item {c.seq_b}) {c.t_closest_s:.0f} s from now: watch for it, "
+                        "and bring it home or down when its link comes back",
+                        other=name, time_s=c.t_closest_s))
+    return out
 
 
 def _penalised(dist: np.ndarray, forbidden: set[tuple[int, int]], K: int,
@@ -529,10 +710,12 @@ def _exact_legs(oracle: Any, sel: np.ndarray, routes: list[list[int]], starts: l
 
 def _missions(view: _View, space: ConfigSpace, native: Terrain, routes: list[list[int]],
               flyers: list[tuple[PlanVehicle, VehicleNow, Vehicle, float | None]],
-              replanned_mission: Mission, record: PlanRecord, remaining_names: list[str],
-              visited: set[str], K: int, N: int) -> list[ReplannedVehicle]:
-    """Stitch the routes and make each vehicle's items: what it will fly from where it is
-    (a vehicle whose tasks left come out unchanged keeps its mission)."""
+              replanned_mission: Mission, record: PlanRecord, names: list[str],
+              remaining_names: list[str], visited: set[str], K: int,
+              N: int) -> list[ReplannedVehicle]:
+    """Stitch the routes (over the tasks ``names``) and make each vehicle's items: what it
+    will fly from where it is (a vehicle whose tasks left, of all ``remaining_names``, come
+    out unchanged keeps its mission)."""
     from ..missionfiles import route_items
     from ..stitch import Waypoint, stitch_routes
 
@@ -546,7 +729,7 @@ def _missions(view: _View, space: ConfigSpace, native: Terrain, routes: list[lis
     out: list[ReplannedVehicle] = []
     for k, ((pv, now, vehicle, left_s), route) in enumerate(zip(flyers, stitched)):
         before = [t for t in pv.tasks if t not in visited and t in remaining_names]
-        after = [remaining_names[t - K] for t in routes[k]]
+        after = [names[t - K] for t in routes[k]]
         changed = after != before
         resume = None
         if now.airborne:
@@ -636,6 +819,8 @@ def replan_summary(result: ReplanResult) -> dict[str, Any]:
                   for t in result.changes.add_tasks],
         "cancelled": list(result.changes.cancel),
         "visited": result.visited, "remaining": result.remaining,
+        "left_out": result.left_out,
+        "possible_traffic": [f.message for f in result.traffic],
         "changed": [v.name for v in result.changed],
         "sources": {v.name: v.now.source for v in result.vehicles},
         "vehicles": {v.name: {"endurance_left_s": None if v.endurance_left_s is None

@@ -62,6 +62,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="upload the changed missions with a set-current (needs --link)")
     parser.add_argument("--heartbeat-timeout", type=float, default=5.0, metavar="S",
                         help="seconds to wait for each linked vehicle's state (default 5)")
+    parser.add_argument("--partial", action="store_true",
+                        help="when the batteries left cannot last every remaining task, fly "
+                             "without those that cost most to reach (listed; they stay "
+                             "unvisited) instead of failing the endurance check")
     parser.add_argument("--force", action="store_true",
                         help="write NEW_DIR even if a check fails (exit 1; nothing uploaded)")
     parser.add_argument("--signing-key", type=Path, metavar="FILE",
@@ -100,8 +104,11 @@ def _table(result) -> str:
     for name, why in result.dropped.items():
         lines.append(f"{name:<10} {'out':<9} {'-':>5} {'-':>6} {'-':<7} {'-':>11} {'-':>10} "
                      f"{'-':>13}  {why}")
-    lines.append(f"{len(result.visited)} tasks visited, {len(result.remaining)} re-allocated "
-                 f"({result.changes.describe()}); J = {result.objective['J']:.0f} m, "
+    out = f", {len(result.left_out)} left out ({', '.join(result.left_out)})" \
+        if result.left_out else ""
+    lines.append(f"{len(result.visited)} tasks visited, "
+                 f"{len(result.remaining) - len(result.left_out)} re-allocated "
+                 f"({result.changes.describe()}){out}; J = {result.objective['J']:.0f} m, "
                  f"makespan {result.objective['makespan_m'] / 1000:.2f} km of what is left")
     return "\n".join(lines) + "\n"
 
@@ -163,17 +170,27 @@ def run(args: argparse.Namespace) -> int:
                               "no --link: run 'gcs-planner monitor' while the vehicles fly, "
                               "or give --link to read them")
     gathered = time.perf_counter()
-    result = replan(plan, states, changes)
+    result = replan(plan, states, changes, partial=args.partial)
     planned = time.perf_counter()
     passed = result.report.passed
     if not passed and not args.force:
         sys.stdout.write(result.report.to_text())
+        hint = ""
+        if result.fits_without:
+            left = ",".join(result.fits_without)
+            hint = (f"; the batteries left do not last every task: without {left} every "
+                    f"check passes (--cancel {left}, or --partial)")
         raise CheckFailed(f"{len(result.report.failed())} check failure(s) (report above); "
-                          f"nothing written to {args.out} and nothing uploaded; --force to "
-                          "write it anyway")
+                          f"nothing written to {args.out} and nothing uploaded{hint}; "
+                          "--force to write it anyway")
     record = write_replan_dir(result, args.out)
     sys.stdout.write(json.dumps({**record.to_dict(), "replan": replan_summary(result)}, indent=2)
                      + "\n" if args.json else _table(result))
+    for f in result.traffic:
+        print(f"gcs-planner replan: WARNING: {f.message}", file=sys.stderr)
+    if result.left_out:
+        print(f"gcs-planner replan: left out (no battery for them): "
+              f"{', '.join(result.left_out)}; they stay unvisited", file=sys.stderr)
     print(f"gcs-planner replan: wrote {args.out}/ (state {gathered - t_start:.2f} s, re-plan "
           f"{planned - gathered:.2f} s: "
           + ", ".join(f"{k} {v:.2f} s" for k, v in result.timings_s.items()) + ")",
