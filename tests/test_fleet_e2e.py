@@ -38,25 +38,45 @@ LOST_AFTER_S = 2.0
 REACHED_M = 10.0
 
 
-@pytest.fixture(scope="module")
-def demo3(tmp_path_factory, repo_root, demo_variant):
-    """The demo's tasks for its first three vehicles (endurance raised to 2 h), planned."""
+#: The added-tasks test flies a third of the demo's tasks (and those it adds tasks beside).
+PART = tuple(sorted({f"t{k:02d}" for k in range(1, 41) if k % 3 == 1}
+                    | {"t04", "t13", "t22", "t29", "t37"}))
+
+
+def _planned(tmp_path_factory, repo_root, demo_variant, tasks=None):
+    """The demo's first three vehicles (endurance raised to 2 h) and ``tasks``, planned."""
     from gcs_planner.cli import main
 
     tmp = tmp_path_factory.mktemp("demo3")
-    path = demo_variant(tmp, 3, max_flight_time_s=7200)
+    path = demo_variant(tmp, 3, tasks, max_flight_time_s=7200)
     out = tmp / "out"
     assert main(["plan", str(path), "--out", str(out)]) == 0
     return path, out, load_terrain(repo_root / "dem/jacksboro.tif")
 
 
+@pytest.fixture(scope="module")
+def demo3(tmp_path_factory, repo_root, demo_variant):
+    """The demo's 40 tasks for its first three vehicles."""
+    return _planned(tmp_path_factory, repo_root, demo_variant)
+
+
+@pytest.fixture(scope="module")
+def demo3_part(tmp_path_factory, repo_root, demo_variant):
+    """15 of the demo's tasks for its first three vehicles (a shorter flight)."""
+    return _planned(tmp_path_factory, repo_root, demo_variant, PART)
+
+
 class Observer:
-    """A ground station of the test's own: every GLOBAL_POSITION_INT, by vehicle."""
+    """A ground station of the test's own: every GLOBAL_POSITION_INT, by vehicle; and where
+    the simulated vehicles truly are (a silent one too), sampled at 50 Hz."""
 
     def __init__(self, vehicles: dict[str, FakeAutopilot]) -> None:
+        self.vehicles = vehicles
         self.links = {n: Link(v.gcs_url, source_system=250, source_component=190)
                       for n, v in vehicles.items()}
         self.positions: dict[str, list[tuple[float, float, float, float, float]]] = {
+            n: [] for n in vehicles}
+        self.truth: dict[str, list[tuple[float, float, float, float, bool]]] = {
             n: [] for n in vehicles}
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
@@ -64,13 +84,19 @@ class Observer:
 
     def _run(self) -> None:
         beat = mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3)
-        next_beat = 0.0
+        next_beat = next_truth = 0.0
         while not self._stop.is_set():
             now = time.monotonic()
             if now >= next_beat:
                 for link in self.links.values():
                     link.send(beat)
                 next_beat = now + 1.0
+            if now >= next_truth:
+                for name, f in self.vehicles.items():
+                    st = f.state()
+                    self.truth[name].append((now, st["lat_deg"], st["lon_deg"],
+                                             st["alt_amsl_m"], st["airborne"]))
+                next_truth = now + 0.02
             for name, link in self.links.items():
                 for m in link.read(0.005):
                     if m.get_type() == "GLOBAL_POSITION_INT":
@@ -129,10 +155,10 @@ class Fleet:
         return subprocess.Popen(cmd, stdout=stdout, stderr=(self.tmp / "monitor.err").open("w"),
                                 env=env)
 
-    def start(self) -> None:
+    def start(self, names=None) -> None:
         """QGroundControl's "Start Mission": GUIDED, arm, MAV_CMD_MISSION_START."""
         guided = mode_named("ardupilot", "GUIDED").custom_mode
-        for f in self.vehicles.values():
+        for f in (f for n, f in self.vehicles.items() if names is None or n in names):
             with Link(f.gcs_url, source_system=255, source_component=190) as gcs:
                 gcs.send(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3))
                 gcs.send(mavlink.MAVLink_set_mode_message(f.sysid, 1, guided))
@@ -141,7 +167,16 @@ class Fleet:
                     gcs.send(mavlink.MAVLink_command_long_message(f.sysid, 1, cmd, 0, p1,
                                                                   0, 0, 0, 0, 0, 0))
                 gcs.read(0.2)
-        assert all(f.state()["airborne"] for f in self.vehicles.values())
+        end = time.monotonic() + 5.0     # the vehicles' threads share two busy cores
+        while True:
+            down = [n for n, f in self.vehicles.items()
+                    if (names is None or n in names) and not f.state()["airborne"]]
+            if not down or time.monotonic() > end:
+                break
+            time.sleep(0.05)
+        assert not down, f"not started: {down}: " + "; ".join(
+            e["message"] for e in (self.events() if self.events_path.exists() else [])
+            if e["vehicle"] in down and e["kind"] in ("statustext", "mode", "armed"))
 
     def events(self) -> list[dict]:
         return [json.loads(line) for line in self.events_path.read_text().splitlines()
@@ -159,7 +194,13 @@ class Fleet:
                              f"within {timeout_s} s; events: {self.events()}")
 
     def finish(self, timeout_s: float = 240.0) -> int:
-        rc = self.monitor.wait(timeout=timeout_s)
+        try:
+            rc = self.monitor.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            last = [(e["vehicle"], e["kind"], e["message"]) for e in self.events()
+                    if e["kind"] != "status"][-15:]
+            raise AssertionError(f"monitor not done in {timeout_s} s: {last}; states "
+                                 f"{ {n: f.state() for n, f in self.vehicles.items()} }")
         self.observer.close()
         return rc
 
@@ -186,42 +227,45 @@ class Fleet:
                 out.append(t.name)
         return out
 
+    def track(self, name: str, *, truth: bool = False):
+        """(wall time, x, y, z AMSL, in the air) arrays of one vehicle: as it reported
+        itself, or where it truly was."""
+        a = np.array(self.observer.truth[name] if truth else self.observer.positions[name],
+                     dtype=float)
+        x, y = self.terrain.to_xy(a[:, 1], a[:, 2])
+        return a[:, 0], x, y, a[:, 3], a[:, 4] > (0.5 if truth else 2.0)
+
+    @staticmethod
+    def closest(ta, tb) -> tuple[float, float]:
+        """(horizontal, vertical) metres of two tracks' closest approach while both are in
+        the air, on a common wall-clock grid (where both have positions)."""
+        grid = np.arange(max(ta[0][0], tb[0][0]), min(ta[0][-1], tb[0][-1]), 0.01)
+        if grid.size == 0:
+            return np.inf, np.inf
+        up = (np.interp(grid, ta[0], ta[4].astype(float)) > 0.5) & (
+            np.interp(grid, tb[0], tb[4].astype(float)) > 0.5)
+        h = np.hypot(np.interp(grid, ta[0], ta[1]) - np.interp(grid, tb[0], tb[1]),
+                     np.interp(grid, ta[0], ta[2]) - np.interp(grid, tb[0], tb[2]))
+        v = np.abs(np.interp(grid, ta[0], ta[3]) - np.interp(grid, tb[0], tb[3]))
+        if not up.any():
+            return np.inf, np.inf
+        k = int(np.argmin(np.where(up, h, np.inf)))
+        return float(h[k]), float(v[k])
+
     def closest_approach(self) -> tuple[float, float]:
-        """(horizontal, vertical) metres of the closest pair while both are in the air,
-        positions interpolated on a common wall-clock grid."""
-        tracks = {}
-        for name, ps in self.observer.positions.items():
-            a = np.array(ps)
-            x, y = self.terrain.to_xy(a[:, 1], a[:, 2])
-            tracks[name] = (a[:, 0], x, y, a[:, 3], a[:, 4])
-        t0 = max(t[0][0] for t in tracks.values())
-        t1 = min(t[0][-1] for t in tracks.values())
-        grid = np.arange(t0, t1, 0.01)
-        best = (np.inf, np.inf)
-        names = list(tracks)
-        for i, a in enumerate(names):
-            for b in names[i + 1:]:
-                ta, tb = tracks[a], tracks[b]
-                # Both in the air, and both reporting (a lost vehicle's track ends).
-                live = (grid <= min(ta[0][-1], tb[0][-1]))
-                up = (np.interp(grid, ta[0], ta[4]) > 2) & (np.interp(grid, tb[0], tb[4]) > 2)
-                h = np.hypot(np.interp(grid, ta[0], ta[1]) - np.interp(grid, tb[0], tb[1]),
-                             np.interp(grid, ta[0], ta[2]) - np.interp(grid, tb[0], tb[2]))
-                v = np.abs(np.interp(grid, ta[0], ta[3]) - np.interp(grid, tb[0], tb[3]))
-                mask = live & up
-                if mask.any():
-                    k = np.argmin(np.where(mask, h, np.inf))
-                    if h[k] < best[0]:
-                        best = (float(h[k]), float(v[k]))
-        return best
+        """The closest pair of reported tracks (a lost vehicle's ends when it went silent)."""
+        names = list(self.observer.positions)
+        pairs = [self.closest(self.track(a), self.track(b))
+                 for i, a in enumerate(names) for b in names[i + 1:]]
+        return min(pairs)
 
 
 @pytest.fixture
-def fleet(demo3, tmp_path):
+def fleet(tmp_path):
     made = []
 
-    def make(faults=None, speedup: float = SPEEDUP) -> Fleet:
-        path, out, terrain = demo3
+    def make(planned, faults=None, speedup: float = SPEEDUP) -> Fleet:
+        path, out, terrain = planned
         plan = tmp_path / "out"
         shutil.copytree(out, plan)
         shutil.copy(path, tmp_path / path.name)  # plan.json names it relative to the plan
@@ -244,13 +288,13 @@ def test_a_vehicle_lost_halfway_is_dropped_and_its_tasks_flown_by_the_others(fle
 
     # uav3 goes silent halfway through its flight (and flies on, as ArduPilot does).
     halfway = _flight_times(demo3[1])["uav3"] / 2
-    f = fleet(faults={"uav3": FlightFaults(lost_at_s=halfway)})
+    f = fleet(demo3, faults={"uav3": FlightFaults(lost_at_s=halfway)})
     plan = load_plan_dir(f.plan)
     f.start()
     lost = f.vehicles["uav3"]
     while not lost.state()["lost"]:
         time.sleep(0.02)
-    t_lost = time.time()
+    t_lost, t_lost_mono = time.time(), time.monotonic()
     event = f.wait_event("lost", 2 * LOST_AFTER_S + 3, vehicle="uav3")
     assert event["time_unix"] - t_lost <= LOST_AFTER_S + 1.5, (
         f"uav3 reported lost {event['time_unix'] - t_lost:.2f} s after it went silent")
@@ -284,15 +328,24 @@ def test_a_vehicle_lost_halfway_is_dropped_and_its_tasks_flown_by_the_others(fle
     m = plan.mission
     assert horizontal >= m.min_separation_m or vertical >= m.min_vertical_m
     assert lost.heard_while_lost == 0          # nothing was sent to the lost vehicle
+    # uav3 flew on, silent (ArduPilot's GCS failsafe is off by default): wherever it truly
+    # came too close to another vehicle, the re-plan had warned of it.
+    truth = f.track("uav3", truth=True)
+    assert truth[0][truth[4]][-1] > t_lost_mono + 1.0, "uav3 flew on after it went silent"
+    for other in ("uav1", "uav2"):
+        h, v = f.closest(truth, f.track(other))
+        if h < m.min_separation_m and v < m.min_vertical_m:
+            assert any(f"from {other} " in w for w in done["possible_traffic"]), (
+                other, h, v, done["possible_traffic"])
     progress = json.loads((f.plan / "progress.json").read_text())
     assert progress["tasks"]["unvisited"] == [] and progress["tasks"]["total"] == 40
     assert {v["name"]: v["state"] for v in progress["vehicles"]}["uav3"] == "lost"
 
 
-def test_five_tasks_added_mid_flight_are_flown_too(fleet):
+def test_five_tasks_added_mid_flight_are_flown_too(fleet, demo3_part):
     from gcs_planner.fleet.plandir import load_plan_dir
 
-    f = fleet(speedup=2 * SPEEDUP)
+    f = fleet(demo3_part, speedup=2 * SPEEDUP)
     plan = load_plan_dir(f.plan)
     tasks = {t.name: t for t in plan.tasks}
     # Five new points in the valleys, a few hundred metres off existing tasks.
@@ -303,8 +356,16 @@ def test_five_tasks_added_mid_flight_are_flown_too(fleet):
                                                   ("t37", 0.002, 0.002)], start=1)]
     new_file = f.tmp / "new.yaml"
     new_file.write_text(yaml.safe_dump({"tasks": added}))
+    times = _flight_times(f.plan)
+    first, *_, last = sorted(times, key=times.get)
+    assert times[first] < 0.5 * times[last]
     f.start()
-    time.sleep(0.4 * max(_flight_times(f.plan).values()) / f.speedup)
+    # Re-planned once the shortest flight is over (a vehicle back home, battery left) and
+    # well before the others end: the new tasks go to vehicles in the air and on the ground.
+    while f.vehicles[first].state()["airborne"]:
+        time.sleep(0.05)
+    time.sleep(0.1 * times[last] / f.speedup)
+    assert all(f.vehicles[n].state()["airborne"] for n in times if n != first)
     r = f.cli(["replan", str(f.plan), "--out", str(f.tmp / "out-r1"), "--add-tasks",
                str(new_file), *f.links(), "--upload"])
     assert r.returncode == 0, r.stdout + r.stderr
@@ -313,12 +374,19 @@ def test_five_tasks_added_mid_flight_are_flown_too(fleet):
     assert [t["name"] for t in done["added"]] == [t["name"] for t in added]
     given = {t for v in doc["vehicles"] for t in v["tasks"]}
     assert {t["name"] for t in added} <= given
+    # A vehicle back on the ground with new tasks waits for the operator's "Start Mission",
+    # as the re-plan's note says.
+    landed = [v["name"] for v in doc["vehicles"] if v.get("changed") and v.get("resume") is None
+              and v["tasks"]]
+    for name in landed:
+        assert "on the ground: arm it and start the mission" in done["vehicles"][name]["note"]
+    f.start(landed)
     assert f.finish() == 0, (f.tmp / "monitor.err").read_text()
     new = load_plan_dir(f.tmp / "out-r1")
-    assert len(new.tasks) == 45
+    assert len(new.tasks) == len(PART) + 5
     assert f.unreached(new.tasks) == []
     assert not [e for e in f.events() if e["kind"].startswith("conflict")]
     horizontal, vertical = f.closest_approach()
     assert horizontal >= plan.mission.min_separation_m or vertical >= plan.mission.min_vertical_m
     progress = json.loads((f.plan / "progress.json").read_text())
-    assert progress["tasks"]["total"] == 45 and progress["tasks"]["unvisited"] == []
+    assert progress["tasks"]["total"] == len(new.tasks) and progress["tasks"]["unvisited"] == []

@@ -159,6 +159,8 @@ class _Track:
     def follow(self, plan: PlanDir, pv: PlanVehicle) -> None:
         """Track this mission from now on (the plan's, or a re-plan's after its upload)."""
         self.plan, self.pv = plan, pv
+        if not self.tel.airborne:   # on the ground: it has this mission still to fly
+            self.flown = self.complete = False
         items = pv.items
         self.takeoff_seq = next((it.seq for it in items if it.command in (
             mi.Command.NAV_TAKEOFF, mi.Command.NAV_VTOL_TAKEOFF)), 0)

@@ -738,6 +738,8 @@ def _missions(view: _View, space: ConfigSpace, native: Terrain, routes: list[lis
         note = ""
         if now.airborne and now.behaviour == "hold":
             note = f"holds in {now.mode}: it flies the new mission once back in AUTO"
+        elif not now.airborne and changed and after:
+            note = "on the ground: arm it and start the mission (AUTO) to fly its new tasks"
         if not changed:
             out.append(ReplannedVehicle(pv.name, vehicle, pv, now, after, before, pv.items,
                                         False, None, resume, route, left_s, note))
