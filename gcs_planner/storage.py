@@ -53,7 +53,7 @@ __all__ = ["Stored", "refusal", "stored", "stored_items", "is_plane"]
 
 C = Command
 _PARAMS = ("param1", "param2", "param3", "param4")
-# Every MAV_CMD of the ardupilotmega dialect (ArduPilot is built with it).
+# Every MAV_CMD of pymavlink's ardupilotmega dialect (ArduPilot is built with that dialect).
 _KNOWN = frozenset(k for k, entry in ardupilotmega.enums["MAV_CMD"].items()
                    if not entry.name.endswith("ENUM_END"))
 _LOCATION_ALT_MAX_M = 83000.0   # ArduPilot LOCATION_ALT_MAX_M: |alt| beyond is refused
@@ -257,9 +257,9 @@ _PARAM_RESULT = {"param1": "MAV_MISSION_INVALID_PARAM1", "param2": "MAV_MISSION_
 
 def _ardupilot_refusal(item: MissionItem, plane: bool) -> tuple[str, str] | None:
     if item.command not in _KNOWN:
-        return ("MAV_MISSION_UNSUPPORTED", f"{describe_command(item.command)} is in no MAVLink "
-                "dialect ArduPilot is built with (ardupilotmega): AP_Mission refuses a command "
-                "it does not know")
+        return ("MAV_MISSION_UNSUPPORTED", f"{describe_command(item.command)} is not in the "
+                "ardupilotmega dialect known here: an ArduPilot built with that dialect refuses "
+                "a command it does not know (a newer one may take it)")
     for name in _PARAMS:
         v = getattr(item, name)
         if math.isinf(v) or (math.isnan(v) and name not in _AP_NAN_OK.get(item.command, ())):

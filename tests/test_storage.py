@@ -68,7 +68,7 @@ def test_out_of_range_integers_are_not_predicted_and_not_compared():
     (_item(C.NAV_RETURN_TO_LAUNCH, math.nan, frame=Frame.MISSION), "MAV_MISSION_INVALID_PARAM1"),
     (_item(C.NAV_WAYPOINT, alt_m=math.nan), "MAV_MISSION_INVALID_PARAM7"),
     (_item(C.NAV_WAYPOINT, frame=Frame.LOCAL_NED), "MAV_MISSION_UNSUPPORTED_FRAME"),
-    (_item(116), "MAV_MISSION_UNSUPPORTED"),   # CONDITION_LOCATION: proposed, in no dialect
+    (_item(116), "MAV_MISSION_UNSUPPORTED"),   # CONDITION_LOCATION: proposed, not in this dialect
 ])
 def test_ardupilot_refusals(item, result):
     assert storage.refusal(item, "ardupilot")[0] == result
