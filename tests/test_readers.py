@@ -456,6 +456,17 @@ def test_plan_complex_item_without_its_items_is_an_error_naming_it(tmp_path, kin
     _plan_fails(tmp_path, doc, "mission.items[1]", f"ComplexItem {kind!r} has no expanded items")
 
 
+@pytest.mark.parametrize("version", [1, 9])
+def test_plan_survey_of_a_version_qgc_does_not_read_is_an_error(tmp_path, version):
+    # MAVSDK's qgroundcontrol_sample_with_survey_wrong_version.plan has version 9.
+    doc = _plan()
+    doc["mission"]["items"].insert(1, {"type": "ComplexItem", "complexItemType": "survey",
+                                       "version": version,
+                                       "TransectStyleComplexItem": {"Items": []}})
+    _plan_fails(tmp_path, doc, "mission.items[1].version", f"survey version {version}",
+                "2 to 5")
+
+
 @pytest.mark.parametrize("kind", ["survey", "CorridorScan"])
 def test_plan_complex_item_is_read_as_its_expanded_items(tmp_path, kind):
     doc = _plan()

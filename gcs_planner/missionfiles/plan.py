@@ -396,6 +396,8 @@ _COMPLEX_ITEMS: dict[str, tuple[str, str] | None] = {
     "vtolLandingPattern": None,
 }
 
+_SURVEY_VERSIONS = (2, 5)
+
 
 def _read_complex(r: _Reader, obj: dict[str, Any], where: str, seq: int,
                   warnings: list[str]) -> list[tuple[MissionItem, int | None]]:
@@ -405,6 +407,12 @@ def _read_complex(r: _Reader, obj: dict[str, Any], where: str, seq: int,
     if name not in _COMPLEX_ITEMS:
         raise r.fail(f"{where}.complexItemType", f"{name!r} is not a complex item "
                      f"QGroundControl knows ({', '.join(_COMPLEX_ITEMS)})")
+    if name == "survey":  # SurveyComplexItem::load reads versions 2 to 5 and no other
+        version = r.integer(obj, "version", where)
+        if not _SURVEY_VERSIONS[0] <= version <= _SURVEY_VERSIONS[1]:
+            raise r.fail(f"{where}.version", f"survey version {version}: QGroundControl reads "
+                         f"{_SURVEY_VERSIONS[0]} to {_SURVEY_VERSIONS[1]}; re-save the plan "
+                         "with a current QGroundControl")
     place = _COMPLEX_ITEMS[name]
     inner = obj.get(place[0]) if place is not None else None
     expanded = inner.get(place[1]) if isinstance(inner, dict) else None
