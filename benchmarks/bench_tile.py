@@ -130,11 +130,12 @@ SECTION = "## Real-size terrain (issue 18)"
 # (mission, --oracle, planner, label) of the plans run, in order; the exact rows are the
 # reference of J.  Planner "default": plan's default search (issue 17: Algorithm 1, then an
 # iteration-budget ILS); "alg1": --time-limit 0, the paper's Algorithm 1 alone (plan's
-# default when issue 18 was measured).
+# default when issue 18 was measured).  A label with "cached" reuses the oracle cache of the
+# row before it (the same D; its times are not the oracle's).
 RUNS = (
     ("k8-n200", "exact", "alg1", "exact (every pair)"),
+    ("k8-n200", "exact", "default", "exact (every pair, D cached)"),
     ("k8-n200", "auto", "alg1", "auto (coarse)"),
-    ("k8-n200", "exact", "default", "exact (every pair)"),
     ("k8-n200", "auto", "default", "auto (coarse)"),
     ("k20-n2000", "auto", "alg1", "auto (coarse)"),
     ("k20-n2000", "auto", "default", "auto (coarse)"),
@@ -161,11 +162,14 @@ class Run:
 
 
 def plan(mission: Path, out: Path, oracle: str | None, pythonpath: Path, cache: Path,
-         extra: Sequence[str] = ()) -> tuple[float, float, dict[str, Any] | None, str]:
-    """Run ``gcs-planner plan`` in a child process: (wall s, peak RSS GB, plan.json, log)."""
+         extra: Sequence[str] = (), keep_cache: bool = False,
+         ) -> tuple[float, float, dict[str, Any] | None, str]:
+    """Run ``gcs-planner plan`` in a child process: (wall s, peak RSS GB, plan.json, log);
+    the oracle cache ``cache`` is emptied first unless ``keep_cache``."""
     env = dict(os.environ, PYTHONPATH=str(pythonpath), GCS_PLANNER_CACHE=str(cache),
                GCS_PLANNER_PROGRESS="0")
-    shutil.rmtree(cache, ignore_errors=True)
+    if not keep_cache:
+        shutil.rmtree(cache, ignore_errors=True)
     argv = ["gcs-planner", "plan", str(mission), "--out", str(out), "--force",
             *(["--oracle", oracle] if oracle else []), *extra]
     # The child reports its own peak RSS as it exits (whatever the exit code).
@@ -325,7 +329,7 @@ def main(argv: list[str] | None = None) -> int:
             continue
         out = args.dir / f"out-{name}-{oracle}-{planner}-{code}"
         wall, peak, doc, log = plan(missions[name], out, oracle, code_dir, args.dir / "cache",
-                                    PLANNER_ARGS[planner])
+                                    PLANNER_ARGS[planner], keep_cache="cached" in label)
         if doc is None:
             raise SystemExit(f"plan {name} --oracle {oracle} ({code}) failed:\n{log[-2000:]}")
         hi, lo = source_extremes(out, doc, tile)
@@ -351,7 +355,7 @@ def main(argv: list[str] | None = None) -> int:
         "measured; 'before' rows ran that too); the 10 km corner mission "
         "(k4-n40-corner) in the tile's south-west corner.  Each plan is one `gcs-planner "
         "plan` process (wall time and peak RSS of that process, numba caches warm, oracle "
-        "cache empty).  J of a coarse-oracle plan is that of the exact fine-grid paths it "
+        "cache empty but in the 'D cached' row).  J of a coarse-oracle plan is that of the exact fine-grid paths it "
         "flies; 'J vs exact' compares it with the plan of the exact oracle in this run.  The "
         "last column re-measures every written leg over the source tile's own bilinear "
         "ground with scipy, every metre (limits 120 m / 59 m).  'before' rows: the code "

@@ -204,6 +204,21 @@ def test_steep_terrain_stays_exact(connectivity: int) -> None:
     assert_flyable_path(orc, 0, len(pts) - 1)
 
 
+def test_search_past_its_first_entry_arrays_stays_exact() -> None:
+    # 90 000 cells: the first search settles more nodes than the 65 536 entries it starts
+    # with (each pushed once at least), so its entry arrays grow mid-search.
+    rng = np.random.default_rng(11)
+    elev = 300 + np.cumsum(np.cumsum(rng.normal(0, 3, size=(300, 300)), 0), 1)
+    space = build_space(terrain(elev), safety_height_m=40, connectivity=16)
+    pts = free_points(space, 4, seed=2)
+    orc = compute_oracle(space, pts, names(len(pts)), cache=False, method="exact")
+    grid = dijkstra(space.graph, indices=orc.cells)[:, orc.cells]
+    off = ~np.eye(len(pts), dtype=bool)
+    want = grid + orc.legs_m[:, None] + orc.legs_m[None, :]
+    assert np.allclose(orc.dist[off], want[off], rtol=1e-12)
+    assert_flyable_path(orc, 0, len(pts) - 1)
+
+
 @pytest.mark.parametrize("connectivity", [8, 16])
 def test_extended_oracle_equals_one_computed_for_all_points(connectivity: int) -> None:
     # A re-plan: vehicles now off the grid's centres, two tasks added, the old pairs cached.
