@@ -179,7 +179,8 @@ def plan(mission: Path, out: Path, oracle: str | None, pythonpath: Path, cache: 
               "finally:\n    print('PEAK_RSS_KB', resource.getrusage(resource.RUSAGE_SELF)"
               ".ru_maxrss, file=sys.stderr)\n")
     t0 = time.perf_counter()
-    child = subprocess.run([sys.executable, "-c", runner], env=env, capture_output=True,
+    # -P: the code tree comes from PYTHONPATH, not from the working directory.
+    child = subprocess.run([sys.executable, "-P", "-c", runner], env=env, capture_output=True,
                            text=True, check=False)
     wall = time.perf_counter() - t0
     log = child.stdout + child.stderr
@@ -220,6 +221,13 @@ def source_extremes(out: Path, doc: dict[str, Any], tile: Path) -> tuple[float, 
     return hi, lo
 
 
+def _warm(*args: Any, **kwargs: Any) -> None:
+    """Compile a worker's kernels (an oracle's worker-local state does not pickle back)."""
+    from gcs_planner.oracle import compute_oracle
+
+    compute_oracle(*args, **kwargs)
+
+
 def dask_scaling(mission_path: Path, workers: Sequence[int]) -> list[tuple[str, float]]:
     """Seconds of the coarse oracle's searches of a mission: local threads, then a
     LocalCluster (127.0.0.1, one thread per worker process) of each size; D compared."""
@@ -244,8 +252,8 @@ def dask_scaling(mission_path: Path, workers: Sequence[int]) -> list[tuple[str, 
         with distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                       host="127.0.0.1", dashboard_address=None) as cluster, \
                 distributed.Client(cluster) as client:
-            client.run(compute_oracle, space, pts[:3], names[:3], cache=False,
-                       method="coarse", progress=False)  # workers load the kernels first
+            client.run(_warm, space, pts[:3], names[:3], cache=False, method="coarse",
+                       progress=False)  # workers load the kernels first
             t0 = time.perf_counter()
             remote = compute_oracle(space, pts, names, cache=False, method="coarse",
                                     progress=False, scheduler=client)
@@ -305,6 +313,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="a checkout of the code before issue 18 (git archive REV): its "
                              "exact oracle and whole-tile read run too, as the issue measured")
     parser.add_argument("--only", nargs="*", default=None, help="missions to run (default all)")
+    parser.add_argument("--code", choices=("this", "before"), default=None,
+                        help="run only this code tree's plans (default both)")
     parser.add_argument("--no-dask", action="store_true", help="skip the Dask scaling runs")
     parser.add_argument("--write", action="store_true", help="update docs/benchmarks.md")
     args = parser.parse_args(argv)
@@ -319,14 +329,14 @@ def main(argv: list[str] | None = None) -> int:
     if args.baseline is not None:
         todo += [("k8-n200", None, "before", "exact (every pair)", "before", args.baseline),
                  ("k4-n40-corner", None, "before", "exact (whole tile)", "before", args.baseline)]
+    todo = [t for t in todo if args.code in (None, t[4]) and (not args.only or t[0] in args.only)]
     # Warm the numba caches of both code trees (compiling is once per install, not per plan),
     # this code's coarse-oracle and A* kernels too.
     for code_dir in {c for *_, c in todo}:
         plan(missions["k4-n40-corner"], args.dir / "warm", None, code_dir, args.dir / "cache")
-    plan(missions["k4-n40-corner"], args.dir / "warm", "coarse", ROOT, args.dir / "cache")
+        if code_dir == ROOT:
+            plan(missions["k4-n40-corner"], args.dir / "warm", "coarse", ROOT, args.dir / "cache")
     for name, oracle, planner, label, code, code_dir in todo:
-        if args.only and name not in args.only:
-            continue
         out = args.dir / f"out-{name}-{oracle}-{planner}-{code}"
         wall, peak, doc, log = plan(missions[name], out, oracle, code_dir, args.dir / "cache",
                                     PLANNER_ARGS[planner], keep_cache="cached" in label)
