@@ -420,6 +420,32 @@ def _num(v: float) -> float | None:
     return None if not math.isfinite(v) else round(float(v), 2)
 
 
+def check_out_dir(out: Path, inputs: Sequence[Path | str]) -> None:
+    """Refuse an output directory (``--out``) whose replacement would destroy something else.
+
+    ``out`` is replaced whole (:func:`write_plan_dir`, a re-plan's writer): it must be new,
+    empty or an earlier plan directory (it holds a ``plan.json``), and must not contain any of
+    ``inputs`` (the mission file, the DEM files, the plan being re-planned).
+
+    Raises
+    ------
+    MissionError
+        Naming ``--out`` and what to do.
+    """
+    from .plan_record import PLAN_JSON
+
+    if out.exists() and not out.is_dir():
+        raise MissionError(f"--out {out}: exists and is not a directory; choose a directory")
+    if out.is_dir() and any(out.iterdir()) and not (out / PLAN_JSON).is_file():
+        raise MissionError(f"--out {out}: exists, is not empty and holds no {PLAN_JSON} from "
+                           "an earlier plan; choose a new or empty directory (it is replaced "
+                           "whole)")
+    for p in inputs:
+        if Path(p).resolve().is_relative_to(out.resolve()):
+            raise MissionError(f"--out {out}: contains the input {p}, which replacing it would "
+                               "delete; choose another directory")
+
+
 def write_plan_dir(result: PlanResult, out: Path, record: PlanRecord) -> None:
     """Write every output file into ``out`` atomically (a temporary sibling, then a rename);
     ``record`` is its plan.json (:meth:`PlanResult.record`)."""

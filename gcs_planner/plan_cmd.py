@@ -17,12 +17,10 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from .errors import CheckFailed, MissionError
+from .errors import CheckFailed
 from .pipeline import log
-from .plan_record import PLAN_JSON
 
 if TYPE_CHECKING:
-    from .mission import Mission
     from .plan_record import PlanRecord
 
 HELP = ("plan terrain-safe missions for every vehicle of a mission file and write "
@@ -31,6 +29,8 @@ HELP = ("plan terrain-safe missions for every vehicle of a mission file and writ
 
 def configure(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``gcs-planner plan``."""
+    from .missionfiles.layout import ENDS, FRAMES
+
     parser.add_argument("mission", type=Path, help="mission file (YAML)")
     parser.add_argument("--out", type=Path, required=True,
                         help="output directory (created, or replaced if it holds an earlier plan)")
@@ -46,9 +46,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--threads", type=int, default=None, metavar="N",
                         help="threads for the distance oracle and the search (default: the "
                              "usable cores; the plan does not depend on it)")
-    parser.add_argument("--frame", choices=("relative", "amsl", "terrain"), default="relative",
+    parser.add_argument("--frame", choices=tuple(FRAMES), default="relative",
                         help="altitude frame of the mission items (default: relative to home)")
-    parser.add_argument("--end", choices=("rtl", "land", "none"), default="rtl",
+    parser.add_argument("--end", choices=ENDS, default="rtl",
                         help="last mission item: return to launch (the flight home is then "
                              "stitched as safe waypoints too), land, or nothing")
     parser.add_argument("--return-home", action="store_true",
@@ -96,27 +96,14 @@ def _table(record: PlanRecord) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _check_out_dir(out: Path, mission: Mission) -> None:
-    """Refuse an output directory whose replacement would destroy something else."""
-    if out.exists() and not out.is_dir():
-        raise MissionError(f"--out {out}: exists and is not a directory; choose a directory")
-    if out.is_dir() and any(out.iterdir()) and not (out / PLAN_JSON).is_file():
-        raise MissionError(f"--out {out}: exists, is not empty and holds no plan.json from an "
-                           "earlier plan; choose a new or empty directory (it is replaced whole)")
-    for p in (mission.path, *mission.dem_files):
-        if Path(p).resolve().is_relative_to(out.resolve()):
-            raise MissionError(f"--out {out}: contains the input {p}, which replacing it would "
-                               "delete; choose another directory")
-
-
 def run(args: argparse.Namespace) -> int:
     """Plan, check, write; returns the exit code (0, or 1 when a check failed)."""
     from .mission import load_mission
-    from .pipeline import plan_mission, write_plan_dir
+    from .pipeline import check_out_dir, plan_mission, write_plan_dir
 
     out = Path(args.out)
     mission = load_mission(args.mission)
-    _check_out_dir(out, mission)
+    check_out_dir(out, (mission.path, *mission.dem_files))
     result = plan_mission(mission, method=args.method, alpha=args.alpha, seed=args.seed,
                           time_limit=args.time_limit, frame=args.frame, end=args.end,
                           return_home=args.return_home, deconflict_mode=args.deconflict,

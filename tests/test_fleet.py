@@ -647,6 +647,25 @@ def test_replan_command_writes_nothing_when_a_check_fails(small, plan_copy, caps
     assert not (tmp_path / "r1").exists()
 
 
+def test_replan_command_refuses_an_out_dir_it_would_destroy(plan_copy, capsys, tmp_path):
+    # OUT is replaced whole: an earlier plan directory holding the mission file of the plan
+    # being re-planned would take the mission with it.
+    keeper = tmp_path / "keeper"
+    shutil.copytree(plan_copy, keeper)
+    shutil.copy(tmp_path / "demo2.yaml", keeper / "demo2.yaml")
+    doc = json.loads((plan_copy / "plan.json").read_text())
+    doc["mission"] = str(keeper / "demo2.yaml")
+    (plan_copy / "plan.json").write_text(json.dumps(doc))
+    assert main(["replan", str(plan_copy), "--out", str(keeper)]) == 2
+    assert "contains the input" in capsys.readouterr().err
+    assert (keeper / "demo2.yaml").is_file()
+    (tmp_path / "notes").mkdir()
+    (tmp_path / "notes" / "mine.txt").write_text("mine")
+    assert main(["replan", str(plan_copy), "--out", str(tmp_path / "notes")]) == 2
+    assert "holds no plan.json" in capsys.readouterr().err
+    assert (tmp_path / "notes" / "mine.txt").read_text() == "mine"
+
+
 def test_monitor_command_watches_a_vehicle_and_keeps_progress(small, plan_copy, capsys):
     from gcs_planner.mavlink import FakeAutopilot
 

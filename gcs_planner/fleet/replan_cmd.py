@@ -75,17 +75,6 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print the new plan.json, with replan.json under 'replan'")
 
 
-def _check_out(out: Path, plan_path: Path) -> None:
-    if out.resolve() == plan_path.resolve():
-        raise MissionError(f"--out {out}: is the plan being re-planned; give a new directory")
-    if out.exists() and not out.is_dir():
-        raise MissionError(f"--out {out}: exists and is not a directory; choose a directory")
-    if out.is_dir() and any(out.iterdir()) and not (out / "plan.json").is_file():
-        raise MissionError(f"--out {out}: exists, is not empty and holds no plan.json from an "
-                           "earlier plan; choose a new or empty directory (it is replaced whole)")
-    if plan_path.resolve().is_relative_to(out.resolve()):
-        raise MissionError(f"--out {out}: contains the plan {plan_path}; choose another "
-                           "directory")
 
 
 def _table(result) -> str:
@@ -119,6 +108,7 @@ def run(args: argparse.Namespace) -> int:
     from ..mavlink.upload import UploadOptions
     from ..mavlink.upload_cmd import resolve_jobs
     from ..mission import load_tasks
+    from ..pipeline import check_out_dir
     from .plandir import find_progress, load_plan_dir, read_json
     from .replan import (
         Changes,
@@ -135,7 +125,10 @@ def run(args: argparse.Namespace) -> int:
     if args.upload and not args.link:
         raise GcsPlannerError("--upload needs --link (where to reach the vehicles)")
     plan = load_plan_dir(args.plan)
-    _check_out(args.out, args.plan)
+    if args.out.resolve() == args.plan.resolve():
+        raise MissionError(f"--out {args.out}: is the plan being re-planned; give a new "
+                           "directory")
+    check_out_dir(args.out, (args.plan, plan.mission.path, *plan.mission.dem_files))
     changes = Changes(drop=_names(args.drop), cancel=_names(args.cancel),
                       add_tasks=tuple(load_tasks(args.add_tasks)) if args.add_tasks else ())
     progress_path = args.progress or find_progress(plan)

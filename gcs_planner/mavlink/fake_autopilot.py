@@ -303,8 +303,7 @@ class FakeAutopilot:
         self.mav_type, self.capacity, self.faults = mav_type, capacity, faults
         self.timing = timing or Timing.of(firmware)
         if autopilot is None:
-            autopilot = (mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA if firmware == "ardupilot"
-                         else mavlink.MAV_AUTOPILOT_PX4)
+            autopilot = Firmware(firmware).qgc_code  # QGC's firmwareType is MAV_AUTOPILOT
         self.autopilot = autopilot
         self.links = [FaultyLink(device, faults, source_system=sysid, source_component=compid,
                                  signing_key=signing_key, require_signed=True)

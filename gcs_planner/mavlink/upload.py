@@ -255,12 +255,10 @@ def prepare_items(items: Sequence[MissionItem], firmware: str) -> list[MissionIt
 
 
 def firmware_of(autopilot: int) -> str:
-    """``ardupilot``, ``px4`` or ``generic`` from a HEARTBEAT's MAV_AUTOPILOT."""
-    if autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA:
-        return "ardupilot"
-    if autopilot == mavlink.MAV_AUTOPILOT_PX4:
-        return "px4"
-    return "generic"
+    """``ardupilot``, ``px4`` or ``generic`` from a HEARTBEAT's MAV_AUTOPILOT (the number
+    QGroundControl writes as a ``.plan``'s ``firmwareType``: :attr:`Firmware.qgc_code`)."""
+    firmware = Firmware.from_qgc(autopilot)
+    return "generic" if firmware is None else firmware.value
 
 
 # -- links shared by several vehicles -------------------------------------------------------
