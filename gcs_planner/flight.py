@@ -127,27 +127,6 @@ class Resume:
     alt_amsl_m: float
     speed_mps: float | None = None
 
-    def to_json(self) -> dict[str, float | int | None]:
-        """As ``plan.json`` keeps it (a re-plan's ``vehicles[].resume``)."""
-        return {"seq": self.seq, "lat_deg": self.lat_deg, "lon_deg": self.lon_deg,
-                "alt_amsl_m": self.alt_amsl_m, "speed_mps": self.speed_mps}
-
-    @classmethod
-    def from_json(cls, raw: object, where: str) -> Resume:
-        """The record :meth:`to_json` wrote; MissionFileError naming ``where`` otherwise."""
-        from .errors import MissionFileError
-
-        try:
-            out = cls(int(raw["seq"]), float(raw["lat_deg"]), float(raw["lon_deg"]),  # type: ignore[index]
-                      float(raw["alt_amsl_m"]),  # type: ignore[index]
-                      None if raw.get("speed_mps") is None else float(raw["speed_mps"]))  # type: ignore[union-attr,index]
-        except (KeyError, TypeError, ValueError, AttributeError):
-            raise MissionFileError(f"{where}: needs seq, lat_deg, lon_deg and alt_amsl_m; "
-                                   "re-run gcs-planner replan") from None
-        if not all(math.isfinite(v) for v in (out.lat_deg, out.lon_deg, out.alt_amsl_m)):
-            raise MissionFileError(f"{where}: has no finite position; re-run gcs-planner replan")
-        return out
-
 
 @dataclass(frozen=True)
 class VehicleMission:

@@ -35,10 +35,12 @@ import math
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .errors import MissionFileError
-from .flight import Resume
+
+if TYPE_CHECKING:
+    from .flight import Resume
 
 __all__ = ["PLAN_FORMAT", "PLAN_JSON", "PLAN_VERSION", "ChecksRecord", "PlanRecord",
            "TaskRecord", "VehicleRecord"]
@@ -50,6 +52,7 @@ PLAN_VERSION = 1
 #: Mission file suffixes a vehicle's file is looked for with, in order of preference.
 MISSION_SUFFIXES = (".waypoints", ".plan")
 _RERUN = "re-run gcs-planner plan"
+_RERUN_REPLAN = "re-run gcs-planner replan"
 #: Vehicle keys only a re-plan writes: left out of the JSON when None.
 _OPTIONAL = frozenset({"changed", "set_current", "resume"})
 
@@ -104,7 +107,7 @@ class VehicleRecord:
             if f.name in _OPTIONAL and value is None:
                 continue
             out[f.name] = (list(value) if f.name == "tasks" else
-                           value.to_json() if f.name == "resume" else value)
+                           asdict(value) if f.name == "resume" else value)
         return out
 
 
@@ -300,14 +303,15 @@ class PlanRecord:
 class _Fields:
     """Typed access to the keys of one JSON object, each wrong type a one-line error."""
 
-    def __init__(self, doc: Any, where: str) -> None:
+    def __init__(self, doc: Any, where: str, remedy: str = _RERUN) -> None:
         if not isinstance(doc, dict):
             raise MissionFileError(f"{where.rstrip('. ')} is {doc!r}, expected an object; "
-                                   f"{_RERUN}")
-        self.doc, self.where = doc, where
+                                   f"{remedy}")
+        self.doc, self.where, self.remedy = doc, where, remedy
 
     def _fail(self, key: str, value: Any, expected: str) -> MissionFileError:
-        return MissionFileError(f"{self.where}{key} is {value!r}, expected {expected}; {_RERUN}")
+        return MissionFileError(f"{self.where}{key} is {value!r}, expected {expected}; "
+                                f"{self.remedy}")
 
     def text(self, key: str) -> str | None:
         value = self.doc.get(key)
@@ -365,8 +369,21 @@ def _vehicle(entry: Any, where: str) -> VehicleRecord:
         flight_time_s=get.number("flight_time_s"),
         start_delay_s=get.number("start_delay_s", minimum=0.0), layer_m=get.number("layer_m"),
         changed=get.flag("changed"), set_current=get.whole("set_current"),
-        resume=None if entry.get("resume") is None
-        else Resume.from_json(entry["resume"], f"{where}.resume"))
+        resume=None if entry.get("resume") is None else _resume(entry["resume"],
+                                                                 f"{where}.resume."))
+
+
+def _resume(entry: Any, where: str) -> Resume:
+    """One ``vehicles[i].resume`` object (:class:`gcs_planner.flight.Resume`'s fields)."""
+    from .flight import Resume
+
+    get = _Fields(entry, where, remedy=_RERUN_REPLAN)
+    seq, speed = get.whole("seq", 0), get.number("speed_mps")
+    lat, lon, alt = get.number("lat_deg"), get.number("lon_deg"), get.number("alt_amsl_m")
+    if seq is None or lat is None or lon is None or alt is None:
+        raise MissionFileError(f"{where.rstrip('.')}: needs seq, lat_deg, lon_deg and "
+                               f"alt_amsl_m; {_RERUN_REPLAN}")
+    return Resume(seq, lat, lon, alt, speed)
 
 
 def _task(entry: Any, where: str) -> TaskRecord:

@@ -67,6 +67,10 @@ def test_a_replans_keys_round_trip_and_are_written_only_when_set():
     assert not {"changed", "set_current", "resume"} & set(plain["vehicles"][0])
     with pytest.raises(MissionFileError, match=r"vehicles\[0\].resume: needs seq"):
         parse(doc(vehicles=[{"name": "uav1", "resume": {"seq": 4}}]))
+    with pytest.raises(MissionFileError, match=r"vehicles\[0\].resume.lat_deg is 'x', expected "
+                                               r"a number; re-run gcs-planner replan"):
+        parse(doc(vehicles=[{"name": "uav1", "resume": {"seq": 4, "lat_deg": "x",
+                                                        "lon_deg": 1.0, "alt_amsl_m": 2.0}}]))
     with pytest.raises(MissionFileError, match=r"tasks\[0\] needs name, lat and lon"):
         parse(doc(tasks=[{"name": "t1"}]))
 
