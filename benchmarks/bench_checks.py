@@ -19,12 +19,12 @@ from __future__ import annotations
 
 import argparse
 import math
-import time
 from dataclasses import replace
 from itertools import combinations
 from pathlib import Path
 
 import numpy as np
+from benchlib import best_of
 
 from gcs_planner.checks import run_checks
 from gcs_planner.mission import load_mission
@@ -33,15 +33,6 @@ from gcs_planner.flight import CLIMB, DESCENT, fly_mission
 from gcs_planner.separation import find_conflicts
 
 ROOT = Path(__file__).resolve().parent.parent
-
-
-def best_of(n: int, fn) -> tuple[float, object]:
-    best, out = math.inf, None
-    for _ in range(n):
-        t0 = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
 
 
 def naive_min_clearance(path, terrain) -> float:

@@ -15,6 +15,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from benchlib import best_of
+
 from gcs_planner.missionfiles import (read_plan, read_waypoints, route_items, write_plan,
                                       write_waypoints)
 
@@ -26,15 +28,6 @@ class _Wp:
     alt_amsl_m: float
     ground_m: float
     task: str | None = None
-
-
-def _best(fn, repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
 
 
 def _mavsdk_importer():
@@ -70,15 +63,15 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as d:
         w, p = Path(d) / "m.waypoints", Path(d) / "m.plan"
         rows = [
-            ("write .waypoints", _best(lambda: write_waypoints(w, items), args.repeat)),
-            ("write .plan", _best(lambda: write_plan(p, items), args.repeat)),
-            ("read_waypoints (strict)", _best(lambda: read_waypoints(w).items, args.repeat)),
-            ("  ref: pymavlink mavwp load", _best(lambda: mavwp.MAVWPLoader().load(str(w)),
-                                                 args.repeat)),
-            ("read_plan (strict)", _best(lambda: read_plan(p).items, args.repeat)),
+            ("write .waypoints", lambda: write_waypoints(w, items)),
+            ("write .plan", lambda: write_plan(p, items)),
+            ("read_waypoints (strict)", lambda: read_waypoints(w).items),
+            ("  ref: pymavlink mavwp load", lambda: mavwp.MAVWPLoader().load(str(w))),
+            ("read_plan (strict)", lambda: read_plan(p).items),
             ("  ref: MAVSDK import_qgroundcontrol_mission",
-             _best(lambda: importer.import_qgroundcontrol_mission(str(p)), args.repeat)),
+             lambda: importer.import_qgroundcontrol_mission(str(p))),
         ]
+        rows = [(name, best_of(args.repeat, fn)[0]) for name, fn in rows]
         print(f"{len(items)} items, .waypoints {w.stat().st_size / 1e6:.2f} MB, "
               f".plan {p.stat().st_size / 1e6:.2f} MB; best of {args.repeat}")
         for name, t in rows:

@@ -17,7 +17,6 @@ import argparse
 import subprocess
 import sys
 import tempfile
-import time
 import zipfile
 from pathlib import Path
 
@@ -27,19 +26,12 @@ import yaml
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from benchlib import best_of  # noqa: E402
+
 from gcs_planner.mission import load_mission  # noqa: E402
 
 DEM = ROOT / "dem" / "jacksboro.tif"
 LAT0, LON0, SPAN = 36.46, -84.40, 0.25   # inside the shipped DEM
-
-
-def _best(fn, repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
 
 
 def _write_inputs(d: Path, n_tasks: int, n_zones: int) -> dict[str, dict]:
@@ -116,7 +108,7 @@ def main() -> None:
             path.write_text(yaml.safe_dump({**base, **section}, sort_keys=False))
             m = load_mission(path)
             assert len(m.tasks) == args.tasks or len(m.no_fly) == args.zones, label
-            seconds = _best(lambda p=path: load_mission(p), args.repeat)
+            seconds, _ = best_of(args.repeat, lambda p=path: load_mission(p))
             cols = (f"{seconds * 1000:.0f} ms", "") if label.startswith("tasks") else \
                 ("", f"{seconds * 1000:.0f} ms")
             print(f"| {label} | {cols[0]} | {cols[1]} |")

@@ -13,10 +13,10 @@ array, bit for bit (NaN where nodata or outside), before their times are reporte
 from __future__ import annotations
 
 import argparse
-import time
 from pathlib import Path
 
 import numpy as np
+from benchlib import best_of
 
 from gcs_planner.terrain import Terrain, load_terrain
 
@@ -47,15 +47,6 @@ def masked_height(t: Terrain, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return h
 
 
-def best_of(n: int, fn) -> float:
-    best = float("inf")
-    for _ in range(n):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=50)
@@ -71,8 +62,8 @@ def main() -> None:
             y = rng.uniform(ymin - 50, ymax + 50, n)
             assert np.array_equal(t.height(x, y), masked_height(t, x, y), equal_nan=True)
             repeat = max(3, args.repeat // (1 + n // 10_000))
-            ours = best_of(repeat, lambda: t.height(x, y))
-            ref = best_of(repeat, lambda: masked_height(t, x, y))
+            ours, _ = best_of(repeat, lambda: t.height(x, y))
+            ref, _ = best_of(repeat, lambda: masked_height(t, x, y))
             print(f"{name:<16} {t.shape[0]:>4}x{t.shape[1]:<4} {n:>8} {ours * 1e6:>9.1f}us "
                   f"{ref * 1e6:>9.1f}us {ref / ours:>5.0f}x")
 

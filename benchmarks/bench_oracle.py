@@ -35,7 +35,8 @@ from scipy.sparse.csgraph import connected_components, dijkstra
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from gcs_planner.atomic import write_text_atomic  # noqa: E402
+from benchlib import write_section  # noqa: E402
+
 from gcs_planner.oracle import compute_oracle  # noqa: E402
 from gcs_planner.space import ConfigSpace, build_space  # noqa: E402
 from gcs_planner.terrain import load_terrain  # noqa: E402
@@ -207,16 +208,6 @@ def growth(results: list[dict]) -> str:
             "re-plan a load of milliseconds.")
 
 
-def write_section(text: str) -> None:
-    """Replace the body of '## Distance oracle' in docs/benchmarks.md."""
-    doc = ROOT / "docs" / "benchmarks.md"
-    content = doc.read_text()
-    start = content.index(SECTION) + len(SECTION)
-    end = content.find("\n## ", start)
-    end = len(content) if end < 0 else end
-    write_text_atomic(doc, content[:start] + "\n\n" + text.strip() + "\n" + content[end:])
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3, help="oracle repeats (median)")
@@ -270,7 +261,7 @@ def main(argv: list[str] | None = None) -> int:
     text = "\n\n".join([METHOD, table(results, header), growth(results)])
     print(text)
     if args.write:
-        write_section(text)
+        write_section(SECTION, text)
     return 0
 
 

@@ -35,6 +35,8 @@ from rasterio.transform import from_origin
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from benchlib import write_section  # noqa: E402
+
 SIZE = 3601                  # cells per side of a one-arc-second tile (shared edges included)
 ARCSEC = 1.0 / 3600.0
 TILE_LAT, TILE_LON = 36, -85  # N36W085: the tile the shipped DEM lies in
@@ -289,20 +291,6 @@ def table(runs: Sequence[Run], scaling: Sequence[tuple[str, float]], header: str
     return "\n".join(lines)
 
 
-def write_section(text: str) -> None:
-    """Replace (or append) the section of this benchmark in docs/benchmarks.md."""
-    from gcs_planner.atomic import write_text_atomic
-
-    doc = ROOT / "docs" / "benchmarks.md"
-    content = doc.read_text()
-    if SECTION not in content:
-        content = content.rstrip() + "\n\n" + SECTION + "\n"
-    start = content.index(SECTION) + len(SECTION)
-    end = content.find("\n## ", start)
-    end = len(content) if end < 0 else end
-    write_text_atomic(doc, content[:start] + "\n\n" + text.strip() + "\n" + content[end:])
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--dir", type=Path, default=Path("/tmp/gcs-bench-tile"),
@@ -374,7 +362,7 @@ def main(argv: list[str] | None = None) -> int:
     text = table(runs, scaling, header)
     print(text)
     if args.write:
-        write_section(text)
+        write_section(SECTION, text)
     return 0
 
 
