@@ -20,7 +20,7 @@ Sections (all measured side by side in one run, markdown tables on stdout):
   search (its budget counted in iterations) against a 60 s run and the paper's algorithm:
   J, time, vehicles left idle.
 * ``large`` (issue 20; ``--large I,II,5000,ortools``, ``--instances`` names, e.g.
-  ``rat783,pcb1173``): He & Hao's Set I / Set II min-max mTSP
+  ``rat783,pcb1173``, or single cases, e.g. ``rat783-m5``): He & Hao's Set I / Set II min-max mTSP
   (../shared/benchmarks/mtsplib_large, real-valued distances, every tour non-empty) at
   HGA's (n + 1) / 5 s (scaled by ``--budget-scale``) against LKH-3's best known, peak memory
   per instance (Set II: 4 GB target), plans that beat a best known written to
@@ -526,29 +526,52 @@ def _run(args: list[str], **kwargs) -> str:  # noqa: ANN003 (subprocess.run's)
     return proc.stdout
 
 
+def _plan_outputs(out: Path) -> dict[str, object]:
+    """What ``plan`` wrote under ``out``, but its pictures and the timings in its JSON
+    (name -> bytes, or the parsed JSON without ``timings_s``)."""
+    def content(p: Path) -> object:
+        if p.suffix != ".json":
+            return p.read_bytes()
+        data = json.loads(p.read_text())
+        if isinstance(data, dict):
+            data.pop("timings_s", None)
+        return data
+
+    return {str(p.relative_to(out)): content(p) for p in sorted(out.rglob("*"))
+            if p.is_file() and p.suffix != ".png"}
+
+
 def section_coldstart(rounds: int) -> list[str]:
-    """Cold and warm wall times of the demo and of one 10 s solve, alternated per round.
+    """Cold and warm wall times of the demo and of one 10 s solve, alternated per round,
+    then two cold demos started at once on one more fresh clone.
 
     Each round clones the repository's HEAD afresh; its cold runs get empty numba and oracle
     cache directories (``NUMBA_CACHE_DIR``, ``GCS_PLANNER_CACHE``), its warm runs the same
-    directories again.
+    directories again.  Two concurrent first runs share a fresh clone and fresh caches (as
+    two ``plan``s at once after an install), then a third loads what they cached: the three
+    outputs must be the same.
     """
     rows: dict[str, list[tuple[float, str]]] = {k: [] for k in
                                                 ("demo cold", "demo warm", "solve cold",
                                                  "solve warm")}
-    with tempfile.TemporaryDirectory() as tmp, Progress(4 * rounds, "coldstart") as bar:
+    demo = ["-m", "gcs_planner", "plan", "missions/jacksboro_demo.yaml", "--out"]
+    with tempfile.TemporaryDirectory() as tmp, Progress(4 * rounds + 1, "coldstart") as bar:
         matrix = Path(tmp) / "eil76-m3.npy"
         np.save(matrix, mtsp_instance("eil76", 3))
-        for r in range(rounds):
+
+        def fresh(r: int | str) -> tuple[Path, dict[str, str]]:
             clone = Path(tmp) / f"clone{r}"
             subprocess.run(["git", "clone", "--quiet", str(ROOT), str(clone)], check=True)
-            env = {**os.environ, "NUMBA_CACHE_DIR": str(Path(tmp) / f"numba{r}"),
-                   "GCS_PLANNER_CACHE": str(Path(tmp) / f"oracle{r}"),
-                   "GCS_PLANNER_PROGRESS": "0", "PYTHONPATH": str(clone)}
+            return clone, {**os.environ, "NUMBA_CACHE_DIR": str(Path(tmp) / f"numba{r}"),
+                           "GCS_PLANNER_CACHE": str(Path(tmp) / f"oracle{r}"),
+                           "GCS_PLANNER_PROGRESS": "0", "PYTHONPATH": str(clone)}
+
+        for r in range(rounds):
+            clone, env = fresh(r)
             for kind in ("cold", "warm"):
                 t0 = time.perf_counter()
-                _run([sys.executable, "-m", "gcs_planner", "plan", "missions/jacksboro_demo.yaml",
-                      "--out", str(Path(tmp) / "out")], cwd=clone, env=env)
+                _run([sys.executable, *demo, str(Path(tmp) / f"out-{kind}")], cwd=clone,
+                     env=env)
                 rows[f"demo {kind}"].append((time.perf_counter() - t0, ""))
                 bar.update()
                 res = json.loads(_run([sys.executable, "-c", _COLD_SOLVE, str(matrix)],
@@ -557,9 +580,28 @@ def section_coldstart(rounds: int) -> list[str]:
                     (res["wall_s"], f"{res['iterations']} ILS iterations in "
                                     f"{res['solve_s']:.2f} s, makespan {res['makespan']:.0f}"))
                 bar.update()
+        clone, env = fresh("concurrent")
+        t0 = time.perf_counter()
+        procs = [subprocess.Popen([sys.executable, *demo, str(Path(tmp) / f"out-both{i}")],
+                                  cwd=clone, env=env, stdout=subprocess.DEVNULL,
+                                  stderr=subprocess.PIPE, text=True) for i in range(2)]
+        walls = []
+        for proc in procs:
+            err = proc.communicate()[1]
+            walls.append(time.perf_counter() - t0)
+            if proc.returncode:
+                raise RuntimeError(f"concurrent first plan failed:\n{err[-2000:]}")
+        t0 = time.perf_counter()
+        _run([sys.executable, *demo, str(Path(tmp) / "out-after")], cwd=clone, env=env)
+        walls.append(time.perf_counter() - t0)
+        bar.update()
+        warm = _plan_outputs(Path(tmp) / "out-after")
+        same = all(_plan_outputs(Path(tmp) / f"out-both{i}") == warm for i in range(2))
     out = ["| run | wall s, each round | what the solve did (last round) |", "|---|---|---|"]
     for name, vals in rows.items():
         out.append(f"| {name} | {', '.join(f'{v:.1f}' for v, _ in vals)} | {vals[-1][1]} |")
+    out.append(f"| 2 demos cold at once, then 1 warm | {', '.join(f'{w:.1f}' for w in walls)}"
+               f" | outputs (but PNGs, timings) {'identical' if same else 'DIFFER'} |")
     for what in ("demo", "solve"):
         ratios = [c / w for (c, _), (w, _) in zip(rows[f"{what} cold"], rows[f"{what} warm"])]
         out.append(f"\n{what}: cold / warm = {', '.join(f'{x:.2f}' for x in ratios)}")
@@ -836,7 +878,8 @@ def main(argv: list[str] | None = None) -> int:
             for part in ("I", "II"):
                 if part in parts:
                     rows = [r for r in large_table() if r["set"] == part
-                            and (names is None or r["name"] in names)]
+                            and (names is None or r["name"] in names
+                                 or f"{r['name']}-m{r['m']}" in names)]
                     lines += section_large_set(rows[:2] if q else rows,
                                                0.05 if q else args.budget_scale) + [""]
             if "5000" in parts:
