@@ -194,6 +194,29 @@ def test_lost_final_ack_is_confirmed_by_download(make_mission):
     assert_stored(v, items)
 
 
+def test_late_copy_of_our_count_restarting_the_upload_is_served(make_mission, monkeypatch):
+    """A duplicated MISSION_COUNT delivered after the final ACK restarts the transfer on the
+    vehicle (ArduPilot does), which then answers the verification download with DENIED: the
+    uploader serves the items it requests again and verifies the mission it ends with."""
+    from gcs_planner.mavlink.upload import VehicleSession, prepare_items
+
+    items = make_mission(12)
+    sent = len(prepare_items(items, "ardupilot"))
+    download = VehicleSession.download
+
+    def after_a_late_count(self, *args, **kw):
+        self._send(mavlink.MAVLink_mission_count_message(self.sysid, self.compid, sent, 0))
+        time.sleep(0.1)  # the vehicle is receiving again when the list request comes
+        return download(self, *args, **kw)
+
+    monkeypatch.setattr(VehicleSession, "download", after_a_late_count)
+    with fake() as v:
+        r = upload_mission(v.gcs_url, items, options=OPT)
+        assert r.ok and r.verified
+        assert v.uploads_completed == 2  # ours, then the one its late count started
+        assert_stored(v, items)
+
+
 def test_px4_vehicle_gets_the_mission_without_home(make_mission):
     items = make_mission(8)
     with fake(firmware="px4") as v:

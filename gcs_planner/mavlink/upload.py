@@ -68,6 +68,9 @@ _RALLY = mavlink.MAV_MISSION_TYPE_RALLY
 _TYPE_NAMES = {_MISSION: "mission", _FENCE: "fence", _RALLY: "rally points"}
 #: Seconds before an item of a download is asked for again (at most ``ack_timeout_s``).
 DOWNLOAD_REREQUEST_S = 0.4
+# How long a download waits for a vehicle that says it is still receiving (DENIED): past
+# ArduPilot's 8 s upload timeout, after which it has given the transfer up.
+BUSY_WAIT_S = 10.0
 # Uploads with a mission at least this long show progress.
 PROGRESS_MIN_ITEMS = 50
 # Fields normalised by the vehicle's storage named in an upload's line (the rest counted).
@@ -561,8 +564,15 @@ class VehicleSession:
                 raise self._refused(_TYPE_NAMES[mission_type], msg.type, n,
                                     items[last_sent] if last_sent is not None else None)
 
-    def download(self, mission_type: int = _MISSION) -> list[MissionItem]:
+    def download(self, mission_type: int = _MISSION,
+                 serving: Sequence[MissionItem] = ()) -> list[MissionItem]:
         """MISSION_REQUEST_LIST then every item of ``mission_type``; returns them in seq order.
+
+        A vehicle that is still receiving answers the list with DENIED.  Right after our own
+        upload that is a late copy of our MISSION_COUNT (duplicated or delayed on the link)
+        that restarted the transfer: the vehicle requests the items again, and ``serving``
+        (the items just sent) answers them, so that it ends holding the same mission.  The
+        list is asked again until the vehicle is done, for up to :data:`BUSY_WAIT_S`.
 
         ArduPilot gets up to ``download_window`` requests in flight (it answers in any
         order); others one at a time.  Missing items are re-requested after
@@ -582,20 +592,33 @@ class VehicleSession:
         list_msg = mavlink.MAVLink_mission_request_list_message(self.sysid, self.compid,
                                                                 mission_type)
         count = None
-        for _ in range(opt.retries + 1):
+        tries, busy_until = 0, None
+        answers = frozenset({"MISSION_COUNT", "MISSION_ACK", "MISSION_REQUEST_INT",
+                             "MISSION_REQUEST"})
+        while count is None and (tries <= opt.retries or (busy_until is not None
+                                                          and time.monotonic() < busy_until)):
             self._send(list_msg)
+            tries += 1
             deadline = time.monotonic() + opt.ack_timeout_s
             while count is None:
-                msg = self._recv(deadline, frozenset({"MISSION_COUNT", "MISSION_ACK"}))
+                msg = self._recv(deadline, answers)
                 if msg is None:
                     break
-                if msg.get_type() == "MISSION_COUNT":
+                kind = msg.get_type()
+                if kind == "MISSION_COUNT":
                     count = msg.count
+                elif kind != "MISSION_ACK":  # the vehicle receiving: a request of an item
+                    if 0 <= msg.seq < len(serving):
+                        self._send(item_to_msg(serving[msg.seq], self.sysid, self.compid,
+                                               mission_type))
+                elif msg.type == mavlink.MAV_MISSION_DENIED:
+                    if busy_until is None:
+                        busy_until = time.monotonic() + BUSY_WAIT_S
+                    elif time.monotonic() >= busy_until:
+                        raise self._refused("the mission download", msg.type)
                 elif msg.type not in (mavlink.MAV_MISSION_ACCEPTED,
                                       mavlink.MAV_MISSION_INVALID_SEQUENCE):
                     raise self._refused("the mission download", msg.type)
-            if count is not None:
-                break
         if count is None:
             raise LinkError(f"no MISSION_COUNT from {self._where()} after {opt.retries + 1} "
                             "MISSION_REQUEST_LIST tries")
@@ -732,7 +755,7 @@ class VehicleSession:
         what = _TYPE_NAMES[mission_type]
         for attempt in range(1, self.opt.attempts + 1):
             try:
-                got = self.download(mission_type)
+                got = self.download(mission_type, serving=wire)
                 break
             except _Stalled as exc:
                 if attempt == self.opt.attempts:
