@@ -666,6 +666,37 @@ def test_replan_command_refuses_an_out_dir_it_would_destroy(plan_copy, capsys, t
     assert (tmp_path / "notes" / "mine.txt").read_text() == "mine"
 
 
+def test_replan_upload_sends_nothing_when_a_check_fails(small, plan_copy, capsys, tmp_path):
+    # Read over the link from the vehicle itself (on the ground at its start, the plan's
+    # mission on it, its battery at 24 %: 4 % above the reserve), uav2 dropped: the new
+    # mission fails endurance, so nothing is written and nothing reaches the vehicle.
+    from gcs_planner.mavlink import FakeAutopilot, UploadJob, upload_all
+
+    _, _, terrain = small
+    plan = load_plan_dir(plan_copy)
+    pv = plan.vehicle("uav1")
+    home = pv.items[0]
+    with FakeAutopilot(sysid=1, home=(home.lat_deg, home.lon_deg, home.alt_m)) as uav1:
+        assert all(r.ok for r in upload_all([UploadJob("uav1", uav1.gcs_url, 1,
+                                                       tuple(pv.items))]))
+        uav1.flight.battery_pct = 24.0
+        before = list(uav1.mission)
+        rc = main(["replan", str(plan_copy), "--out", str(tmp_path / "r1"), "--drop", "uav2",
+                   f"--link=uav1={uav1.gcs_url}", "--upload"])
+        out = capsys.readouterr()
+        assert rc == 1 and "FAIL   endurance  uav1" in out.out
+        assert "nothing written" in out.err and "nothing uploaded" in out.err
+        assert "the batteries left last none of the 8 tasks left" in out.err
+        assert not (tmp_path / "r1").exists()
+        assert list(uav1.mission) == before
+        # --partial: none of them flown; the mission on the ground is cleared to home.
+        assert main(["replan", str(plan_copy), "--out", str(tmp_path / "r1"), "--drop",
+                     "uav2", f"--link=uav1={uav1.gcs_url}", "--upload", "--partial"]) == 0
+        assert "no tasks left: its mission is cleared" in capsys.readouterr().out
+        assert len(uav1.mission) == 1 and uav1.mission[0].lat_deg == pytest.approx(
+            home.lat_deg)
+
+
 def test_monitor_command_watches_a_vehicle_and_keeps_progress(small, plan_copy, capsys):
     from gcs_planner.mavlink import FakeAutopilot
 

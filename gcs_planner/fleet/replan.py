@@ -744,6 +744,14 @@ def _missions(view: _View, space: ConfigSpace, native: Terrain, routes: list[lis
             out.append(ReplannedVehicle(pv.name, vehicle, pv, now, after, before, pv.items,
                                         False, None, resume, route, left_s, note))
             continue
+        if not now.airborne and not after:
+            # Nothing left for it on the ground: its mission is cleared to home alone, so
+            # that no one starts it on tasks the others now fly.
+            out.append(ReplannedVehicle(pv.name, vehicle, pv, now, after, before,
+                                        [replace(pv.items[0], seq=0)], True, None, None,
+                                        route, left_s, "no tasks left: its mission is "
+                                        "cleared (home only); it stays on the ground"))
+            continue
         hlat, hlon, halt = _home_of(pv)
         wps = list(route.waypoints)
         if now.airborne:

@@ -169,7 +169,10 @@ def run(args: argparse.Namespace) -> int:
     if not passed and not args.force:
         sys.stdout.write(result.report.to_text())
         hint = ""
-        if result.fits_without:
+        if set(result.fits_without) == set(result.remaining):
+            hint = (f"; the batteries left last none of the {len(result.remaining)} tasks "
+                    "left: bring the vehicles home (--partial sends them home)")
+        elif result.fits_without:
             left = ",".join(result.fits_without)
             hint = (f"; the batteries left do not last every task: without {left} every "
                     f"check passes (--cancel {left}, or --partial)")
