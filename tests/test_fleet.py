@@ -50,7 +50,8 @@ def plan_copy(small, tmp_path):
     """A fresh copy of the small plan (and its mission file, named relative to it)."""
     tmp, out, _ = small
     shutil.copy(tmp / "demo2.yaml", tmp_path / "demo2.yaml")
-    shutil.copytree(out, tmp_path / "out")
+    # without the progress.json a monitor test of this module may have left in it
+    shutil.copytree(out, tmp_path / "out", ignore=shutil.ignore_patterns("progress.json"))
     return tmp_path / "out"
 
 
@@ -684,7 +685,7 @@ def test_replan_upload_sends_nothing_when_a_check_fails(small, plan_copy, capsys
         rc = main(["replan", str(plan_copy), "--out", str(tmp_path / "r1"), "--drop", "uav2",
                    f"--link=uav1={uav1.gcs_url}", "--upload"])
         out = capsys.readouterr()
-        assert rc == 1 and "FAIL   endurance  uav1" in out.out
+        assert rc == 1 and "FAIL   endurance  uav1" in out.out, out.err
         assert "nothing written" in out.err and "nothing uploaded" in out.err
         assert "the batteries left last none of the 8 tasks left" in out.err
         assert not (tmp_path / "r1").exists()
