@@ -198,7 +198,7 @@ def source_extremes(out: Path, doc: dict[str, Any], tile: Path) -> tuple[float, 
     from scipy.interpolate import RegularGridInterpolator
 
     from gcs_planner.missionfiles import read_waypoints
-    from gcs_planner.terrain import WGS84, _transform, utm_crs
+    from gcs_planner.terrain import WGS84, transform_points, utm_crs
 
     with rasterio.open(tile) as ds:
         z = ds.read(1, masked=True).astype(float).filled(np.nan)
@@ -214,10 +214,11 @@ def source_extremes(out: Path, doc: dict[str, Any], tile: Path) -> tuple[float, 
         wps = [(it.lat_deg, it.lon_deg, it.alt_m + home) for it in items[1:]
                if it.command == 16]
         for (la0, lo0, z0), (la1, lo1, z1) in zip(wps[:-1], wps[1:]):
-            (x0, x1), (y0, y1) = _transform(WGS84, utm, np.array([lo0, lo1]),
-                                            np.array([la0, la1]))
+            (x0, x1), (y0, y1) = transform_points(WGS84, utm, np.array([lo0, lo1]),
+                                                  np.array([la0, la1]))
             s = np.linspace(0.0, 1.0, max(int(np.hypot(x1 - x0, y1 - y0)), 2) + 1)
-            lon_s, lat_s = _transform(utm, WGS84, x0 + s * (x1 - x0), y0 + s * (y1 - y0))
+            lon_s, lat_s = transform_points(utm, WGS84, x0 + s * (x1 - x0),
+                                            y0 + s * (y1 - y0))
             agl = z0 + s * (z1 - z0) - ground(np.column_stack([lat_s, lon_s]))
             hi, lo = max(hi, float(np.nanmax(agl))), min(lo, float(np.nanmin(agl)))
     return hi, lo

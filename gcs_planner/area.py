@@ -114,13 +114,13 @@ def mission_bounds(dem: Dem, mission: Mission) -> Bounds:
 def points_bounds(dem: Dem, lat_deg: np.ndarray, lon_deg: np.ndarray) -> Bounds | None:
     """The bounding box of WGS84 points in ``dem.metric_crs`` plus the margin of
     :func:`mission_bounds`; None when no point is finite."""
-    from .terrain import WGS84, _transform
+    from .terrain import WGS84, transform_points
 
     lat, lon = np.asarray(lat_deg, dtype=float), np.asarray(lon_deg, dtype=float)
     ok = np.isfinite(lat) & np.isfinite(lon)
     if not ok.any():
         return None
-    x, y = _transform(WGS84, dem.metric_crs, lon[ok], lat[ok])
+    x, y = transform_points(WGS84, dem.metric_crs, lon[ok], lat[ok])
     return _pad((float(x.min()), float(y.min()), float(x.max()), float(y.max())),
                 MARGIN_FRACTION, MIN_MARGIN_M)
 

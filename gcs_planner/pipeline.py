@@ -262,7 +262,7 @@ def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | N
     # check is planned again with its route capped at the share of its length that fits.
     caps = [math.inf] * len(mission.vehicles)
     for _ in range(ENDURANCE_ROUNDS if takes_length_limits(method) else 0):
-        if not _cap_over_endurance(report, mission, solution.lengths, caps):
+        if not cap_over_endurance(report, mission, solution.lengths, caps):
             break
         log("endurance: planning again with the route length of "
             + ", ".join(f"{v.name} at most {c / 1000:.2f} km"
@@ -397,8 +397,8 @@ def _reach(oracle: Any, base: int, among: Sequence[int] | None
             max(b[2] for b in boxes), max(b[3] for b in boxes))
 
 
-def _cap_over_endurance(report: CheckReport, mission: Mission, lengths: Sequence[float],
-                        caps: list[float]) -> bool:
+def cap_over_endurance(report: CheckReport, mission: Mission, lengths: Sequence[float],
+                       caps: list[float]) -> bool:
     """Lower ``caps`` (planned route length limits, one per vehicle) for every vehicle whose
     range or flight time failed the endurance check, in proportion to what fits; returns
     whether any was lowered."""
@@ -472,4 +472,5 @@ def write_plan_dir(result: PlanResult, out: Path, record: PlanRecord) -> None:
                               f"({record.method}, alpha {record.alpha:g})")
 
 
-__all__ = ["PlanResult", "log", "mission_space", "plan_mission", "write_plan_dir"]
+__all__ = ["PlanResult", "cap_over_endurance", "log", "mission_space", "plan_mission",
+           "write_plan_dir"]

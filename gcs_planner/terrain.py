@@ -52,7 +52,7 @@ _UNIT_M: dict[str, float] = {
 MAX_CELLS = 25_000_000
 
 __all__ = ["Dem", "SourceSurface", "Terrain", "load_terrain", "load_terrain_and_native",
-           "open_dem", "utm_crs"]
+           "open_dem", "transform_points", "utm_crs"]
 
 
 def utm_crs(lat_deg: float, lon_deg: float) -> CRS:
@@ -420,11 +420,11 @@ class Terrain:
 
     def to_xy(self, lat_deg: np.ndarray, lon_deg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """WGS84 (lat, lon) degrees -> metric (x, y) in ``crs``; vectorised."""
-        return _transform(WGS84, self.crs, lon_deg, lat_deg)
+        return transform_points(WGS84, self.crs, lon_deg, lat_deg)
 
     def to_latlon(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Metric (x, y) in ``crs`` -> WGS84 (lat, lon) degrees; vectorised."""
-        lon, lat = _transform(self.crs, WGS84, x, y)
+        lon, lat = transform_points(self.crs, WGS84, x, y)
         return lat, lon
 
     def latlon_bounds(self) -> tuple[float, float, float, float]:
@@ -470,8 +470,10 @@ class Terrain:
         return f"Terrain({src}{rows}x{cols} cells of {self.cell_m:.2f} m, {self.crs})"
 
 
-def _transform(src: CRS, dst: CRS, xs: np.ndarray, ys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """rasterio.warp.transform on arrays of any shape (also 0-d)."""
+def transform_points(src: CRS, dst: CRS, xs: np.ndarray,
+                     ys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Points from ``src`` to ``dst`` (x = longitude in degrees for WGS84): rasterio's
+    warp.transform on arrays of any shape (also 0-d), float64 out."""
     xs, ys = np.broadcast_arrays(np.asarray(xs, np.float64), np.asarray(ys, np.float64))
     if xs.size == 0:
         return xs.copy(), ys.copy()
@@ -590,7 +592,7 @@ class Dem:
         c = np.array([0.0, cols / 2, cols])
         gc, gr = np.meshgrid(c, r)
         sx, sy = self.transform * (gc.ravel(), gr.ravel())
-        lon, lat = _transform(self.crs, WGS84, np.asarray(sx), np.asarray(sy))
+        lon, lat = transform_points(self.crs, WGS84, np.asarray(sx), np.asarray(sy))
         return float(lat.min()), float(lon.min()), float(lat.max()), float(lon.max())
 
     def is_whole(self, terrain: Terrain) -> tuple[bool, bool, bool, bool]:
@@ -730,7 +732,7 @@ class Dem:
         node_r = np.arange(i0, i1 + 1) * step + 0.5
         node_c = np.arange(j0, j1 + 1) * step + 0.5
         gx, gy = np.meshgrid(native.c + node_c * cell, native.f - node_r * cell)
-        sx, sy = _transform(self.metric_crs, self.crs, gx, gy)
+        sx, sy = transform_points(self.metric_crs, self.crs, gx, gy)
         inv = ~self.transform
         u = inv.a * sx + inv.b * sy + inv.c  # source pixel column, mosaic grid
         v = inv.d * sx + inv.e * sy + inv.f

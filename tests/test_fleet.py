@@ -359,9 +359,12 @@ def _alt(plan, terrain, states):
     return states
 
 
+PROGRESS_HEAD = {"format": "gcs-planner-progress", "version": 1}
+
+
 def write_progress(path, states: dict[str, VehicleNow]) -> None:
     """A progress.json as monitor writes it, of vehicles flying in AUTO."""
-    path.write_text(json.dumps({"vehicles": [
+    path.write_text(json.dumps({**PROGRESS_HEAD, "vehicles": [
         {"name": n, "state": "flying", "airborne": True, "mode": "AUTO", "current": s.current,
          "battery_pct": s.battery_pct, "position": {"lat_deg": s.lat_deg, "lon_deg": s.lon_deg,
                                                     "alt_amsl_m": s.alt_amsl_m}}
@@ -486,7 +489,7 @@ def test_replan_command_from_progress_json(small, plan_copy, capsys, tmp_path):
     _, _, terrain = small
     plan = load_plan_dir(plan_copy)
     states = _alt(plan, terrain, mid_flight(plan))
-    progress = {"vehicles": [{"name": n, "state": "flying", "airborne": True, "armed": True,
+    progress = {**PROGRESS_HEAD, "vehicles": [{"name": n, "state": "flying", "airborne": True, "armed": True,
                               "mode": "AUTO", "current": s.current, "battery_pct": 80,
                               "items_on_vehicle": s.item_count, "plan": str(plan.path),
                               "position": {"lat_deg": s.lat_deg, "lon_deg": s.lon_deg,
@@ -585,6 +588,29 @@ def test_a_dropped_vehicle_that_may_still_fly_is_traffic(small, plan_copy):
     del states["uav2"]
     (unknown,) = replan(plan, states, Changes(drop=("uav2",))).traffic
     assert unknown.vehicle == "uav2" and "where it is is not known" in unknown.message
+
+
+@pytest.mark.parametrize("doc, message", [
+    ({"hello": 1}, "not a progress file"),
+    ({**PROGRESS_HEAD, "version": 2, "vehicles": []}, "progress version 2"),
+    ({**PROGRESS_HEAD, "vehicles": [{"state": "lost"}]}, "vehicles[0] needs a 'name'"),
+    ({**PROGRESS_HEAD, "vehicles": [{"name": "uav1", "position": {"lat_deg": "33.2"}}]},
+     "vehicle uav1: 'position'"),
+    ({**PROGRESS_HEAD, "vehicles": [{"name": "uav1", "battery_pct": "full"}]},
+     "'battery_pct' must be a number"),
+    ({**PROGRESS_HEAD, "vehicles": [{"name": "uav1", "visited": ["t01"]}]}, "'visited'"),
+])
+def test_replan_refuses_a_progress_file_it_cannot_trust(plan_copy, tmp_path, capsys, doc,
+                                                        message):
+    """A file given as progress.json that monitor did not write is a one-line error, not
+    vehicles taken as lost or at a made-up position."""
+    bad = tmp_path / "other.json"
+    bad.write_text(json.dumps(doc))
+    assert main(["replan", str(plan_copy), "--out", str(tmp_path / "r"), "--drop", "uav2",
+                 "--progress", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert message in err and str(bad) in err and "Traceback" not in err
+    assert not (tmp_path / "r").exists()
 
 
 def test_how_long_ago_progress_json_heard_a_vehicle():

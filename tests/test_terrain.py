@@ -367,7 +367,7 @@ SEAM_BOUNDS_LATLON = (36.40, -84.20, 36.60, -83.85)  # lat0, lon0, lat1, lon1 ac
 
 def _seam_bounds(dem) -> tuple[float, float, float, float]:
     lat0, lon0, lat1, lon1 = SEAM_BOUNDS_LATLON
-    x, y = terrain_module._transform(terrain_module.WGS84, dem.metric_crs,
+    x, y = terrain_module.transform_points(terrain_module.WGS84, dem.metric_crs,
                                      np.array([lon0, lon1, lon0, lon1]),
                                      np.array([lat0, lat0, lat1, lat1]))
     return x.min(), y.min(), x.max(), y.max()

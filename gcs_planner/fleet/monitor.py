@@ -44,7 +44,8 @@ from .. import items as mi
 from ..atomic import write_text_atomic
 from ..mavlink.link import mavlink
 from ..flight import VehicleMission, fly_mission
-from .plandir import PROGRESS_JSON, PlanDir, PlanVehicle, child_plans, load_plan_dir
+from .plandir import (PROGRESS_FORMAT, PROGRESS_JSON, PROGRESS_VERSION, PlanDir, PlanVehicle,
+                      child_plans, load_plan_dir)
 from .telemetry import FleetLinks, Note, Telemetry
 
 if TYPE_CHECKING:
@@ -53,8 +54,6 @@ if TYPE_CHECKING:
 
 __all__ = ["ALARMS", "Event", "Monitor", "MonitorOptions", "PROGRESS_FORMAT", "utc"]
 
-PROGRESS_FORMAT = "gcs-planner-progress"
-PROGRESS_VERSION = 1
 ALARMS = ("lost", "stuck", "off_route", "battery", "conflict", "conflict_ahead")
 #: Vertical movement that counts as progress against the stuck alarm (climbs, descents).
 _STUCK_VERTICAL_M = 5.0

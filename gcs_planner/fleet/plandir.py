@@ -35,9 +35,12 @@ from ..plan_record import PLAN_JSON, PlanRecord
 from ..flight import Resume
 
 __all__ = ["PLAN_JSON", "PROGRESS_JSON", "REPLAN_JSON", "UPLOAD_JSON", "PlanDir", "PlanVehicle",
-           "child_plans", "find_progress", "load_plan_dir", "read_json", "task_items"]
+           "PROGRESS_FORMAT", "PROGRESS_VERSION", "child_plans", "find_progress",
+           "load_plan_dir", "read_json", "read_progress", "task_items"]
 
 PROGRESS_JSON = "progress.json"
+PROGRESS_FORMAT = "gcs-planner-progress"
+PROGRESS_VERSION = 1
 REPLAN_JSON = "replan.json"
 UPLOAD_JSON = "upload.json"
 #: A waypoint visits a task at this distance or less, in 1e-7 degrees (the wire's unit):
@@ -267,6 +270,64 @@ def find_progress(plan: PlanDir) -> Path | None:
         if candidate.is_file():
             return candidate
     return None
+
+
+def _is_number(value: Any) -> bool:
+    return (isinstance(value, (int, float)) and not isinstance(value, bool)
+            and math.isfinite(value))
+
+
+def read_progress(path: Path) -> list[dict[str, Any]]:
+    """The vehicle entries of a ``progress.json`` written by ``monitor``, checked: the
+    format and version, each entry's name, and the type of every value a re-plan uses.
+
+    Raises
+    ------
+    MissionFileError
+        Not JSON, not a progress file, a newer version, or an entry of the wrong shape,
+        naming the file, the vehicle and the key.
+    """
+    doc = read_json(path)
+    if not isinstance(doc, dict) or doc.get("format") != PROGRESS_FORMAT:
+        raise MissionFileError(f"{path}: not a progress file (its 'format' is not "
+                               f"{PROGRESS_FORMAT!r}); give the progress.json that "
+                               "gcs-planner monitor writes")
+    version = doc.get("version")
+    if not isinstance(version, int) or isinstance(version, bool) \
+            or not 1 <= version <= PROGRESS_VERSION:
+        raise MissionFileError(f"{path}: progress version {version!r}; this gcs-planner reads "
+                               f"version {PROGRESS_VERSION}: upgrade gcs-planner or let this "
+                               "one's monitor write it")
+    vehicles = doc.get("vehicles")
+    if not isinstance(vehicles, list):
+        raise MissionFileError(f"{path}: 'vehicles' must be a list")
+    for i, entry in enumerate(vehicles):
+        if not isinstance(entry, dict) or not isinstance(entry.get("name"), str) \
+                or not entry["name"]:
+            raise MissionFileError(f"{path}: vehicles[{i}] needs a 'name'")
+        where = f"{path}: vehicle {entry['name']}"
+        pos = entry.get("position")
+        if pos is not None and not (
+                isinstance(pos, dict) and _is_number(pos.get("lat_deg"))
+                and _is_number(pos.get("lon_deg"))
+                and (pos.get("alt_amsl_m") is None or _is_number(pos["alt_amsl_m"]))):
+            raise MissionFileError(f"{where}: 'position' must be null or lat_deg, lon_deg "
+                                   "(and alt_amsl_m) numbers")
+        for key in ("current", "items_on_vehicle", "battery_pct", "clock_rate"):
+            if entry.get(key) is not None and not _is_number(entry[key]):
+                raise MissionFileError(f"{where}: {key!r} must be a number or null, "
+                                       f"not {entry[key]!r}")
+        for key in ("airborne", "armed"):
+            if entry.get(key) is not None and not isinstance(entry[key], bool):
+                raise MissionFileError(f"{where}: {key!r} must be true or false")
+        for key in ("state", "mode", "plan", "last_heard_utc"):
+            if entry.get(key) is not None and not isinstance(entry[key], str):
+                raise MissionFileError(f"{where}: {key!r} must be text or null")
+        visited = entry.get("visited", [])
+        if not isinstance(visited, list) or not all(
+                isinstance(v, dict) and isinstance(v.get("task"), str) for v in visited):
+            raise MissionFileError(f"{where}: 'visited' must be a list of {{task: NAME, ...}}")
+    return vehicles
 
 
 def child_plans(path: Path) -> list[Path]:

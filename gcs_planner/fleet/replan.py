@@ -318,7 +318,7 @@ def replan(plan: PlanDir, states: dict[str, VehicleNow], changes: Changes = Chan
     from ..checks import run_checks
     from ..mission import locate_points
     from ..oracle import extend_oracle
-    from ..pipeline import ENDURANCE_ROUNDS, _cap_over_endurance, mission_space
+    from ..pipeline import ENDURANCE_ROUNDS, cap_over_endurance, mission_space
     from ..planners import solve, takes_length_limits
 
     timings: dict[str, float] = {}
@@ -485,7 +485,7 @@ def replan(plan: PlanDir, states: dict[str, VehicleNow], changes: Changes = Chan
                                                 resume=v.resume) for v in out],
                                 native, replanned)
             lap("checks")
-            if round_ == rounds or not _cap_over_endurance(report, replanned, lengths, caps):
+            if round_ == rounds or not cap_over_endurance(report, replanned, lengths, caps):
                 return _Allocation(replanned, view, routes, out, report, objective)
             round_ += 1
             log("endurance: planning again with the route length of "

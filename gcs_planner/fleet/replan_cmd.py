@@ -109,7 +109,7 @@ def run(args: argparse.Namespace) -> int:
     from ..mavlink.upload_cmd import resolve_jobs
     from ..mission import load_tasks
     from ..pipeline import check_out_dir
-    from .plandir import find_progress, load_plan_dir, read_json
+    from .plandir import find_progress, load_plan_dir, read_progress
     from .replan import (
         Changes,
         replan,
@@ -135,13 +135,10 @@ def run(args: argparse.Namespace) -> int:
     states = {}
     visited: dict[str, set[str]] = {}
     if progress_path is not None:
-        doc = read_json(progress_path)
-        entries = doc.get("vehicles", []) if isinstance(doc, dict) else []
-        for entry in entries:
-            if isinstance(entry, dict) and entry.get("name"):
-                now = state_from_progress(entry)
-                states[now.name] = now
-                visited[now.name] = now.visited
+        for entry in read_progress(progress_path):
+            now = state_from_progress(entry)
+            states[now.name] = now
+            visited[now.name] = now.visited
     links: dict[str, tuple[str, int]] = {}
     if args.link:
         jobs, _ = resolve_jobs(args.plan, args.link, args.sysid)
