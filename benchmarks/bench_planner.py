@@ -683,10 +683,15 @@ t0 = time.perf_counter()
 res = iterative_exchange(D, K, alpha, closed, seed=0, time_limit=limit)
 wall = time.perf_counter() - t0
 trace = sorted((t, J) for c in res.stats.get("trace", []) for _, t, J in c)
+local_s = res.stats.get("local_optimum_s")
+if local_s is None:     # the code before issue 20 does not report it: time its plain descent
+    t1 = time.perf_counter()
+    iterative_exchange(D, K, alpha, closed, time_limit=0)
+    local_s = time.perf_counter() - t1
 print(json.dumps({"routes": res.routes, "wall_s": wall,
                   "iterations": res.stats.get("ils_iterations", 0),
                   "local_optimum_J": res.stats.get("local_optimum_J"),
-                  "local_optimum_s": res.stats.get("local_optimum_s"),
+                  "local_optimum_s": local_s,
                   "trace": trace, "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
 """
 
