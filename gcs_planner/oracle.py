@@ -566,8 +566,7 @@ def _dask_searches(space: ConfigSpace, kernel_args: tuple,
 
     client = connect(scheduler)
     try:
-        # One key per space: a worker that already holds it (an earlier plan of the same
-        # area) is not sent it again.
+        # The space goes to every worker once, under a key of its own; the jobs name it.
         key = f"gcs-planner-space-{space.fingerprint}"
         arrays = client.scatter({key: kernel_args}, broadcast=True, hash=False)[key]
         futures = {client.submit(_search_job, arrays, source, targets, keep_paths, pure=False): q

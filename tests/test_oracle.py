@@ -555,13 +555,24 @@ def test_searches_on_a_dask_cluster_give_the_local_oracle_bit_for_bit() -> None:
             distributed.Client(cluster) as client:
         remote = compute_oracle(space, pts, names(12), method="exact", cache=False,
                                 scheduler=cluster.scheduler_address)
+        scattered: list[tuple[list, bool]] = []
+        named: list[bool] = []
+        scatter, submit = client.scatter, client.submit
+
+        def spy_scatter(data, **kw):
+            scattered.append((list(data), kw.get("broadcast", False)))
+            return scatter(data, **kw)
+
+        def spy_submit(fn, *args, **kw):
+            named.append(isinstance(args[0], distributed.Future))
+            return submit(fn, *args, **kw)
+
+        client.scatter, client.submit = spy_scatter, spy_submit
         remote_coarse = compute_oracle(space, pts, names(12), method="coarse", factor=4,
                                        cache=False, scheduler=client)
-        # The (coarse) space went to each worker once, under one key; no job carried it.
-        held = client.run(lambda dask_worker: sorted(
-            k for k in dask_worker.data if str(k).startswith("gcs-planner-space-")))
-        assert len(held) == 2 and all(keys == [f"gcs-planner-space-{remote_coarse.coarse.fingerprint}"]
-                                      for keys in held.values())
+        # The (coarse) space went to every worker at once, under one key; each job names it.
+        assert scattered == [([f"gcs-planner-space-{remote_coarse.coarse.fingerprint}"], True)]
+        assert named and all(named)
     np.testing.assert_array_equal(remote.dist, local.dist)
     np.testing.assert_array_equal(remote.pair_nodes, local.pair_nodes)
     np.testing.assert_array_equal(remote_coarse.coarse_grid, local_coarse.coarse_grid)
