@@ -32,7 +32,8 @@ Sections (all measured side by side in one run, markdown tables on stdout):
 * ``coldstart``: the README demo (``gcs-planner plan``) and one 10 s solve (eil76, m = 3,
   min-max), each in a fresh process on a fresh clone of the repository's HEAD with fresh
   numba and oracle cache directories (cold), then again with those caches (warm), cold and
-  warm alternated.
+  warm alternated; then ``gcs-planner prepare`` (the README's install step) and the demo on
+  one more fresh clone and caches.
 
 ``--long SECONDS`` instead runs exchange (seed 1, the timed runs use seed 0) and OR-Tools
 GLS (``--solvers`` picks one or both) for SECONDS each on every random instance and records
@@ -553,9 +554,10 @@ def section_coldstart(rounds: int) -> list[str]:
     """
     rows: dict[str, list[tuple[float, str]]] = {k: [] for k in
                                                 ("demo cold", "demo warm", "solve cold",
-                                                 "solve warm")}
+                                                 "solve warm", "prepare (install step)",
+                                                 "demo first after prepare")}
     demo = ["-m", "gcs_planner", "plan", "missions/jacksboro_demo.yaml", "--out"]
-    with tempfile.TemporaryDirectory() as tmp, Progress(4 * rounds + 1, "coldstart") as bar:
+    with tempfile.TemporaryDirectory() as tmp, Progress(6 * rounds + 1, "coldstart") as bar:
         matrix = Path(tmp) / "eil76-m3.npy"
         np.save(matrix, mtsp_instance("eil76", 3))
 
@@ -580,6 +582,14 @@ def section_coldstart(rounds: int) -> list[str]:
                     (res["wall_s"], f"{res['iterations']} ILS iterations in "
                                     f"{res['solve_s']:.2f} s, makespan {res['makespan']:.0f}"))
                 bar.update()
+            # the README's install command: `prepare` on a fresh clone, then the demo
+            clone, env = fresh(f"{r}-prepare")
+            for name, args in (("prepare (install step)", ["-m", "gcs_planner", "prepare"]),
+                               ("demo first after prepare", [*demo, str(Path(tmp) / "out-p")])):
+                t0 = time.perf_counter()
+                _run([sys.executable, *args], cwd=clone, env=env)
+                rows[name].append((time.perf_counter() - t0, ""))
+                bar.update()
         clone, env = fresh("concurrent")
         t0 = time.perf_counter()
         procs = [subprocess.Popen([sys.executable, *demo, str(Path(tmp) / f"out-both{i}")],
@@ -602,9 +612,10 @@ def section_coldstart(rounds: int) -> list[str]:
         out.append(f"| {name} | {', '.join(f'{v:.1f}' for v, _ in vals)} | {vals[-1][1]} |")
     out.append(f"| 2 demos cold at once, then 1 warm | {', '.join(f'{w:.1f}' for w in walls)}"
                f" | outputs (but PNGs, timings) {'identical' if same else 'DIFFER'} |")
-    for what in ("demo", "solve"):
-        ratios = [c / w for (c, _), (w, _) in zip(rows[f"{what} cold"], rows[f"{what} warm"])]
-        out.append(f"\n{what}: cold / warm = {', '.join(f'{x:.2f}' for x in ratios)}")
+    for what, cold in (("demo", "demo cold"), ("solve", "solve cold"),
+                       ("demo", "demo first after prepare")):
+        ratios = [c / w for (c, _), (w, _) in zip(rows[cold], rows[f"{what} warm"])]
+        out.append(f"\n{cold} / {what} warm = {', '.join(f'{x:.2f}' for x in ratios)}")
     return out
 
 

@@ -27,6 +27,7 @@ COMMANDS: tuple[tuple[str, str], ...] = (
     ("monitor", "gcs_planner.fleet.monitor_cmd"),
     ("replan", "gcs_planner.fleet.replan_cmd"),
     ("bench", "gcs_planner.bench"),
+    ("prepare", "gcs_planner.prepare_cmd"),
 )
 
 
