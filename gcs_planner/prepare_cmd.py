@@ -43,7 +43,8 @@ def _write_dem(path: Path) -> None:
     data[:6, :6] = -32768
     with rasterio.open(path, "w", driver="GTiff", width=_CELLS, height=_CELLS, count=1,
                        dtype="int16", crs="EPSG:4326", nodata=-32768,
-                       transform=from_origin(_LON0, _LAT0 + _CELLS * _STEP, _STEP, _STEP)) as dst:
+                       transform=from_origin(_LON0, _LAT0 + _CELLS * _STEP, _STEP, _STEP),
+                       ) as dst:
         dst.write(data, 1)
 
 
@@ -92,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
     with tempfile.TemporaryDirectory(prefix="gcs-planner-prepare-") as tmp:
         os.environ["GCS_PLANNER_CACHE"] = tmp
         try:
-            dem, mission, out = Path(tmp) / "hills.tif", Path(tmp) / "prepare.yaml", Path(tmp) / "out"
+            dem, mission, out = (Path(tmp) / name for name in ("hills.tif", "prepare.yaml", "out"))
             _write_dem(dem)
             _write_mission(mission, dem)
             result = plan_mission(load_mission(mission))

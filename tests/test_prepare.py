@@ -24,8 +24,8 @@ def signatures():
             if isinstance(d, CPUDispatcher) for sig in d.overloads}
 
 rc = main(["prepare"])
-left = {d: sorted(os.listdir(d)) for d in (os.environ["TMPDIR"], os.environ["GCS_PLANNER_CACHE"])
-        if os.path.isdir(d)}
+left = {d: sorted(os.listdir(d)) for d in (os.environ["TMPDIR"],
+                                          os.environ["GCS_PLANNER_CACHE"]) if os.path.isdir(d)}
 before = signatures()
 plan_rc = main(["plan", sys.argv[1], "--out", sys.argv[2]])
 print(json.dumps({"rc": rc, "left": left, "prepared": len(before), "plan_rc": plan_rc,
@@ -39,8 +39,8 @@ def test_after_prepare_the_demo_compiles_no_kernel_and_prepare_leaves_no_file(tm
     env = {**os.environ, "TMPDIR": str(tmp_path / "tmp"),
            "GCS_PLANNER_CACHE": str(tmp_path / "oracle-cache"), "GCS_PLANNER_PROGRESS": "0"}
     proc = subprocess.run([sys.executable, "-c", RUN, str(ROOT / "missions/jacksboro_demo.yaml"),
-                           str(tmp_path / "out")], capture_output=True, text=True, env=env,
-                          cwd=tmp_path, timeout=600)
+                           str(tmp_path / "out")],
+                          capture_output=True, text=True, env=env, cwd=tmp_path, timeout=600)
     assert proc.returncode == 0, proc.stderr[-2000:]
     res = json.loads(proc.stdout.splitlines()[-1])
     assert res["rc"] == 0 and res["plan_rc"] == 0
