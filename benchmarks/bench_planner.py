@@ -686,10 +686,14 @@ _LARGE_SOLVE = """
 import json, resource, sys, time
 import numpy as np
 sys.path.insert(0, sys.argv[1])
-from gcs_planner.planners.exchange import iterative_exchange, prepare_kernels
+from gcs_planner.planners import exchange
+from gcs_planner.planners.exchange import iterative_exchange
 D = np.load(sys.argv[2])
 K, alpha, closed, limit = int(sys.argv[3]), float(sys.argv[4]), sys.argv[5] == "1", float(sys.argv[6])
-prepare_kernels()
+if hasattr(exchange, "prepare_kernels"):
+    exchange.prepare_kernels()
+else:   # the code before issue 17: compile its kernels on a small instance, off the clock
+    iterative_exchange(D[:K + 40, :K + 40], K, alpha, closed, seed=0, time_limit=3)
 t0 = time.perf_counter()
 res = iterative_exchange(D, K, alpha, closed, seed=0, time_limit=limit)
 wall = time.perf_counter() - t0

@@ -69,7 +69,8 @@ TEMPERATURE = 10.0
 #: The ILS runs the exchange descent on candidates within this factor of the best J
 #: (0: only on candidates that match or beat the best).
 POLISH = 0.0
-#: Length of one annealing cycle of the ILS, seconds (see _iterated_local_search).
+#: Length of one annealing cycle of a time-limited ILS, seconds, up to LOCAL_N tasks (one
+#: cycle above: see annealing_cycles).
 CYCLE_S = 2.0
 #: Share of the ILS iterations that are block moves instead of a ruin-and-recreate.
 BLOCK_MOVE = 0.3
@@ -934,7 +935,7 @@ class Budget:
     most ``iterations`` in all, ending early once ``stall`` cycles in a row ended without a
     better plan (None: never).  The plan then depends only on the instance, the seed and
     these numbers, never on the machine or its load.  With a ``deadline``
-    (``time.perf_counter()`` instant) the cycles last about ``CYCLE_S`` seconds instead and
+    (``time.perf_counter()`` instant) the time is split into :func:`annealing_cycles` instead and
     ``iterations``, if set, caps the run.
     """
 
@@ -942,6 +943,17 @@ class Budget:
     cycle: int | None = None
     stall: int | None = None
     deadline: float | None = None
+
+
+def annealing_cycles(n_tasks: int, seconds: float) -> int:
+    """Annealing cycles of a time-limited search of ``seconds``: cycles of ``CYCLE_S`` up to
+    ``LOCAL_N`` tasks, one cooling over the whole time above.  At N = 5000, K = 50, 120 s
+    (docs/benchmarks.md, "Planner at scale"): J 268 954 with cycles of 2 s (3 iterations
+    per task each), 263 391 with cycles of 24 s, 261 154 with one cycle; 30 s of one cycle
+    gave 263 403, so a longer limit keeps improving the plan."""
+    if n_tasks > LOCAL_N:
+        return 1
+    return max(1, round(seconds / CYCLE_S))
 
 
 def default_budget(n_tasks: int, n_vehicles: int, closed: bool) -> Budget:
@@ -990,7 +1002,7 @@ def _iterated_local_search(D: np.ndarray, st: RouteState, nl: np.ndarray, alpha:
     t0 = time.perf_counter()
     deadline, cap = budget.deadline, budget.iterations
     if deadline is not None:
-        cycles = max(1, round((deadline - t0) / CYCLE_S))
+        cycles = annealing_cycles(N, deadline - t0)
     else:
         cycle_len = budget.cycle or cap
     cycle = 0
