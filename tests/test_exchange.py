@@ -146,12 +146,13 @@ def test_parallel_chains_keep_the_best_chain_and_are_reproducible():
 
 def test_ctrl_c_stops_the_parallel_chains_at_once():
     # the chains run in threads until the deadline; an operator's Ctrl-C must not wait for it
-    code = ("import numpy as np, sys\n"
+    code = ("import faulthandler, numpy as np, sys\n"
             "from gcs_planner.planners.exchange import iterative_exchange\n"
             "P = np.random.default_rng(0).random((84, 2)) * 1e4\n"
             "D = np.linalg.norm(P[:, None] - P[None], axis=2)\n"
             "iterative_exchange(D, 4, 0.5, seed=0, ils_iterations=50, chains=2)\n"
             "print('planning', flush=True)\n"
+            "faulthandler.dump_traceback_later(25)\n"   # where it hangs, if it ever does
             "iterative_exchange(D, 4, 0.5, seed=0, time_limit=120, chains=2)\n")
     proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
@@ -160,7 +161,11 @@ def test_ctrl_c_stops_the_parallel_chains_at_once():
         time.sleep(1.0)
         sent = time.monotonic()
         proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=30)
+        try:
+            _, err = proc.communicate(timeout=30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            pytest.fail(f"still running 30 s after Ctrl-C:\n{proc.communicate()[1][-4000:]}")
         assert time.monotonic() - sent < 5.0
         assert "KeyboardInterrupt" in err
     finally:

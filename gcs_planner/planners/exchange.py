@@ -1087,19 +1087,22 @@ def _ils_chains(D: np.ndarray, st: RouteState, nl: np.ndarray, alpha: float, clo
     states = [st] + [RouteState(*(a.copy() for a in st)) for _ in range(chains - 1)]
     cnts = [counts] + [np.zeros_like(counts) for _ in range(chains - 1)]
     stop = threading.Event()
-    with ThreadPoolExecutor(max(1, min(threads, chains))) as pool:
+    pool = ThreadPoolExecutor(max(1, min(threads, chains)))
+    try:
         futures = [pool.submit(_iterated_local_search, D, states[c], nl, alpha, closed,
                                (seed + 0x9E3779B1 * c) % (1 << 32), budget, max_sweeps,
                                kl_depth, cnts[c], c % 2 == 1, stop,
                                functools.partial(report, c))
                    for c in range(chains)]
-        try:
-            outs = [f.result() for f in futures]
-        except BaseException:
-            # Ctrl-C (or a failed chain): the pool's exit waits for the chains, so stop
-            # them at their next batch instead of at the end of their budget
-            stop.set()
-            raise
+        outs = [f.result() for f in futures]
+    except BaseException:
+        # Ctrl-C (or a failed chain), even while the chains are being started: the pool's
+        # shutdown waits for them, so stop them at their next batch instead of at the end
+        # of their budget
+        stop.set()
+        raise
+    finally:
+        pool.shutdown(wait=True)
     chain_J = [float(x.obj[0]) for x in states]
     b = 0
     for c in range(1, chains):
