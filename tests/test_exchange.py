@@ -146,7 +146,10 @@ def test_parallel_chains_keep_the_best_chain_and_are_reproducible():
 
 def test_ctrl_c_stops_the_parallel_chains_at_once():
     # the chains run in threads until the deadline; an operator's Ctrl-C must not wait for it
-    code = ("import faulthandler, numpy as np, sys\n"
+    # A background job of a non-interactive shell (a CI script's `cmd &`) starts with SIGINT
+    # ignored, and Python then installs no handler: the child takes it as a terminal gives it.
+    code = ("import faulthandler, numpy as np, signal, sys\n"
+            "signal.signal(signal.SIGINT, signal.default_int_handler)\n"
             "from gcs_planner.planners.exchange import iterative_exchange\n"
             "P = np.random.default_rng(0).random((84, 2)) * 1e4\n"
             "D = np.linalg.norm(P[:, None] - P[None], axis=2)\n"
