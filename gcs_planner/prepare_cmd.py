@@ -48,9 +48,15 @@ def _write_dem(path: Path) -> None:
         dst.write(data, 1)
 
 
+def _latlon(fr: float, fc: float) -> tuple[float, float]:
+    """The point at fractions (row from the south, col) of the box."""
+    return _LAT0 + fr * _CELLS * _STEP, _LON0 + fc * _CELLS * _STEP
+
+
 def _point(fr: float, fc: float) -> str:
-    """``lat: .., lon: ..`` of the point at fractions (row from the south, col) of the box."""
-    return f"lat: {_LAT0 + fr * _CELLS * _STEP:.6f}, lon: {_LON0 + fc * _CELLS * _STEP:.6f}"
+    """``lat: .., lon: ..`` of :func:`_latlon` in a YAML mapping."""
+    lat, lon = _latlon(fr, fc)
+    return f"lat: {lat:.6f}, lon: {lon:.6f}"
 
 
 def _write_mission(path: Path, dem: Path) -> None:
@@ -59,7 +65,7 @@ def _write_mission(path: Path, dem: Path) -> None:
     rng = np.random.default_rng(0)
     tasks = "\n".join(f"  - {{name: t{i}, {_point(*rng.uniform(0.25, 0.9, 2))}}}"
                       for i in range(9))
-    zone = ", ".join(f"[{_LAT0 + a * _CELLS * _STEP:.6f}, {_LON0 + b * _CELLS * _STEP:.6f}]"
+    zone = ", ".join("[{:.6f}, {:.6f}]".format(*_latlon(a, b))
                      for a, b in ((0.45, 0.45), (0.45, 0.6), (0.6, 0.6), (0.6, 0.45)))
     path.write_text(f"""name: prepare
 dem: {dem}
@@ -83,12 +89,10 @@ def run(args: argparse.Namespace) -> int:
     temporary directory (the oracle cache of the run goes there too)."""
     from .mission import load_mission
     from .pipeline import plan_mission, write_plan_dir
-    from .planners import prepare_in_background
 
     t0 = time.perf_counter()
     print("gcs-planner prepare: compiling the planning kernels (about a minute the first "
           "time) ...", file=sys.stderr, flush=True)
-    prepare_in_background("exchange")
     saved = os.environ.get("GCS_PLANNER_CACHE")
     with tempfile.TemporaryDirectory(prefix="gcs-planner-prepare-") as tmp:
         os.environ["GCS_PLANNER_CACHE"] = tmp

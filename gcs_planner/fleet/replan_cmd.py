@@ -75,8 +75,6 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print the new plan.json, with replan.json under 'replan'")
 
 
-
-
 def _table(result) -> str:
     """The human summary: one line per vehicle, then what happened."""
     lines = [f"{'vehicle':<10} {'state':<9} {'tasks':>5} {'before':>6} {'changed':<7} "
