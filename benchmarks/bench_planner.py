@@ -69,13 +69,15 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
+# the package, and benchlib beside this file (also when a test imports this file by path)
+sys.path[:0] = [str(ROOT), str(ROOT / "benchmarks")]
 
 from gcs_planner.atomic import write_text_atomic  # noqa: E402
 from gcs_planner.planners import solve  # noqa: E402
 from gcs_planner.planners.exchange import iterative_exchange, prepare_kernels  # noqa: E402
 from gcs_planner.planners.objective import evaluate  # noqa: E402
 from gcs_planner.progress import Progress  # noqa: E402
+from benchlib import CHILD_PEAK_KB  # noqa: E402
 
 BEST_KNOWN = Path(__file__).resolve().parent / "planner_best_known.json"
 RANDOM_SUITE = 20  # instances r00..r19 of random_instance
@@ -683,7 +685,7 @@ def fill_empty_routes(D: np.ndarray, K: int, routes: list[list[int]]) -> list[li
 
 
 _LARGE_SOLVE = """
-import json, resource, sys, time
+import json, sys, time
 import numpy as np
 sys.path.insert(0, sys.argv[1])
 from gcs_planner.planners import exchange
@@ -707,8 +709,8 @@ print(json.dumps({"routes": res.routes, "wall_s": wall,
                   "iterations": res.stats.get("ils_iterations", 0),
                   "local_optimum_J": res.stats.get("local_optimum_J"),
                   "local_optimum_s": local_s,
-                  "trace": trace, "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
-"""
+                  "trace": trace, "rss_mb": PEAK_KB / 1024}))
+""".replace("PEAK_KB", CHILD_PEAK_KB)
 
 
 def large_solve(D: np.ndarray, K: int, alpha: float, closed: bool, limit: float,

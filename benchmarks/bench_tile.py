@@ -35,7 +35,7 @@ from rasterio.transform import from_origin
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from benchlib import write_section  # noqa: E402
+from benchlib import CHILD_PEAK_KB, write_section  # noqa: E402
 
 SIZE = 3601                  # cells per side of a one-arc-second tile (shared edges included)
 ARCSEC = 1.0 / 3600.0
@@ -175,11 +175,10 @@ def plan(mission: Path, out: Path, oracle: str | None, pythonpath: Path, cache: 
     argv = ["gcs-planner", "plan", str(mission), "--out", str(out), "--force",
             *(["--oracle", oracle] if oracle else []), *extra]
     # The child reports its own peak RSS as it exits (whatever the exit code).
-    runner = ("import resource, runpy, sys\n"
+    runner = ("import runpy, sys\n"
               f"sys.argv = {argv!r}\n"
               "try:\n    runpy.run_module('gcs_planner', run_name='__main__')\n"
-              "finally:\n    print('PEAK_RSS_KB', resource.getrusage(resource.RUSAGE_SELF)"
-              ".ru_maxrss, file=sys.stderr)\n")
+              f"finally:\n    print('PEAK_RSS_KB', {CHILD_PEAK_KB}, file=sys.stderr)\n")
     t0 = time.perf_counter()
     # -P: the code tree comes from PYTHONPATH, not from the working directory.
     child = subprocess.run([sys.executable, "-P", "-c", runner], env=env, capture_output=True,

@@ -14,6 +14,14 @@ from typing import Any
 ROOT = Path(__file__).resolve().parent.parent
 BENCHMARKS_MD = ROOT / "docs" / "benchmarks.md"
 
+#: Python expression for the peak resident memory of the process evaluating it, kB, that a
+#: benchmark's child process reports: the high-water mark of its own address space (VmHWM,
+#: Linux).  Not getrusage's ``ru_maxrss``: Linux carries that over fork and exec, so a child
+#: reports at least its parent's size when it was started (the planner benchmark's children,
+#: ~180 MB, read 417-458 MB after the parent had compiled the kernels).
+CHILD_PEAK_KB = ("next(int(line.split()[1]) for line in open('/proc/self/status') "
+                 "if line.startswith('VmHWM:'))")
+
 
 def best_of(n: int, fn: Callable[[], Any]) -> tuple[float, Any]:
     """The shortest wall time of ``n`` calls of ``fn`` (seconds), and what the last returned."""
