@@ -10,7 +10,9 @@ about to be uploaded:
 * :func:`refusal`: the MAV_MISSION_RESULT the autopilot answers it with (NaN where ArduPilot
   takes no NaN, a frame or a command PX4 does not take), or None;
 * :func:`stored`: the item as the vehicle will hand it back (:class:`Stored`), with one note per
-  field that storage changes ("param1 2.5 stored as 2 (uint16)").
+  field that storage changes ("param1 2.5 stored as 2 (uint16)"), and apart from them the
+  change of an altitude that ArduPilot keeps in whole centimetres (most altitudes of any file
+  that writes millimetres: a count, not a note each).
 
 The fake autopilot stores what :func:`stored` returns, so it behaves as the real one does; the
 uploader verifies a download against :func:`stored`, so an upload to a real ArduPilot of a
@@ -81,12 +83,16 @@ class Stored:
     rel_tol : dict of str to float
         Fields compared with a coarser relative tolerance (half-float arguments, degrees
         that went through radians).
+    alt_change_m : float
+        Stored minus sent altitude where ArduPilot's whole centimetres change it (under 1 cm;
+        0.0 otherwise).
     """
 
     item: MissionItem
     notes: tuple[str, ...] = ()
     loose: frozenset[str] = frozenset()
     rel_tol: dict[str, float] | None = None
+    alt_change_m: float = 0.0
 
 
 def _f32(v: float) -> float:
@@ -330,8 +336,9 @@ def _ardupilot_stored(item: MissionItem, plane: bool) -> Stored:
         values["frame"] = Frame.GLOBAL   # the frame of a download when there is no Location
     values["autocontinue"] = 1           # ArduPilot keeps none: every item continues
     kept = replace(item, **values)
+    change = kept.alt_m - item.alt_m if location and math.isfinite(item.alt_m) else 0.0
     return Stored(kept, tuple(_notes(item, kept, loose, "ArduPilot")), frozenset(loose),
-                  rel_tol or None)
+                  rel_tol or None, change if abs(change) > 1e-4 else 0.0)
 
 
 # -- PX4 ------------------------------------------------------------------------------------
@@ -427,10 +434,10 @@ def _notes(sent: MissionItem, kept: MissionItem, loose: set[str], who: str) -> l
             out.append(f"{label} {a:g} does not fit the integer {who} keeps it in: its stored "
                        "value is not predictable and is not compared")
         elif name == "alt_m" and sent.command in _AP_LOCATION and who == "ArduPilot":
-            if abs(a - b) > 1e-4:
-                out.append(f"altitude {a:g} m stored as {b:g} m (centimetres)")
+            continue    # whole centimetres: Stored.alt_change_m, not a note
         elif name == "frame":  # the frame of an item without a position means nothing
             if (a != b and sent.command in POSITIONAL_COMMANDS
+                    and not (sent.lat_deg == 0 and sent.lon_deg == 0)  # as RTL is written
                     and not (a in AMSL_FRAMES and b in AMSL_FRAMES)):
                 out.append(f"frame {a} stored as {b}")
         elif not (a == b or (math.isnan(a) and (math.isnan(b) or b == 0.0))  # NaN: unset

@@ -31,7 +31,11 @@ def test_ardupilot_copter_waypoint_keeps_a_whole_second_hold_only():
         (2.0, 0.0, 0.0, 0.0)
     assert kept.item.alt_m == pytest.approx(345.47, abs=1e-5)  # truncated centimetres
     assert "param1 2.7 stored as 2" in kept.notes
-    assert any("altitude 345.478 m stored as 345.47 m" in n for n in kept.notes)
+    # the centimetres are a count of the upload line, not a note per item
+    assert kept.alt_change_m == pytest.approx(-0.008, abs=1e-5)
+    assert not any("altitude" in n for n in kept.notes)
+    assert storage.stored(_item(C.NAV_WAYPOINT, alt_m=40.0), "ardupilot").alt_change_m == 0.0
+    assert storage.stored(_item(C.NAV_WAYPOINT, alt_m=345.478), "px4").alt_change_m == 0.0
 
 
 def test_ardupilot_plane_waypoint_keeps_radii_up_to_255_m():
@@ -108,3 +112,12 @@ def test_a_stored_item_verifies_against_its_own_download(command, params, frame,
     back = item_from_msg(item_to_msg(kept.item, 1, 1))
     assert compare_items(kept.item, back, loose=kept.loose, rel_tol=kept.rel_tol) is None
     assert all("\n" not in n for n in kept.notes)
+
+
+def test_ardupilot_frame_note_only_where_the_item_has_a_position():
+    # RTL as QGC and our writer write it (frame MISSION, 0/0): its frame means nothing
+    rtl = MissionItem(5, Frame.MISSION, C.NAV_RETURN_TO_LAUNCH, 0.0, 0.0, 0.0)
+    assert storage.stored(rtl, "ardupilot").notes == ()
+    # a waypoint at a real position in frame MISSION is flown in AMSL by ArduPilot: said
+    waypoint = _item(C.NAV_WAYPOINT, frame=Frame.MISSION)
+    assert "frame 2 stored as 0" in storage.stored(waypoint, "ardupilot").notes

@@ -225,6 +225,25 @@ def test_px4_vehicle_gets_the_mission_without_home(make_mission):
         assert_stored(v, prepare_items(items, "px4"))
 
 
+def test_ardupilot_centimetre_altitudes_are_one_count_in_the_upload_line(make_mission):
+    # make_mission writes millimetres (60.123 m above ground): ArduPilot keeps whole cm
+    items = make_mission(30)
+    with fake(firmware="ardupilot") as v:
+        r = upload_mission(v.gcs_url, items, options=OPT)
+    assert r.verified
+    changed = [it for it in items[1:]
+               if abs(storage.stored(it, "ardupilot").item.alt_m - it.alt_m) > 1e-4]
+    assert r.centimetre_altitudes == len(changed) > 10
+    assert 0.0 < r.max_altitude_change_m < 0.01
+    assert not any("altitude" in n for n in r.normalised)
+    assert (f"{len(changed)} altitudes kept in whole centimetres (changed by up to "
+            f"{100 * r.max_altitude_change_m:.1f} cm)") in r.line()
+    assert "stored as" not in r.line()
+    with fake(firmware="px4") as v:
+        r = upload_mission(v.gcs_url, items, options=OPT)
+    assert r.verified and r.centimetre_altitudes == 0 and "centimetres" not in r.line()
+
+
 def test_clear_and_set_current(make_mission):
     items = make_mission(5)
     opt = UploadOptions(ack_timeout_s=0.3, heartbeat_timeout_s=3, clear_first=True,

@@ -173,7 +173,9 @@ class UploadResult:
     ``firmware`` is the vehicle's (from its HEARTBEAT), ``planned_firmware`` the job's ("" when
     unknown); ``error`` is the one-line reason when ``ok`` is False; ``normalised`` the fields
     the vehicle stores otherwise than sent (``"item 3 param1 2.5 stored as 2"``,
-    :func:`gcs_planner.storage.stored`), which verification compares as stored.
+    :func:`gcs_planner.storage.stored`), which verification compares as stored;
+    ``centimetre_altitudes`` how many altitudes ArduPilot's whole centimetres changed, by at
+    most ``max_altitude_change_m`` (compared as stored too).
     """
 
     vehicle: str
@@ -194,6 +196,8 @@ class UploadResult:
     rally_items: int = 0
     mission_sent: bool = True
     normalised: tuple[str, ...] = ()
+    centimetre_altitudes: int = 0
+    max_altitude_change_m: float = 0.0
 
     def line(self) -> str:
         """The one line the CLI prints for this vehicle."""
@@ -213,6 +217,9 @@ class UploadResult:
             more = len(self.normalised) - NORMALISED_SHOWN
             note += (f"; compared as {self.firmware} stores them: {shown}"
                      + (f" (+{more} more)" if more > 0 else ""))
+        if self.centimetre_altitudes:
+            note += (f"; {self.centimetre_altitudes} altitudes kept in whole centimetres "
+                     f"(changed by up to {100 * self.max_altitude_change_m:.1f} cm)")
         return (f"{head} {' + '.join(parts)} uploaded to {self.firmware}{kept} in "
                 f"{self.elapsed_s:.2f} s (transfer {self.transfer_s:.2f} s), {check}{note}")
 
@@ -693,12 +700,17 @@ class VehicleSession:
                 return f"item {a.seq}: {diff}"
         return None
 
-    def normalised(self, wire: Sequence[MissionItem]) -> tuple[str, ...]:
-        """What the vehicle stores of ``wire`` otherwise than sent, one line per field."""
+    def normalised(self, wire: Sequence[MissionItem]) -> dict[str, Any]:
+        """What the vehicle stores of ``wire`` otherwise than sent: the
+        :class:`UploadResult` fields ``normalised`` (one line per field),
+        ``centimetre_altitudes`` and ``max_altitude_change_m``."""
         plane = is_plane(self.mav_type)
         first = 1 if self.firmware == "ardupilot" else 0  # ArduPilot's home is its own
-        return tuple(f"item {it.seq} {note}" for it in wire[first:]
-                     for note in stored(it, self.firmware, plane).notes)
+        kept = [(it.seq, stored(it, self.firmware, plane)) for it in wire[first:]]
+        changes = [abs(k.alt_change_m) for _, k in kept if k.alt_change_m]
+        return {"normalised": tuple(f"item {seq} {note}" for seq, k in kept for note in k.notes),
+                "centimetre_altitudes": len(changes),
+                "max_altitude_change_m": max(changes, default=0.0)}
 
     def set_current(self, seq: int = 0) -> None:
         """MISSION_SET_CURRENT and wait for MISSION_CURRENT to report it."""
@@ -813,7 +825,7 @@ class VehicleSession:
             verify_s=t_end - t_verify, verified=verified, firmware=self.firmware,
             planned_firmware=planned_firmware or "", attempts=attempt, acked=acked,
             fence_items=len(fence), rally_items=len(rally), mission_sent=bool(items),
-            normalised=self.normalised(wire))
+            **self.normalised(wire))
 
 
 # -- public entry points ----------------------------------------------------------------------
