@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from .errors import MissionError, MissionFileError
-from .items import Firmware
+from .items import FLIGHT_MODELS, Firmware
 
 if TYPE_CHECKING:
     from .checks import CheckReport
@@ -47,7 +47,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         "ceiling, no-fly zones, tasks, vehicle limits, separation minima")
     parser.add_argument("--vehicle", help="the mission's vehicle flying a single file "
                         "(default: the file name without its suffix)")
-    parser.add_argument("--vehicle-type", choices=("copter", "plane", "vtol"),
+    parser.add_argument("--vehicle-type", choices=FLIGHT_MODELS,
                         help="the flight model (ArduCopter, ArduPlane, QuadPlane semantics); "
                              "default: the file's vehicle type (a .plan's vehicleType), else "
                              "copter")

@@ -72,6 +72,7 @@ import numpy as np
 
 from . import items as mi
 from .errors import PlanningError
+from .items import FLIGHT_MODELS
 
 if TYPE_CHECKING:
     from .missionfiles import GeoFence
@@ -255,9 +256,6 @@ def resolve_vehicle(vm: VehicleMission, mission: Mission | None) -> Vehicle:
     return Vehicle(name=vm.name, lat_deg=home.lat_deg if home else 0.0,
                    lon_deg=home.lon_deg if home else 0.0)
 
-
-#: The flight models: how the autopilot flies each command (ArduCopter, ArduPlane, QuadPlane).
-FLIGHT_MODELS: tuple[str, ...] = ("copter", "plane", "vtol")
 
 
 @dataclass(frozen=True)

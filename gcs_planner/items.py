@@ -260,6 +260,13 @@ def describe_frame(frame: int) -> str:
         return f"{frame} (unknown frame)"
 
 
+#: How a vehicle flies each command, in the checker and the fake autopilot (ArduCopter,
+#: ArduPlane and QuadPlane semantics).
+FLIGHT_MODELS: tuple[str, ...] = ("copter", "plane", "vtol")
+#: What the fake autopilot does when its battery runs low (ArduPilot ``BATT_FS_LOW_ACT``).
+FAILSAFE_ACTIONS: tuple[str, ...] = ("none", "land", "rtl")
+
+
 class Firmware(str, enum.Enum):
     """The autopilots a mission is written for.
 

@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from .errors import MissionError
+from .items import Firmware
 
 if TYPE_CHECKING:
     import numpy as np
@@ -188,7 +189,7 @@ def plan_mission(mission: Mission, *, method: str = "exchange", alpha: float | N
                            "(0: the paper's plain algorithm)")
     if threads is not None and threads < 1:
         raise MissionError(f"--threads {threads}: must be at least 1")
-    px4 = [v.name for v in mission.vehicles if v.firmware == "px4"]
+    px4 = [v.name for v in mission.vehicles if v.firmware == Firmware.PX4]
     if frame == "terrain" and px4:
         # PX4 rejects MAV_FRAME_GLOBAL_TERRAIN_ALT items on upload (missionfiles.layout, "Frames").
         who = f"vehicle {px4[0]} runs" if len(px4) == 1 else f"vehicles {', '.join(px4)} run"

@@ -105,7 +105,7 @@ class Timing:
     def of(cls, firmware: str) -> Timing:
         """ArduPilot: re-request after 1 s, cancel after 8 s (``MissionItemProtocol``);
         PX4: 250 ms retry, 5 s protocol timeout (``MavlinkMissionManager``)."""
-        return cls(1.0, 8.0) if firmware == "ardupilot" else cls(0.25, 5.0)
+        return cls(1.0, 8.0) if firmware == Firmware.ARDUPILOT else cls(0.25, 5.0)
 
     def scaled(self, factor: float) -> Timing:
         """The same protocol with every timer multiplied by ``factor`` (fast tests)."""
@@ -404,7 +404,7 @@ class FakeAutopilot:
         from ..missionfiles import write_waypoints
 
         items = self.downloadable()
-        if self.firmware == "px4":  # .waypoints files need a home item first
+        if self.firmware == Firmware.PX4:  # .waypoints files need a home item first
             home = self._home_item()
             items = [home] + [it.with_seq(i + 1) for i, it in enumerate(items)]
         return write_waypoints(path, items)
@@ -508,12 +508,12 @@ class FakeAutopilot:
 
     def _flight_items(self) -> list[MissionItem]:
         """The stored mission as it is flown: home at 0, ArduPilot's numbering."""
-        if self.firmware == "px4":
+        if self.firmware == Firmware.PX4:
             return [self._home_item()] + [it.with_seq(i + 1) for i, it in enumerate(self._mission)]
         return self._download_items()
 
     def _download_items(self) -> list[MissionItem]:
-        if self.firmware == "px4":
+        if self.firmware == Firmware.PX4:
             return list(self._mission)
         # ArduPilot always holds a home at seq 0 and reports its own current home there.
         return [self._home_item()] + list(self._mission[1:])
@@ -602,7 +602,7 @@ class FakeAutopilot:
             if msg.mission_type != _MISSION:
                 return
             # The final ACK is not repeated by ArduPilot; PX4 re-acks the last item.
-            if (self.firmware == "px4" and gcs == self._last_gcs
+            if (self.firmware == Firmware.PX4 and gcs == self._last_gcs
                     and msg.seq == len(self._mission) - 1):
                 self._ack(gcs, mavlink.MAV_MISSION_ACCEPTED)
             return

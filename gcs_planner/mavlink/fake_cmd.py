@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 
 from ..errors import GcsPlannerError
-from ..items import Firmware
+from ..items import FAILSAFE_ACTIONS, Firmware
 
 HELP = ("run a fake MAVLink autopilot that stores uploaded missions and flies them "
         "(ArduPilot or PX4 style)")
@@ -93,7 +93,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                      help="flight time from a full to an empty battery (default 3600)")
     fly.add_argument("--battery-low", type=float, default=15.0, metavar="PCT",
                      help="charge at which the low-battery failsafe acts (default 15)")
-    fly.add_argument("--battery-failsafe", choices=("rtl", "land", "none"), default="rtl",
+    fly.add_argument("--battery-failsafe", choices=FAILSAFE_ACTIONS, default="rtl",
                      help="what it does then (ArduPilot BATT_FS_LOW_ACT; default rtl)")
     fly.add_argument("--auto-options", type=int, default=0, metavar="BITS",
                      help="ArduCopter AUTO_OPTIONS: 1 allow arming in AUTO, 2 take off in AUTO "

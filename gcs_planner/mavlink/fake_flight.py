@@ -74,7 +74,6 @@ BATTERY_FAIL_DRAIN = 3.0
 CELL_FULL_V, CELL_EMPTY_V = 4.2, 3.5
 #: GLOBAL_POSITION_INT: one per second of vehicle time, between these wall-clock rates.
 POSITION_MIN_HZ, POSITION_MAX_HZ = 4.0, 100.0
-FAILSAFE_ACTIONS = ("none", "land", "rtl")
 _ON_GROUND, _IN_AIR = mavlink.MAV_LANDED_STATE_ON_GROUND, mavlink.MAV_LANDED_STATE_IN_AIR
 
 
@@ -107,9 +106,9 @@ class Battery:
             raise GcsPlannerError(f"battery endurance {self.endurance_s} s: give seconds > 0")
         if not 0 <= self.low_pct < 100:
             raise GcsPlannerError(f"battery low level {self.low_pct} %: give 0..100")
-        if self.failsafe not in FAILSAFE_ACTIONS:
+        if self.failsafe not in mi.FAILSAFE_ACTIONS:
             raise GcsPlannerError(f"battery failsafe {self.failsafe!r}: use one of "
-                                  f"{', '.join(FAILSAFE_ACTIONS)}")
+                                  f"{', '.join(mi.FAILSAFE_ACTIONS)}")
 
 
 @dataclass(frozen=True)
@@ -212,8 +211,8 @@ class FakeFlight:
         self.base_speed_mps, self.climb_rate_mps = options.speed_mps, options.climb_rate_mps
         self.terrain = options.terrain if options.terrain is not None else flat_terrain(*home)
         # ArduPilot numbers items with home at 0; PX4 reports seq - 1 (no home item).
-        self.seq_offset = 0 if firmware == "ardupilot" else 1
-        self.mode: FlightMode = mode_named(firmware, "STABILIZE" if firmware == "ardupilot"
+        self.seq_offset = 0 if firmware == mi.Firmware.ARDUPILOT else 1
+        self.mode: FlightMode = mode_named(firmware, "STABILIZE" if firmware == mi.Firmware.ARDUPILOT
                                            else "LOITER")
         self.items: list[mi.MissionItem] = []
         self.current = 0
@@ -329,7 +328,7 @@ class FakeFlight:
             if not int(p1) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
                 return mavlink.MAV_RESULT_UNSUPPORTED
             # ArduPilot: param2 is the mode number; PX4: param2 main mode, param3 sub mode.
-            custom = int(p2) if self.firmware == "ardupilot" else (
+            custom = int(p2) if self.firmware == mi.Firmware.ARDUPILOT else (
                 (int(p2) << 16) | (int(params[2]) << 24))
             return ok if self.set_mode(custom) else failed
         if cmd == mavlink.MAV_CMD_MISSION_START:
@@ -363,7 +362,7 @@ class FakeFlight:
             self._text(mavlink.MAV_SEVERITY_CRITICAL, "PreArm: vehicle crashed")
             return False
         allowed = self.mode.armable or (self.mode.behaviour == "mission" and (
-            self.firmware == "px4" or self.auto_options & AUTO_ALLOW_ARMING))
+            self.firmware == mi.Firmware.PX4 or self.auto_options & AUTO_ALLOW_ARMING))
         if not allowed and not force:
             self._text(mavlink.MAV_SEVERITY_CRITICAL, "Arm: Mode not armable")
             return False
@@ -373,7 +372,7 @@ class FakeFlight:
         self.armed = True
         lat, lon = self.reported_latlon()
         self.home = (lat, lon, self.ground_m)  # ArduPilot resets home where it arms
-        if self.mode.behaviour == "mission" and (self.firmware == "px4"
+        if self.mode.behaviour == "mission" and (self.firmware == mi.Firmware.PX4
                                                  or self.auto_options & AUTO_ALLOW_TAKEOFF):
             self._start_mission()
         return True
@@ -387,7 +386,7 @@ class FakeFlight:
             if len(self.items) < 2:
                 self._text(mavlink.MAV_SEVERITY_CRITICAL, "Mode change to AUTO failed: no mission")
                 return False
-            if (self.firmware == "ardupilot" and self.armed and not self.airborne
+            if (self.firmware == mi.Firmware.ARDUPILOT and self.armed and not self.airborne
                     and self.items[1].command != mi.Command.NAV_TAKEOFF):
                 self._text(mavlink.MAV_SEVERITY_CRITICAL, "Auto: Missing Takeoff Cmd")
                 return False
@@ -398,7 +397,7 @@ class FakeFlight:
         if mode.behaviour == "mission":
             if self.airborne:
                 self._resume_mission(1 if self.mission_complete else self.current)
-            elif self.armed and (self.firmware == "px4"
+            elif self.armed and (self.firmware == mi.Firmware.PX4
                                  or self.auto_options & AUTO_ALLOW_TAKEOFF):
                 self._start_mission()
         elif self.airborne:
@@ -407,7 +406,7 @@ class FakeFlight:
 
     def mission_start(self) -> bool:
         """MAV_CMD_MISSION_START: AUTO, and start (or resume) the mission."""
-        auto = mode_named(self.firmware, "AUTO" if self.firmware == "ardupilot" else "MISSION")
+        auto = mode_named(self.firmware, "AUTO" if self.firmware == mi.Firmware.ARDUPILOT else "MISSION")
         if not self.set_mode(auto.custom_mode):
             return False
         if not self.mission_running and self.armed:

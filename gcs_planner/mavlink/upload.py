@@ -249,7 +249,7 @@ def prepare_items(items: Sequence[MissionItem], firmware: str) -> list[MissionIt
         problem = wire_problem(it)
         if problem is not None:
             raise MissionFileError(f"mission item {i} cannot be sent: {problem}")
-    if firmware == "ardupilot":
+    if firmware == Firmware.ARDUPILOT:
         return items
     out = []
     for it in items[1:]:
@@ -629,7 +629,7 @@ class VehicleSession:
         if count is None:
             raise LinkError(f"no MISSION_COUNT from {self._where()} after {opt.retries + 1} "
                             "MISSION_REQUEST_LIST tries")
-        window = opt.download_window if self.firmware == "ardupilot" else 1
+        window = opt.download_window if self.firmware == Firmware.ARDUPILOT else 1
         got: dict[int, MissionItem] = {}
         pending: dict[int, float] = {}  # seq -> when requested
         next_seq = 0
@@ -693,7 +693,7 @@ class VehicleSession:
         for a, b in zip(sent, got):
             kept = stored(a, self.firmware if skip_home else "", plane)
             diff = compare_items(kept.item, b,
-                                 skip_position=(skip_home and self.firmware == "ardupilot"
+                                 skip_position=(skip_home and self.firmware == Firmware.ARDUPILOT
                                                 and a.seq == 0),
                                  tol=self.opt.tolerance, loose=kept.loose, rel_tol=kept.rel_tol)
             if diff is not None:
@@ -705,7 +705,7 @@ class VehicleSession:
         :class:`UploadResult` fields ``normalised`` (one line per field),
         ``centimetre_altitudes`` and ``max_altitude_change_m``."""
         plane = is_plane(self.mav_type)
-        first = 1 if self.firmware == "ardupilot" else 0  # ArduPilot's home is its own
+        first = 1 if self.firmware == Firmware.ARDUPILOT else 0  # ArduPilot's home is its own
         kept = [(it.seq, stored(it, self.firmware, plane)) for it in wire[first:]]
         changes = [abs(k.alt_change_m) for _, k in kept if k.alt_change_m]
         return {"normalised": tuple(f"item {seq} {note}" for seq, k in kept for note in k.notes),
@@ -716,7 +716,7 @@ class VehicleSession:
         """MISSION_SET_CURRENT and wait for MISSION_CURRENT to report it."""
         msg = mavlink.MAVLink_mission_set_current_message(self.sysid, self.compid, seq)
         # ArduPilot's item 0 is home, not a command it runs: asked for 0 it may report 1.
-        accepted = {0, 1} if seq == 0 and self.firmware == "ardupilot" else {seq}
+        accepted = {0, 1} if seq == 0 and self.firmware == Firmware.ARDUPILOT else {seq}
         for _ in range(self.opt.retries + 1):
             self._send(msg)
             deadline = time.monotonic() + self.opt.ack_timeout_s
@@ -815,7 +815,7 @@ class VehicleSession:
                     self._verify_whole(list(extra), mission_type, extra_acked, log)
         t_end = time.monotonic()
         if set_current is not None:  # numbered as the items: shifted without a home item
-            self.set_current(set_current if self.firmware == "ardupilot"
+            self.set_current(set_current if self.firmware == Firmware.ARDUPILOT
                              else max(set_current - 1, 0))
         elif self.opt.set_current:
             self.set_current(0)

@@ -138,7 +138,7 @@ def plan_dict(
         raise MissionFileError(f"{where}: unknown firmware {firmware!r}; use one of "
                                f"{', '.join(Firmware.names())}")
     check_items(items, where)
-    if firmware == "px4" and any(it.frame in TERRAIN_FRAMES for it in items):
+    if firmware == Firmware.PX4 and any(it.frame in TERRAIN_FRAMES for it in items):
         raise MissionFileError(f"{where}: PX4 rejects terrain-frame (10) mission items; use "
                                "the relative or amsl altitude frame for PX4 vehicles")
     home, rest = items[0], items[1:]
