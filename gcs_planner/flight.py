@@ -257,7 +257,6 @@ def resolve_vehicle(vm: VehicleMission, mission: Mission | None) -> Vehicle:
                    lon_deg=home.lon_deg if home else 0.0)
 
 
-
 @dataclass(frozen=True)
 class AutopilotRules:
     """What one autopilot does where an item leaves a value to it, and how it is named.

@@ -212,8 +212,8 @@ class FakeFlight:
         self.terrain = options.terrain if options.terrain is not None else flat_terrain(*home)
         # ArduPilot numbers items with home at 0; PX4 reports seq - 1 (no home item).
         self.seq_offset = 0 if firmware == mi.Firmware.ARDUPILOT else 1
-        self.mode: FlightMode = mode_named(firmware, "STABILIZE" if firmware == mi.Firmware.ARDUPILOT
-                                           else "LOITER")
+        self.mode: FlightMode = mode_named(
+            firmware, "STABILIZE" if firmware == mi.Firmware.ARDUPILOT else "LOITER")
         self.items: list[mi.MissionItem] = []
         self.current = 0
         self.armed = self.airborne = self.crashed = self.lost = False
@@ -406,7 +406,8 @@ class FakeFlight:
 
     def mission_start(self) -> bool:
         """MAV_CMD_MISSION_START: AUTO, and start (or resume) the mission."""
-        auto = mode_named(self.firmware, "AUTO" if self.firmware == mi.Firmware.ARDUPILOT else "MISSION")
+        auto = mode_named(self.firmware,
+                          "AUTO" if self.firmware == mi.Firmware.ARDUPILOT else "MISSION")
         if not self.set_mode(auto.custom_mode):
             return False
         if not self.mission_running and self.armed:
