@@ -4,8 +4,8 @@ Real UDP on 127.0.0.1: the vehicles are :class:`FakeAutopilot` threads of this p
 ``gcs-planner monitor`` and ``gcs-planner replan`` run as the operator runs them (their own
 processes, talking to the same vehicles at the same time), and an observer of the test's own
 reads every position the vehicles report, to judge the outcome independently of the tools:
-every task reached by some vehicle (a reported position within 10 m of it: one report per
-vehicle second at 15 m/s), no two vehicles closer than the mission's separation minima.
+every task reached by some vehicle (its track of reported positions within 20 m of it), no
+two vehicles closer than the mission's separation minima.
 """
 
 from __future__ import annotations
@@ -35,7 +35,12 @@ pytestmark = pytest.mark.slow
 
 SPEEDUP = 50.0           # the lost-vehicle test; the added-tasks one flies at twice that
 LOST_AFTER_S = 2.0
-REACHED_M = 10.0
+#: Reports are one vehicle second (15 m) apart, further where the loaded machine delays a
+#: vehicle's thread; where a vehicle turns back at a task, its nearest report lies half that
+#: gap or more from the task it flew through (9.7 m measured). Tasks are 222 m apart or more.
+REACHED_M = 20.0
+#: Reports further apart than this (a silent vehicle heard again) are not joined into a track.
+TRACK_GAP_M = 60.0
 
 
 #: The added-tasks test flies a third of the demo's tasks (and those it adds tasks beside).
@@ -64,6 +69,19 @@ def demo3(tmp_path_factory, repo_root, demo_variant):
 def demo3_part(tmp_path_factory, repo_root, demo_variant):
     """15 of the demo's tasks for its first three vehicles (a shorter flight)."""
     return _planned(tmp_path_factory, repo_root, demo_variant, PART)
+
+
+def _to_polyline(x: np.ndarray, y: np.ndarray, px: float, py: float) -> tuple[float, float]:
+    """(distance from (px, py) to the polyline through (x, y), length of the nearest
+    segment); a segment longer than TRACK_GAP_M counts by its ends alone."""
+    ax, ay, dx, dy = x[:-1], y[:-1], np.diff(x), np.diff(y)
+    seg2 = dx * dx + dy * dy
+    joined = (seg2 > 0) & (seg2 <= TRACK_GAP_M ** 2)
+    u = np.clip(np.divide((px - ax) * dx + (py - ay) * dy, seg2, out=np.zeros_like(seg2),
+                          where=joined), 0.0, 1.0)
+    d = np.append(np.hypot(ax + u * dx - px, ay + u * dy - py), np.hypot(x[-1] - px, y[-1] - py))
+    k = int(d.argmin())
+    return float(d[k]), float(np.sqrt(seg2[k])) if k < seg2.size else 0.0
 
 
 class Observer:
@@ -215,16 +233,23 @@ class Fleet:
     # -- judged from the observer's positions --------------------------------------------
 
     def unreached(self, tasks) -> list[str]:
-        lat = np.concatenate([np.array([p[1] for p in ps]) for ps in
-                              self.observer.positions.values() if ps])
-        lon = np.concatenate([np.array([p[2] for p in ps]) for ps in
-                              self.observer.positions.values() if ps])
-        x, y = self.terrain.to_xy(lat, lon)
+        """The tasks no vehicle's reported track (the polyline through its reports) passed
+        within REACHED_M of, each with how close the nearest track came and how far apart
+        its reports were there."""
         out = []
         for t in tasks:
             (tx,), (ty,) = self.terrain.to_xy(np.array([t.lat_deg]), np.array([t.lon_deg]))
-            if np.hypot(x - tx, y - ty).min() > REACHED_M:
-                out.append(t.name)
+            best = (np.inf, "", 0.0)
+            for name, ps in self.observer.positions.items():
+                if not ps:
+                    continue
+                a = np.array([p[1:3] for p in ps], dtype=float)
+                x, y = self.terrain.to_xy(a[:, 0], a[:, 1])
+                d, gap = _to_polyline(x, y, tx, ty)
+                best = min(best, (d, name, gap))
+            if best[0] > REACHED_M:
+                out.append(f"{t.name} ({best[1]} within {best[0]:.1f} m, "
+                           f"its reports {best[2]:.0f} m apart there)")
         return out
 
     def track(self, name: str, *, truth: bool = False):
