@@ -350,12 +350,18 @@ class MissionItem:
         return replace(self, seq=seq)
 
     @property
+    def latlon_unset(self) -> bool:
+        """True at latitude/longitude 0, 0: what writers put where the vehicle supplies the
+        position (RTL, LAND here, a home the vehicle sets itself), never a place to fly to."""
+        return self.lat_deg == 0 and self.lon_deg == 0
+
+    @property
     def has_position(self) -> bool:
         """True for a positional command at a usable lat/lon (finite, in range, not 0/0)."""
         lat, lon = self.lat_deg, self.lon_deg
         return (self.command in POSITIONAL_COMMANDS and self.frame != Frame.MISSION
                 and math.isfinite(lat) and math.isfinite(lon)
-                and -90 <= lat <= 90 and -180 <= lon <= 180 and not (lat == 0 and lon == 0))
+                and -90 <= lat <= 90 and -180 <= lon <= 180 and not self.latlon_unset)
 
 
 # -- the item rules --------------------------------------------------------------------------
@@ -445,7 +451,7 @@ def home_problem(items: Sequence[MissionItem]) -> str | None:
     if not (math.isfinite(home.lat_deg) and math.isfinite(home.lon_deg)
             and math.isfinite(home.alt_m)):
         return "home item (seq 0) has no position (NaN latitude, longitude or altitude)"
-    if home.lat_deg == 0.0 and home.lon_deg == 0.0:
+    if home.latlon_unset:
         return ("home item (seq 0) has no position (latitude/longitude 0, 0, which readers "
                 "take as a home the vehicle sets itself)")
     return None

@@ -51,7 +51,8 @@ from .items import (
     describe_command,
 )
 
-__all__ = ["Stored", "refusal", "stored", "stored_items", "is_plane"]
+__all__ = ["Stored", "StorageChanges", "refusal", "stored", "stored_items",
+           "storage_changes", "is_plane"]
 
 C = Command
 _PARAMS = ("param1", "param2", "param3", "param4")
@@ -437,7 +438,7 @@ def _notes(sent: MissionItem, kept: MissionItem, loose: set[str], who: str) -> l
             continue    # whole centimetres: Stored.alt_change_m, not a note
         elif name == "frame":  # the frame of an item without a position means nothing
             if (a != b and sent.command in POSITIONAL_COMMANDS
-                    and not (sent.lat_deg == 0 and sent.lon_deg == 0)  # as RTL is written
+                    and not sent.latlon_unset  # as RTL is written
                     and not (a in AMSL_FRAMES and b in AMSL_FRAMES)):
                 out.append(f"frame {a} stored as {b}")
         elif not (a == b or (math.isnan(a) and (math.isnan(b) or b == 0.0))  # NaN: unset
@@ -469,6 +470,26 @@ def stored(item: MissionItem, firmware: str, plane: bool = False) -> Stored:
     if firmware == Firmware.PX4.value:
         return _px4_stored(item)
     return Stored(item)
+
+
+@dataclass(frozen=True)
+class StorageChanges:
+    """What ``firmware`` stores of a mission otherwise than sent: ``notes`` one line per field
+    (``"item 3 param1 2.5 stored as 2"``), ``centimetre_altitudes`` how many altitudes
+    ArduPilot's whole centimetres changed, by at most ``max_altitude_change_m``."""
+
+    notes: tuple[str, ...] = ()
+    centimetre_altitudes: int = 0
+    max_altitude_change_m: float = 0.0
+
+
+def storage_changes(items: Sequence[MissionItem], firmware: str,
+                    plane: bool = False) -> StorageChanges:
+    """The :class:`StorageChanges` of ``items`` stored by ``firmware`` (:func:`stored`)."""
+    kept = [(it.seq, stored(it, firmware, plane)) for it in items]
+    changes = [abs(k.alt_change_m) for _, k in kept if k.alt_change_m]
+    return StorageChanges(tuple(f"item {seq} {note}" for seq, k in kept for note in k.notes),
+                          len(changes), max(changes, default=0.0))
 
 
 def stored_items(items: Sequence[MissionItem], firmware: str,

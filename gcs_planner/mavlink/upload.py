@@ -48,7 +48,7 @@ from typing import Any
 from ..errors import GcsPlannerError, LinkError, MissionFileError
 from ..items import Command, Firmware, MissionItem, describe_command, wire_problem
 from ..progress import ProgressGroup
-from ..storage import is_plane, refusal, stored
+from ..storage import is_plane, refusal, storage_changes, stored
 from .link import (
     GCS_COMPID,
     GCS_SYSID,
@@ -700,18 +700,6 @@ class VehicleSession:
                 return f"item {a.seq}: {diff}"
         return None
 
-    def normalised(self, wire: Sequence[MissionItem]) -> dict[str, Any]:
-        """What the vehicle stores of ``wire`` otherwise than sent: the
-        :class:`UploadResult` fields ``normalised`` (one line per field),
-        ``centimetre_altitudes`` and ``max_altitude_change_m``."""
-        plane = is_plane(self.mav_type)
-        first = 1 if self.firmware == Firmware.ARDUPILOT else 0  # ArduPilot's home is its own
-        kept = [(it.seq, stored(it, self.firmware, plane)) for it in wire[first:]]
-        changes = [abs(k.alt_change_m) for _, k in kept if k.alt_change_m]
-        return {"normalised": tuple(f"item {seq} {note}" for seq, k in kept for note in k.notes),
-                "centimetre_altitudes": len(changes),
-                "max_altitude_change_m": max(changes, default=0.0)}
-
     def set_current(self, seq: int = 0) -> None:
         """MISSION_SET_CURRENT and wait for MISSION_CURRENT to report it."""
         msg = mavlink.MAVLink_mission_set_current_message(self.sysid, self.compid, seq)
@@ -819,13 +807,16 @@ class VehicleSession:
                              else max(set_current - 1, 0))
         elif self.opt.set_current:
             self.set_current(0)
+        first = 1 if self.firmware == Firmware.ARDUPILOT else 0  # ArduPilot's home is its own
+        changes = storage_changes(wire[first:], self.firmware, is_plane(self.mav_type))
         return UploadResult(
             vehicle=self.name, link=self.shared.device, sysid=self.sysid, ok=True,
             items=len(wire), elapsed_s=time.monotonic() - t0, transfer_s=t_verify - t_transfer,
             verify_s=t_end - t_verify, verified=verified, firmware=self.firmware,
             planned_firmware=planned_firmware or "", attempts=attempt, acked=acked,
             fence_items=len(fence), rally_items=len(rally), mission_sent=bool(items),
-            **self.normalised(wire))
+            normalised=changes.notes, centimetre_altitudes=changes.centimetre_altitudes,
+            max_altitude_change_m=changes.max_altitude_change_m)
 
 
 # -- public entry points ----------------------------------------------------------------------

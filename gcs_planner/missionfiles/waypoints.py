@@ -312,7 +312,7 @@ def _mission_file(p: Path, version: str, rows: list[tuple[int, MissionItem]],
                                    "several items have: renumber the file")
     body = [it for _, it in rows]
     offset = 1 if home_in_file else 0
-    if home_in_file and body[0].lat_deg == 0.0 and body[0].lon_deg == 0.0:
+    if home_in_file and body[0].latlon_unset:
         # Mission Planner and ArduPilot's autotest write home as 0, 0 when the vehicle is to
         # set its own: it is no position to fly from.
         warnings.append(f"{p}:{rows[0][0]}: home row at latitude/longitude 0, 0 (the vehicle "
