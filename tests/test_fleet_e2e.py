@@ -236,20 +236,17 @@ class Fleet:
         """The tasks no vehicle's reported track (the polyline through its reports) passed
         within REACHED_M of, each with how close the nearest track came and how far apart
         its reports were there."""
+        tracks = {name: self.terrain.to_xy(np.array([p[1] for p in ps]),
+                                           np.array([p[2] for p in ps]))
+                  for name, ps in self.observer.positions.items() if ps}
         out = []
         for t in tasks:
             (tx,), (ty,) = self.terrain.to_xy(np.array([t.lat_deg]), np.array([t.lon_deg]))
-            best = (np.inf, "", 0.0)
-            for name, ps in self.observer.positions.items():
-                if not ps:
-                    continue
-                a = np.array([p[1:3] for p in ps], dtype=float)
-                x, y = self.terrain.to_xy(a[:, 0], a[:, 1])
-                d, gap = _to_polyline(x, y, tx, ty)
-                best = min(best, (d, name, gap))
-            if best[0] > REACHED_M:
-                out.append(f"{t.name} ({best[1]} within {best[0]:.1f} m, "
-                           f"its reports {best[2]:.0f} m apart there)")
+            d, gap, name = min((*_to_polyline(x, y, tx, ty), name)
+                               for name, (x, y) in tracks.items())
+            if d > REACHED_M:
+                out.append(f"{t.name} ({name} within {d:.1f} m, its reports {gap:.0f} m apart "
+                           "there)")
         return out
 
     def track(self, name: str, *, truth: bool = False):
