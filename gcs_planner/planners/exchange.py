@@ -115,6 +115,12 @@ LOCAL_N = 400
 #: short enough for a close deadline and a prompt Ctrl-C and progress line (the plan of a
 #: search counted in iterations does not depend on it).
 BATCH_S = 0.02
+#: A descent of the ILS (and of the feeding of idle vehicles) stops after this many applied
+#: moves per node. A converging one applies a few per changed task and never gets near; it
+#: bounds one that does not converge, which would keep its batch, and so the clock and
+#: Ctrl-C, from returning (seen once: u2152, m = 10, alpha 0, a relocate loop 20 minutes past
+#: the time limit).
+DESCENT_MOVES_PER_NODE = 64
 _LOG_1M_BLINK = np.log(1.0 - BLINK)
 _MOVE_NAMES = ("relocate", "swap", "two_opt", "cross", "kl")
 
@@ -853,7 +859,8 @@ def _feed_idle_vehicles(D: np.ndarray, st: RouteState, nl: np.ndarray, alpha: fl
             if r >= 0:
                 act = scope(D.shape[0] - st.L.shape[0], D.shape[0])
                 _give_string(D, st, closed, alpha, u, r, s, e, rev, act)
-                descent(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts, act, -1)
+                descent(D, st, nl, closed, alpha, max_sweeps, kl_depth, counts, act,
+                        DESCENT_MOVES_PER_NODE * D.shape[0])
                 given += 1
                 moved = True
         if not moved:
@@ -909,7 +916,7 @@ def _ils_batch(D, st, nl, closed, alpha, prm, sched, n_iter, cur, best, work, co
             if prm.local:
                 _activate_changes(st, cur, work, closed)
             descent(D, st, nl, closed, alpha, prm.max_sweeps, prm.kl_depth, counts, work.act,
-                    NONE)
+                    DESCENT_MOVES_PER_NODE * D.shape[0])
             deactivate_all(work.act)
         o = st.obj
         if prm.soft:
